@@ -1,0 +1,935 @@
+"""One-way delay models, drawn per packet by its SEND time.
+
+A model gives a packet sent at ``t_s`` (sender clock, the run starts at 0) the one-way delay
+``d = d(t_s) + jitter``. ``nominal(t_s)`` is the smooth part ``d(t_s)``; ``sample`` adds the
+jitter and never returns less than 0 or more than ``upper_bound_s()`` (the T̄ of A3).
+
+The tutorial's delay ``T(t)`` is a function of RECEIVER time: what arrives at ``t`` was sent at
+``t - T(t)``. For the smooth part a packet sent at ``t_s`` arrives at ``t_r = t_s + d(t_s)``, so
+``T(t_r) = t_r - t_s(t_r)`` and ``Ṫ = d'(t_s) / (1 + d'(t_s))``. ``send_time_for(t_r)`` inverts
+``t_r = t_s + d(t_s)`` and ``tdot_true(t_r)`` returns that Ṫ (the ground truth a Ṫ estimator is
+compared with). A4 (``|d'| < 1``) makes the inversion unique; the continuous models reject
+specs that break it. Where the nominal delay jumps (``steps`` with ``ramp_s = 0``),
+``send_time_for`` is the latest send time whose packet has arrived by ``t_r``: while the delay
+jumps up nothing arrives, ``T`` grows at slope 1 and ``tdot_true`` is 1; a jump down makes ``T``
+jump down (its derivative is an impulse, reported as 0 off the jump).
+
+Spec keys (seconds throughout), picked by ``spec["model"]``:
+
+============  ==================================================================================
+constant      delay_s
+uniform       delay_s, jitter_s: delay_s + U(-jitter_s, +jitter_s), clipped at 0
+normal        mean_s, std_s: normal, truncated (resampled) to [0, mean_s + 4·std_s]
+pareto        delay_s, shape, scale_s, cap_s: delay_s + scale_s·Lomax(shape), capped at cap_s
+              (default delay_s + 20·scale_s); shape > 1
+sinusoid      mean_s, amplitude_s, freq_hz, phase_rad = 0, jitter_s = 0:
+              mean_s + amplitude_s·sin(2π·freq_hz·t_s + phase_rad) + U(-jitter_s, +jitter_s)
+steps         steps = [[0, d0], [t1, d1], ...], jitter_s = 0, ramp_s = 0 (linear transitions)
+trace         file (CSV ``t_s,delay_s``, linear interpolation, held beyond the ends), jitter_s = 0
+============  ==================================================================================
+
+Every bad value raises :class:`~teleopnet.errors.ConfigError` with one line naming the field,
+the value and the allowed range, prefixed by the caller's ``where`` (for instance
+``channel.local_to_remote.delay``).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import re
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import InitVar, dataclass, field
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from teleopnet.errors import ConfigError
+
+__all__ = [
+    "DELAY_MODELS",
+    "EXAMPLE_TRACE",
+    "TRACES_DIR",
+    "ConstantDelay",
+    "DelayModel",
+    "NormalDelay",
+    "ParetoDelay",
+    "SinusoidDelay",
+    "StepsDelay",
+    "TraceDelay",
+    "UniformDelay",
+    "delay_model_from_spec",
+    "load_trace",
+]
+
+#: Traces shipped with the package; a spec may name one as ``file = "builtin:<name>"``.
+TRACES_DIR = Path(__file__).resolve().parent / "traces"
+#: The example trace (``t_s,delay_s``, 0 to 20 s every 0.5 s, delay 59 to 100 ms).
+EXAMPLE_TRACE = TRACES_DIR / "example-delay.csv"
+
+_BUILTIN_PREFIX = "builtin:"
+_MEAN_GRID = 4096  # midpoint-rule points for time averages of time-varying models
+
+
+# --------------------------------------------------------------------------------------------
+# Spec helpers (shared with loss.py and channel.py)
+# --------------------------------------------------------------------------------------------
+
+_MISSING: Any = object()
+
+
+def _fmt(value: Any) -> str:
+    """A value as the user wrote it (TOML-ish), on one short line."""
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, str):
+        text = '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    elif isinstance(value, float):
+        text = repr(value)
+    else:
+        try:
+            text = repr(value)
+        except Exception:  # a hostile __repr__ must not turn into another error type
+            text = f"<{type(value).__name__}>"
+    text = text.replace("\n", "\\n").replace("\r", "\\r")
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+_PLAIN_KEY = re.compile(r"[A-Za-z0-9_\-]+(\[\d+\])*")
+
+
+def _name(where: str, key: Any) -> str:
+    key_text = key if isinstance(key, str) and _PLAIN_KEY.fullmatch(key) else _fmt(key)
+    return f"{where}.{key_text}" if where else str(key_text)
+
+
+def _fail(where: str, key: Any, value: Any, message: str) -> NoReturn:
+    """Raise the project's one-line error: ``<where>.<key> = <value>: <message>``."""
+    raise ConfigError(f"{_name(where, key)} = {_fmt(value)}: {message}")
+
+
+def _fail_missing(where: str, key: str, message: str) -> NoReturn:
+    raise ConfigError(f"{_name(where, key)}: missing; {message}")
+
+
+def _mapping(spec: Any, where: str) -> Mapping[str, Any]:
+    if not isinstance(spec, Mapping):
+        raise ConfigError(
+            f"{where or 'spec'} = {_fmt(spec)}: must be a table (dict) of keys, "
+            f"got {type(spec).__name__}"
+        )
+    return spec
+
+
+def _check_keys(spec: Mapping[Any, Any], where: str, allowed: Iterable[str], what: str) -> None:
+    allowed_set = set(allowed)
+    for key in spec:
+        if key not in allowed_set:
+            _fail(where, key, spec[key], f"unknown key for {what}; allowed: "
+                  + ", ".join(sorted(allowed_set)))
+
+
+def _as_float(value: Any, where: str, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        _fail(where, key, value, f"must be a number, got {type(value).__name__}")
+    try:
+        x = float(value)
+    except OverflowError:
+        _fail(where, key, value, "must be a finite number")
+    if not math.isfinite(x):
+        _fail(where, key, value, "must be a finite number")
+    return x
+
+
+def _number(
+    spec: Mapping[str, Any],
+    where: str,
+    key: str,
+    default: Any = _MISSING,
+    *,
+    needs: str = "",
+) -> float:
+    """``spec[key]`` as a finite float (ints accepted, bools and strings rejected)."""
+    if key not in spec:
+        if default is _MISSING:
+            _fail_missing(where, key, needs or f"{key} is required")
+        return float(default)
+    return _as_float(spec[key], where, key)
+
+
+def _check_range(
+    x: float,
+    where: str,
+    key: str,
+    *,
+    ge: float | None = None,
+    gt: float | None = None,
+    le: float | None = None,
+    lt: float | None = None,
+    hint: str = "",
+) -> float:
+    """Check ``x`` against the given bounds; the message states the whole allowed range."""
+    ok = (
+        (ge is None or x >= ge)
+        and (gt is None or x > gt)
+        and (le is None or x <= le)
+        and (lt is None or x < lt)
+    )
+    if ok:
+        return x
+    if (ge is not None or gt is not None) and (le is not None or lt is not None):
+        left = f"[{ge:g}" if ge is not None else f"({gt:g}"
+        right = f"{le:g}]" if le is not None else f"{lt:g})"
+        text = f"must be in {left}, {right}"
+    elif ge is not None:
+        text = f"must be >= {ge:g}"
+    elif gt is not None:
+        text = f"must be > {gt:g}"
+    elif le is not None:
+        text = f"must be <= {le:g}"
+    else:
+        text = f"must be < {lt:g}"
+    _fail(where, key, x, text + (f" ({hint})" if hint else ""))
+
+
+def _string(spec: Mapping[str, Any], where: str, key: str, default: Any = _MISSING,
+            *, needs: str = "") -> str:
+    if key not in spec:
+        if default is _MISSING:
+            _fail_missing(where, key, needs or f"{key} is required")
+        return str(default)
+    value = spec[key]
+    if not isinstance(value, str):
+        _fail(where, key, value, f"must be a string, got {type(value).__name__}")
+    return value
+
+
+def _model_name(spec: Mapping[str, Any], where: str, allowed: Iterable[str]) -> str:
+    names = ", ".join(allowed)
+    name = _string(spec, where, "model", needs=f"set model to one of: {names}")
+    if name not in set(allowed):
+        _fail(where, "model", name, f"unknown model; allowed: {names}")
+    return name
+
+
+# --------------------------------------------------------------------------------------------
+# Small math helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _clipped_uniform_mean(d: float, j: float) -> float:
+    """E[max(0, d + U(-j, j))] for d >= 0."""
+    if j <= d:
+        return d
+    return (d + j) ** 2 / (4.0 * j)
+
+
+def _clipped_uniform_sample(d: float, j: float, rng: np.random.Generator) -> float:
+    if j <= 0.0:
+        return d
+    x = d + j * (2.0 * rng.random() - 1.0)
+    return x if x > 0.0 else 0.0
+
+
+def _phi(x: float) -> float:
+    return math.exp(-0.5 * x * x) / math.sqrt(2.0 * math.pi)
+
+
+def _Phi(x: float) -> float:
+    return 0.5 * (1.0 + math.erf(x / math.sqrt(2.0)))
+
+
+# --------------------------------------------------------------------------------------------
+# The interface
+# --------------------------------------------------------------------------------------------
+
+
+class DelayModel(ABC):
+    """A one-way delay drawn per packet by send time. Stateless: one model may serve many runs."""
+
+    #: the spec's ``model`` name
+    name: str = ""
+
+    @abstractmethod
+    def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
+        """The delay of a packet sent at ``t_send_s``: ``0 <= sample <= upper_bound_s()``."""
+
+    @abstractmethod
+    def nominal(self, t_send_s: float) -> float:
+        """The smooth, jitter-free part ``d(t_s)``."""
+
+    @abstractmethod
+    def upper_bound_s(self) -> float:
+        """T̄ of A3: a bound on every ``sample``."""
+
+    @abstractmethod
+    def mean_s(self) -> float:
+        """The long-run mean of ``sample`` (the limit of its time average as t → ∞)."""
+
+    def nominal_rate(self, t_send_s: float) -> float:
+        """``d'(t_s)``, the derivative of ``nominal`` with respect to SEND time."""
+        return 0.0
+
+    def max_abs_rate(self) -> float:
+        """``sup |d'|`` of the smooth part (A4 asks for < 1; ``inf`` where it jumps)."""
+        return 0.0
+
+    def send_time_for(self, t_recv_s: float) -> float:
+        """The send time ``t_s`` with ``t_s + d(t_s) = t_recv_s`` (smooth part)."""
+        return t_recv_s - self.nominal(t_recv_s)
+
+    def tdot_true(self, t_recv_s: float) -> float:
+        """Ground-truth Ṫ at RECEIVER time ``t_recv_s``: ``d'(t_s) / (1 + d'(t_s))`` at
+        ``t_s = send_time_for(t_recv_s)``."""
+        return 0.0
+
+    def delay_at_receiver(self, t_recv_s: float) -> float:
+        """``T(t_r) = t_r - send_time_for(t_r)``, the tutorial's delay (smooth part)."""
+        return t_recv_s - self.send_time_for(t_recv_s)
+
+    def expected_at(self, t_send_s: float) -> float:
+        """E[sample] for a packet sent at ``t_send_s``."""
+        return self.mean_s()
+
+    def mean_over(self, t0_s: float, t1_s: float) -> float:
+        """The time average of ``expected_at`` over send times ``[t0_s, t1_s]`` (midpoint rule
+        on 4096 points for the time-varying models; exact for the stationary ones)."""
+        if t1_s <= t0_s:
+            return self.expected_at(t0_s)
+        h = (t1_s - t0_s) / _MEAN_GRID
+        return sum(self.expected_at(t0_s + (k + 0.5) * h) for k in range(_MEAN_GRID)) / _MEAN_GRID
+
+
+# --------------------------------------------------------------------------------------------
+# Stationary models
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ConstantDelay(DelayModel):
+    """Every packet is delayed by ``delay_s``."""
+
+    delay_s: float
+    where: InitVar[str] = ""
+    name = "constant"
+
+    def __post_init__(self, where: str) -> None:
+        w = where or "ConstantDelay"
+        _check_range(self.delay_s, w, "delay_s", ge=0.0)
+
+    def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
+        return self.delay_s
+
+    def nominal(self, t_send_s: float) -> float:
+        return self.delay_s
+
+    def upper_bound_s(self) -> float:
+        return self.delay_s
+
+    def mean_s(self) -> float:
+        return self.delay_s
+
+    def send_time_for(self, t_recv_s: float) -> float:
+        return t_recv_s - self.delay_s
+
+
+@dataclass(frozen=True)
+class UniformDelay(DelayModel):
+    """``delay_s + U(-jitter_s, +jitter_s)``, clipped at 0 (the clip shifts the mean when
+    ``jitter_s > delay_s``; ``mean_s`` accounts for it)."""
+
+    delay_s: float
+    jitter_s: float
+    where: InitVar[str] = ""
+    name = "uniform"
+
+    def __post_init__(self, where: str) -> None:
+        w = where or "UniformDelay"
+        _check_range(self.delay_s, w, "delay_s", ge=0.0)
+        _check_range(self.jitter_s, w, "jitter_s", ge=0.0)
+
+    def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
+        return _clipped_uniform_sample(self.delay_s, self.jitter_s, rng)
+
+    def nominal(self, t_send_s: float) -> float:
+        return self.delay_s
+
+    def upper_bound_s(self) -> float:
+        return self.delay_s + self.jitter_s
+
+    def mean_s(self) -> float:
+        return _clipped_uniform_mean(self.delay_s, self.jitter_s)
+
+    def send_time_for(self, t_recv_s: float) -> float:
+        return t_recv_s - self.delay_s
+
+
+@dataclass(frozen=True)
+class NormalDelay(DelayModel):
+    """Normal(mean_s, std_s) truncated to ``[0, mean_s + 4·std_s]`` by resampling (a true
+    truncated normal, no atoms). ``mean_s()``/``std_s_true()`` are those of the truncated law."""
+
+    mean: float
+    std_s: float
+    where: InitVar[str] = ""
+    name = "normal"
+    _hi: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self, where: str) -> None:
+        w = where or "NormalDelay"
+        _check_range(self.mean, w, "mean_s", ge=0.0)
+        _check_range(self.std_s, w, "std_s", ge=0.0)
+        hi = self.mean + 4.0 * self.std_s
+        if not math.isfinite(hi):
+            _fail(w, "std_s", self.std_s, "mean_s + 4·std_s must be finite")
+        object.__setattr__(self, "_hi", hi)
+
+    def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
+        if self.std_s == 0.0:
+            return self.mean
+        hi = self._hi
+        # P(accept) >= Φ(4) - 1/2 ≈ 0.49997 since mean >= 0, so this ends in < 2 tries on average.
+        for _ in range(200):
+            x = self.mean + self.std_s * rng.standard_normal()
+            if 0.0 <= x <= hi:
+                return x
+        return min(max(x, 0.0), hi)
+
+    def nominal(self, t_send_s: float) -> float:
+        return self.mean
+
+    def upper_bound_s(self) -> float:
+        return self._hi
+
+    def _trunc(self) -> tuple[float, float, float]:
+        a = -self.mean / self.std_s
+        b = 4.0
+        z = _Phi(b) - _Phi(a)
+        return a, b, z
+
+    def mean_s(self) -> float:
+        if self.std_s == 0.0:
+            return self.mean
+        a, b, z = self._trunc()
+        return self.mean + self.std_s * (_phi(a) - _phi(b)) / z
+
+    def std_s_true(self) -> float:
+        """The standard deviation of the truncated law."""
+        if self.std_s == 0.0:
+            return 0.0
+        a, b, z = self._trunc()
+        m = (_phi(a) - _phi(b)) / z
+        var = 1.0 + (a * _phi(a) - b * _phi(b)) / z - m * m
+        return self.std_s * math.sqrt(max(var, 0.0))
+
+    def send_time_for(self, t_recv_s: float) -> float:
+        return t_recv_s - self.mean
+
+
+@dataclass(frozen=True)
+class ParetoDelay(DelayModel):
+    """``delay_s + scale_s·Y`` with ``Y ~ Lomax(shape)`` (Pareto II: ``P(Y > y) = (1+y)^-shape``,
+    so ``delay_s`` is the minimum), capped at ``cap_s`` (default ``delay_s + 20·scale_s``).
+    ``mean_s`` is the exact mean of the capped law."""
+
+    delay_s: float
+    shape: float
+    scale_s: float
+    cap_s: float | None = None
+    where: InitVar[str] = ""
+    name = "pareto"
+    _cap: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self, where: str) -> None:
+        w = where or "ParetoDelay"
+        _check_range(self.delay_s, w, "delay_s", ge=0.0)
+        _check_range(self.shape, w, "shape", gt=1.0, hint="alpha > 1 keeps the mean finite")
+        _check_range(self.scale_s, w, "scale_s", gt=0.0)
+        if self.cap_s is None:
+            cap = self.delay_s + 20.0 * self.scale_s
+            if not math.isfinite(cap):
+                _fail(w, "scale_s", self.scale_s, "delay_s + 20·scale_s must be finite")
+        else:
+            cap = _check_range(self.cap_s, w, "cap_s", gt=self.delay_s,
+                               hint="the cap must exceed the minimum delay_s")
+        object.__setattr__(self, "_cap", cap)
+
+    def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
+        x = self.delay_s + self.scale_s * rng.pareto(self.shape)
+        return x if x < self._cap else self._cap
+
+    def nominal(self, t_send_s: float) -> float:
+        return self.delay_s
+
+    def upper_bound_s(self) -> float:
+        return self._cap
+
+    def mean_s(self) -> float:
+        # E[min(Y, m)] = ∫_0^m (1 + y)^-a dy = (1 - (1 + m)^(1-a)) / (a - 1)
+        a = self.shape
+        m = (self._cap - self.delay_s) / self.scale_s
+        return self.delay_s + self.scale_s * (1.0 - (1.0 + m) ** (1.0 - a)) / (a - 1.0)
+
+    def tail_probability(self, x_s: float) -> float:
+        """``P(sample > x_s)`` (0 at and above the cap)."""
+        if x_s >= self._cap:
+            return 0.0
+        if x_s < self.delay_s:
+            return 1.0
+        return float((1.0 + (x_s - self.delay_s) / self.scale_s) ** (-self.shape))
+
+    def send_time_for(self, t_recv_s: float) -> float:
+        return t_recv_s - self.delay_s
+
+
+# --------------------------------------------------------------------------------------------
+# Time-varying models
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SinusoidDelay(DelayModel):
+    """``d(t_s) = mean_s + amplitude_s·sin(2π·freq_hz·t_s + phase_rad)`` plus uniform jitter
+    (clipped at 0). A4 needs ``2π·freq_hz·amplitude_s < 1``; ``amplitude_s <= mean_s`` keeps the
+    smooth part non-negative."""
+
+    mean: float
+    amplitude_s: float
+    freq_hz: float
+    phase_rad: float = 0.0
+    jitter_s: float = 0.0
+    where: InitVar[str] = ""
+    name = "sinusoid"
+    _omega: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self, where: str) -> None:
+        w = where or "SinusoidDelay"
+        _check_range(self.mean, w, "mean_s", ge=0.0)
+        _check_range(self.amplitude_s, w, "amplitude_s", ge=0.0, le=self.mean,
+                     hint="the delay mean_s ± amplitude_s must stay >= 0")
+        _check_range(self.freq_hz, w, "freq_hz", ge=0.0, le=1e6)
+        _check_range(self.phase_rad, w, "phase_rad", ge=-1e6, le=1e6)
+        _check_range(self.jitter_s, w, "jitter_s", ge=0.0)
+        omega = 2.0 * math.pi * self.freq_hz
+        rate = omega * self.amplitude_s
+        if not rate < 1.0:
+            limit = 1.0 / omega
+            _fail(w, "amplitude_s", self.amplitude_s,
+                  f"2π·freq_hz·amplitude_s = {rate:.4g} violates A4 (|d'| < 1); "
+                  f"need amplitude_s < {limit:.4g} at freq_hz = {self.freq_hz:g}")
+        object.__setattr__(self, "_omega", omega)
+
+    def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
+        d = self.mean + self.amplitude_s * math.sin(self._omega * t_send_s + self.phase_rad)
+        return _clipped_uniform_sample(d, self.jitter_s, rng)
+
+    def nominal(self, t_send_s: float) -> float:
+        return self.mean + self.amplitude_s * math.sin(self._omega * t_send_s + self.phase_rad)
+
+    def nominal_rate(self, t_send_s: float) -> float:
+        return self.amplitude_s * self._omega * math.cos(self._omega * t_send_s + self.phase_rad)
+
+    def max_abs_rate(self) -> float:
+        return self.amplitude_s * self._omega
+
+    def upper_bound_s(self) -> float:
+        return self.mean + self.amplitude_s + self.jitter_s
+
+    def expected_at(self, t_send_s: float) -> float:
+        return _clipped_uniform_mean(self.nominal(t_send_s), self.jitter_s)
+
+    def mean_s(self) -> float:
+        if self.freq_hz == 0.0:
+            return self.expected_at(0.0)
+        if self.mean - self.amplitude_s >= self.jitter_s:
+            return self.mean  # the jitter never clips
+        return self.mean_over(0.0, 1.0 / self.freq_hz)
+
+    def send_time_for(self, t_recv_s: float) -> float:
+        # Newton on g(t) = t + d(t) - t_r, g' = 1 + d' >= 1 - 2πfA > 0, safeguarded by the
+        # bracket [t_r - mean - A, t_r - mean + A] that holds the root.
+        lo = t_recv_s - self.mean - self.amplitude_s
+        hi = t_recv_s - self.mean + self.amplitude_s
+        t = t_recv_s - self.mean
+        for _ in range(60):
+            g = t + self.nominal(t) - t_recv_s
+            if g > 0.0:
+                hi = t
+            else:
+                lo = t
+            step = g / (1.0 + self.nominal_rate(t))
+            t_new = t - step
+            if not lo <= t_new <= hi:
+                t_new = 0.5 * (lo + hi)
+            if abs(t_new - t) <= 1e-15 * max(1.0, abs(t)):
+                return t_new
+            t = t_new
+        return t
+
+    def tdot_true(self, t_recv_s: float) -> float:
+        r = self.nominal_rate(self.send_time_for(t_recv_s))
+        return r / (1.0 + r)
+
+
+class _Knots:
+    """A piecewise-linear nominal delay through knots ``(t_k, d_k)`` (times non-decreasing; two
+    knots at one time are a jump), held constant before the first and after the last knot."""
+
+    __slots__ = ("ds", "gs", "monotone", "n", "ts")
+
+    def __init__(self, ts: Sequence[float], ds: Sequence[float]) -> None:
+        self.ts = list(ts)
+        self.ds = list(ds)
+        self.n = len(self.ts)
+        self.gs = [t + d for t, d in zip(self.ts, self.ds, strict=True)]
+        self.monotone = all(self.gs[k] <= self.gs[k + 1] for k in range(self.n - 1))
+
+    def value(self, t: float) -> float:
+        k = bisect.bisect_right(self.ts, t)
+        if k == 0:
+            return self.ds[0]
+        if k == self.n:
+            return self.ds[-1]
+        t0, t1 = self.ts[k - 1], self.ts[k]
+        d0, d1 = self.ds[k - 1], self.ds[k]
+        return d0 + (d1 - d0) * (t - t0) / (t1 - t0)
+
+    def slope(self, t: float) -> float:
+        k = bisect.bisect_right(self.ts, t)
+        if k == 0 or k == self.n:
+            return 0.0
+        return (self.ds[k] - self.ds[k - 1]) / (self.ts[k] - self.ts[k - 1])
+
+    def max_abs_slope(self) -> float:
+        worst = 0.0
+        for k in range(1, self.n):
+            dt = self.ts[k] - self.ts[k - 1]
+            dd = abs(self.ds[k] - self.ds[k - 1])
+            if dd == 0.0:
+                continue
+            if dt == 0.0:
+                return math.inf
+            worst = max(worst, dd / dt)
+        return worst
+
+    def send_time(self, t_r: float) -> tuple[float, float]:
+        """``(t_s, Ṫ)``: the latest send time whose packet has arrived by ``t_r`` (the root of
+        ``t_s + d(t_s) = t_r`` where it is unique) and ``dT/dt_r`` there."""
+        ts, ds, gs = self.ts, self.ds, self.gs
+        if t_r >= gs[-1]:
+            return t_r - ds[-1], 0.0
+        if self.monotone:
+            k = bisect.bisect_right(gs, t_r)
+            if k == 0:
+                return t_r - ds[0], 0.0
+            return self._on_segment(k, t_r)
+        # Non-monotone (a jump down): scan back from the last segment for the latest time whose
+        # arrival is <= t_r. Only ``steps`` can get here, and step lists are short.
+        for k in range(self.n - 1, 0, -1):
+            if ts[k] == ts[k - 1]:
+                continue  # the jump itself holds no send time; the next segment starts there
+            if gs[k] <= t_r:
+                return ts[k], 1.0  # the next piece arrives later than t_r: a gap
+            if gs[k - 1] <= t_r:
+                return self._on_segment(k, t_r)
+        return t_r - ds[0], 0.0
+
+    def _on_segment(self, k: int, t_r: float) -> tuple[float, float]:
+        t0, t1 = self.ts[k - 1], self.ts[k]
+        if t1 == t0:
+            return t1, 1.0  # a jump up: nothing arrives, T grows at slope 1
+        g0, g1 = self.gs[k - 1], self.gs[k]
+        t_s = t0 + (t_r - g0) * (t1 - t0) / (g1 - g0)
+        s = (self.ds[k] - self.ds[k - 1]) / (t1 - t0)
+        return t_s, s / (1.0 + s)
+
+
+class _PiecewiseDelay(DelayModel):
+    """Shared by ``steps`` and ``trace``: knots plus uniform jitter."""
+
+    jitter_s: float
+    _knots: _Knots
+
+    def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
+        return _clipped_uniform_sample(self._knots.value(t_send_s), self.jitter_s, rng)
+
+    def nominal(self, t_send_s: float) -> float:
+        return self._knots.value(t_send_s)
+
+    def nominal_rate(self, t_send_s: float) -> float:
+        return self._knots.slope(t_send_s)
+
+    def max_abs_rate(self) -> float:
+        return self._knots.max_abs_slope()
+
+    def upper_bound_s(self) -> float:
+        return max(self._knots.ds) + self.jitter_s
+
+    def expected_at(self, t_send_s: float) -> float:
+        return _clipped_uniform_mean(self._knots.value(t_send_s), self.jitter_s)
+
+    def mean_s(self) -> float:
+        """The long-run mean: the delay is held at its last value, so the limit is that value
+        (with jitter). For a finite run use ``mean_over(0, duration)``."""
+        return _clipped_uniform_mean(self._knots.ds[-1], self.jitter_s)
+
+    def send_time_for(self, t_recv_s: float) -> float:
+        return self._knots.send_time(t_recv_s)[0]
+
+    def tdot_true(self, t_recv_s: float) -> float:
+        return self._knots.send_time(t_recv_s)[1]
+
+
+@dataclass(frozen=True)
+class StepsDelay(_PiecewiseDelay):
+    """Piecewise-constant delay ``d_i`` from ``t_i`` on (``steps = ((0, d0), (t1, d1), ...)``).
+    With ``ramp_s > 0`` each change is a linear ramp from ``t_i`` to ``t_i + ramp_s``; A4 then
+    needs ``ramp_s > |d_i - d_{i-1}|`` and ramps must end before the next step starts."""
+
+    steps: tuple[tuple[float, float], ...]
+    jitter_s: float = 0.0
+    ramp_s: float = 0.0
+    where: InitVar[str] = ""
+    name = "steps"
+    _knots: _Knots = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self, where: str) -> None:
+        w = where or "StepsDelay"
+        if len(self.steps) == 0:
+            _fail(w, "steps", list(self.steps), "needs at least one [t_s, delay_s] pair")
+        _check_range(self.jitter_s, w, "jitter_s", ge=0.0)
+        _check_range(self.ramp_s, w, "ramp_s", ge=0.0)
+        prev_t = -math.inf
+        for i, (t, d) in enumerate(self.steps):
+            key = f"steps[{i}]"
+            if i == 0 and t != 0.0:
+                _fail(w, key, [t, d], "the first step must start at t_s = 0")
+            if not t > prev_t:
+                _fail(w, key, [t, d], f"step times must increase (previous t_s = {prev_t:g})")
+            if not d >= 0.0:
+                _fail(w, key, [t, d], "delay_s must be >= 0")
+            prev_t = t
+        ts: list[float] = [0.0]
+        ds: list[float] = [self.steps[0][1]]
+        r = self.ramp_s
+        for i in range(1, len(self.steps)):
+            t, d = self.steps[i]
+            d_prev = self.steps[i - 1][1]
+            if d == d_prev:
+                continue
+            if r > 0.0:
+                if not r > abs(d - d_prev):
+                    _fail(w, "ramp_s", r,
+                          f"steps[{i}] changes the delay by {d - d_prev:+g} s, so |d'| = "
+                          f"{abs(d - d_prev) / r:.3g} violates A4 (|d'| < 1); need ramp_s > "
+                          f"{abs(d - d_prev):g}")
+                if i + 1 < len(self.steps) and t + r > self.steps[i + 1][0]:
+                    _fail(w, "ramp_s", r,
+                          f"the ramp of steps[{i}] (t_s = {t:g}) overlaps steps[{i + 1}] "
+                          f"(t_s = {self.steps[i + 1][0]:g}); need ramp_s <= "
+                          f"{self.steps[i + 1][0] - t:g}")
+            ts += [t, t + r]
+            ds += [d_prev, d]
+        object.__setattr__(self, "_knots", _Knots(ts, ds))
+
+
+@dataclass(frozen=True)
+class TraceDelay(_PiecewiseDelay):
+    """A measured delay ``delay_s(t_s)``: linear interpolation between the samples, held
+    constant before the first and after the last. The samples must respect A4
+    (``|Δdelay_s / Δt_s| < 1`` between consecutive rows); use ``jitter_s`` for fast noise."""
+
+    times_s: tuple[float, ...]
+    delays_s: tuple[float, ...]
+    jitter_s: float = 0.0
+    source: str = ""
+    where: InitVar[str] = ""
+    name = "trace"
+    _knots: _Knots = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self, where: str) -> None:
+        w = where or "TraceDelay"
+        _check_range(self.jitter_s, w, "jitter_s", ge=0.0)
+        if len(self.times_s) == 0 or len(self.times_s) != len(self.delays_s):
+            _fail(w, "file", self.source, "needs at least one row and as many times as delays")
+        for k in range(len(self.times_s)):
+            if not self.delays_s[k] >= 0.0:
+                _fail(w, "file", self.source, f"row {k}: delay_s must be >= 0")
+            if k and not self.times_s[k] > self.times_s[k - 1]:
+                _fail(w, "file", self.source, f"row {k}: t_s must increase")
+            if k:
+                rate = (self.delays_s[k] - self.delays_s[k - 1]) / (
+                    self.times_s[k] - self.times_s[k - 1])
+                if not abs(rate) < 1.0:
+                    _fail(w, "file", self.source, f"rows {k - 1}-{k}: |d'| = {abs(rate):.3g} "
+                          "violates A4 (|d'| < 1)")
+        object.__setattr__(self, "_knots", _Knots(self.times_s, self.delays_s))
+
+
+# --------------------------------------------------------------------------------------------
+# Trace files
+# --------------------------------------------------------------------------------------------
+
+_HEADER = ("t_s", "delay_s")
+
+
+def _resolve_trace_path(file: str, base_dir: Path | None, where: str) -> Path:
+    if file.startswith(_BUILTIN_PREFIX):
+        name = file[len(_BUILTIN_PREFIX):]
+        if not re.fullmatch(r"[A-Za-z0-9_.\-]+\.csv", name) or name.startswith("."):
+            _fail(where, "file", file, "builtin traces are named builtin:<name>.csv")
+        return TRACES_DIR / name
+    if file == "" or "\x00" in file:
+        _fail(where, "file", file, "must be the path of a CSV file (t_s,delay_s)")
+    path = Path(file)
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    return path
+
+
+def load_trace(path: Path, where: str = "trace", shown_as: str | None = None
+               ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Read a ``t_s,delay_s`` CSV: one header line, then one ``t_s,delay_s`` row per line;
+    blank lines and lines starting with ``#`` are skipped. Every problem raises
+    :class:`ConfigError` naming the file and the line. Returns ``(times_s, delays_s)``."""
+    shown = shown_as if shown_as is not None else str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        _fail(where, "file", shown, f"no such file ({path}); relative paths are taken from "
+              "the scenario file's directory")
+    except (OSError, ValueError) as exc:  # a directory, no permission, bad bytes ...
+        reason = (str(exc).splitlines() or [""])[0][:120]
+        _fail(where, "file", shown, f"cannot read {path}: {type(exc).__name__} {reason}".rstrip())
+
+    def bad(lineno: int, message: str) -> NoReturn:
+        raise ConfigError(f"{_name(where, 'file')} = {_fmt(shown)}: {path}:{lineno}: {message}")
+
+    times: list[float] = []
+    delays: list[float] = []
+    header_seen = False
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        cells = [c.strip() for c in line.split(",")]
+        if not header_seen:
+            if tuple(cells) != _HEADER:
+                bad(lineno, f"the header must be 't_s,delay_s', got {_fmt(line)}")
+            header_seen = True
+            continue
+        if len(cells) != 2:
+            bad(lineno, f"expected 2 columns t_s,delay_s, got {len(cells)}: {_fmt(line)}")
+        try:
+            t, d = float(cells[0]), float(cells[1])
+        except ValueError:
+            bad(lineno, f"not a number: {_fmt(line)}")
+        if not (math.isfinite(t) and math.isfinite(d)):
+            bad(lineno, f"values must be finite: {_fmt(line)}")
+        if d < 0.0:
+            bad(lineno, f"delay_s = {d:g} must be >= 0")
+        if times:
+            if not t > times[-1]:
+                bad(lineno, f"t_s = {t:g} must be greater than the previous t_s = {times[-1]:g}")
+            rate = (d - delays[-1]) / (t - times[-1])
+            if not abs(rate) < 1.0:
+                bad(lineno, f"the delay changes at |d'| = {abs(rate):.3g} since the previous row, "
+                    "which violates A4 (|d'| < 1); smooth the trace or use jitter_s")
+        times.append(t)
+        delays.append(d)
+    if not header_seen:
+        bad(1, "empty file: expected the header 't_s,delay_s' and at least one row")
+    if not times:
+        bad(len(text.splitlines()) or 1, "no data rows after the header")
+    return tuple(times), tuple(delays)
+
+
+# --------------------------------------------------------------------------------------------
+# The factory
+# --------------------------------------------------------------------------------------------
+
+
+def _steps_value(value: Any, where: str) -> tuple[tuple[float, float], ...]:
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence):
+        _fail(where, "steps", value, "must be a list of [t_s, delay_s] pairs")
+    if len(value) == 0:
+        _fail(where, "steps", value, "needs at least one [t_s, delay_s] pair, starting at t_s = 0")
+    out: list[tuple[float, float]] = []
+    for i, pair in enumerate(value):
+        key = f"steps[{i}]"
+        if isinstance(pair, str | bytes) or not isinstance(pair, Sequence) or len(pair) != 2:
+            _fail(where, key, pair, "must be a [t_s, delay_s] pair")
+        out.append((_as_float(pair[0], where, key + "[0]"), _as_float(pair[1], where, key + "[1]")))
+    return tuple(out)
+
+
+def _build_constant(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
+    return ConstantDelay(_number(s, w, "delay_s"), where=w)
+
+
+def _build_uniform(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
+    return UniformDelay(_number(s, w, "delay_s"), _number(s, w, "jitter_s"), where=w)
+
+
+def _build_normal(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
+    return NormalDelay(_number(s, w, "mean_s"), _number(s, w, "std_s"), where=w)
+
+
+def _build_pareto(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
+    cap = _number(s, w, "cap_s") if "cap_s" in s else None
+    return ParetoDelay(_number(s, w, "delay_s"), _number(s, w, "shape"),
+                       _number(s, w, "scale_s"), cap, where=w)
+
+
+def _build_sinusoid(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
+    return SinusoidDelay(_number(s, w, "mean_s"), _number(s, w, "amplitude_s"),
+                         _number(s, w, "freq_hz"), _number(s, w, "phase_rad", 0.0),
+                         _number(s, w, "jitter_s", 0.0), where=w)
+
+
+def _build_steps(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
+    if "steps" not in s:
+        _fail_missing(w, "steps", "give steps = [[0, d0_s], [t1_s, d1_s], ...]")
+    return StepsDelay(_steps_value(s["steps"], w), _number(s, w, "jitter_s", 0.0),
+                      _number(s, w, "ramp_s", 0.0), where=w)
+
+
+def _build_trace(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
+    file = _string(s, w, "file", needs="give file = \"<path to a t_s,delay_s CSV>\"")
+    jitter = _number(s, w, "jitter_s", 0.0)
+    _check_range(jitter, w, "jitter_s", ge=0.0)
+    path = _resolve_trace_path(file, base_dir, w)
+    times, delays = load_trace(path, w, shown_as=file)
+    return TraceDelay(times, delays, jitter, source=file, where=w)
+
+
+_Builder = Callable[[Mapping[str, Any], str, Path | None], DelayModel]
+
+#: model name → (allowed keys besides ``model``, builder)
+DELAY_MODELS: dict[str, tuple[tuple[str, ...], _Builder]] = {
+    "constant": (("delay_s",), _build_constant),
+    "uniform": (("delay_s", "jitter_s"), _build_uniform),
+    "normal": (("mean_s", "std_s"), _build_normal),
+    "pareto": (("delay_s", "shape", "scale_s", "cap_s"), _build_pareto),
+    "sinusoid": (("mean_s", "amplitude_s", "freq_hz", "phase_rad", "jitter_s"), _build_sinusoid),
+    "steps": (("steps", "jitter_s", "ramp_s"), _build_steps),
+    "trace": (("file", "jitter_s"), _build_trace),
+}
+
+
+def delay_model_from_spec(
+    spec: Mapping[str, Any], where: str, base_dir: Path | None = None
+) -> DelayModel:
+    """Build a delay model from a spec table (``spec["model"]`` picks it, see the module doc).
+
+    ``where`` prefixes every error (``channel.local_to_remote.delay``); ``base_dir`` is the
+    directory relative trace paths are taken from (the scenario file's). Unknown keys, missing
+    keys, wrong types and out-of-range values raise :class:`ConfigError`.
+    """
+    s = _mapping(spec, where)
+    name = _model_name(s, where, DELAY_MODELS)
+    keys, build = DELAY_MODELS[name]
+    _check_keys(s, where, ("model", *keys), f'delay model "{name}"')
+    return build(s, where, base_dir)

@@ -1,0 +1,376 @@
+"""Pinocchio-backed serial arms: dynamics, an integrator for the lockstep simulator, kinematics
+of the end effector and the Slotine–Li regressor used by the adaptive laws (tutorial §6).
+
+The equation of motion is ``M(q) q̈ + C(q, q̇) q̇ + g(q) = τ``. ``C`` is Pinocchio's
+``computeCoriolisMatrix``, the Christoffel-symbol factorisation, so ``Ṁ = C + Cᵀ`` (property P2)
+and ``C(q, x) y`` is a symmetric bilinear form in ``(x, y)`` for fixed ``q``.
+
+Only arms whose joints are all 1-DOF revolute or prismatic are accepted: then ``nq == nv`` and the
+configuration space is a plain vector space, so ``q + dt * v`` is the exact integration of a
+configuration (no Lie-group ``integrate`` is needed).
+
+An :class:`Arm` caches one ``pin.Data``: it is not thread-safe (use one ``Arm`` per thread), but
+every method returns fresh arrays that never alias Pinocchio's workspace.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from teleopnet.errors import ArmError
+
+Vec = npt.NDArray[np.float64]
+
+__all__ = ["BUILTIN_ARMS", "Arm", "Vec"]
+
+BUILTIN_ARMS: tuple[str, ...] = ("planar2", "sample6")
+_LOAD_HINT = "use planar2, sample6 or a path to a .urdf file"
+
+# 1-DOF joints whose configuration is a single real number (nq == nv == 1).
+_ACCEPTED_JOINTS = frozenset(
+    {
+        "JointModelRX",
+        "JointModelRY",
+        "JointModelRZ",
+        "JointModelRevoluteUnaligned",
+        "JointModelPX",
+        "JointModelPY",
+        "JointModelPZ",
+        "JointModelPrismaticUnaligned",
+    }
+)
+_N_DYN = 10  # dynamic parameters per body: m, m·c (3), I at the joint origin (6)
+
+
+def _one_line(text: object, limit: int = 200) -> str:
+    """Collapse an exception text to one short line."""
+    line = " ".join(str(text).split())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+def _model_problem(model: pin.Model) -> str | None:
+    """Why ``model`` is not accepted as an arm, or None if it is."""
+    if model.njoints < 2 or model.nq == 0:
+        return "the model has no joints"
+    for jid in range(1, model.njoints):
+        joint = model.joints[jid]
+        kind = joint.shortname()
+        if kind not in _ACCEPTED_JOINTS or joint.nq != 1 or joint.nv != 1:
+            hint = (
+                " (a continuous joint: give it limits and type revolute)" if "RUB" in kind else ""
+            )
+            return (
+                f"joint '{model.names[jid]}' is {kind}{hint}; only 1-DOF revolute or prismatic "
+                "joints are supported"
+            )
+    return None
+
+
+class Arm:
+    """A serial arm with 1-DOF revolute/prismatic joints, backed by a Pinocchio model.
+
+    Attributes: ``name``, ``model``, ``data`` (the cached workspace), ``nq`` (``== nv``),
+    ``effort_limit`` and ``velocity_limit`` (shape ``(nq,)``, taken from the model, i.e. from the
+    URDF ``<limit effort=... velocity=...>``) and ``ee_frame_id`` (the end-effector frame: the last
+    frame of the model unless another one is named).
+
+    Array arguments are joint-space vectors of shape ``(nq,)``. :meth:`step` is the hot path of the
+    simulator: pass it float64 arrays (other inputs work but take a slower validating path).
+    """
+
+    name: str
+    model: pin.Model
+    data: pin.Data
+    nq: int
+    effort_limit: Vec
+    velocity_limit: Vec
+    ee_frame_id: int
+
+    def __init__(self, name: str, model: pin.Model, ee_frame: str | None = None) -> None:
+        """Wrap ``model``; raises :class:`ArmError` if a joint is not 1-DOF revolute/prismatic
+        or if ``ee_frame`` names no frame of the model."""
+        problem = _model_problem(model)
+        if problem is not None:
+            raise ArmError(f"arm '{name}': {problem}")
+        if ee_frame is None:
+            ee_frame_id = model.nframes - 1
+        else:
+            if not model.existFrame(ee_frame):
+                raise ArmError(f"arm '{name}' has no frame named '{ee_frame}'")
+            ee_frame_id = model.getFrameId(ee_frame)
+        self.name = name
+        self.model = model
+        self.data = model.createData()
+        self.nq = int(model.nq)
+        self.effort_limit = np.array(model.effortLimit, dtype=np.float64)
+        self.velocity_limit = np.array(model.velocityLimit, dtype=np.float64)
+        self.ee_frame_id = int(ee_frame_id)
+        self._zero = np.zeros(self.nq)  # read-only use: Pinocchio never writes its inputs
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def load(cls, spec: str, ee_frame: str | None = None) -> Arm:
+        """Load ``"planar2"`` (the URDF shipped in ``teleopnet/data``), ``"sample6"``
+        (``pinocchio.buildSampleModelManipulator()``) or a path to a ``.urdf`` file.
+
+        The arm is named ``planar2``, ``sample6`` or the file's stem. Unknown names, missing
+        files, unparsable URDF and unsupported joints raise :class:`ArmError` with the message
+        ``cannot load arm 'X': <why>; use planar2, sample6 or a path to a .urdf file``.
+        """
+
+        def fail(why: str) -> ArmError:
+            return ArmError(f"cannot load arm '{spec}': {why}; {_LOAD_HINT}")
+
+        if spec == "sample6":
+            name, model = "sample6", pin.buildSampleModelManipulator()
+        else:
+            if spec == "planar2":
+                name = "planar2"
+                try:
+                    xml = resources.files("teleopnet").joinpath("data/planar2.urdf").read_text()
+                except OSError as exc:  # a broken installation
+                    raise fail(f"packaged planar2.urdf unreadable ({_one_line(exc)})") from exc
+            else:
+                path = Path(spec)
+                looks_like_path = path.suffix.lower() == ".urdf" or "/" in spec or "\\" in spec
+                if not path.exists():
+                    raise fail("no such file" if looks_like_path else "unknown arm name")
+                if not path.is_file():
+                    raise fail("not a file")
+                name = path.stem
+                try:
+                    xml = path.read_text(encoding="utf-8")
+                except (OSError, UnicodeDecodeError) as exc:
+                    raise fail(f"cannot read the file ({_one_line(exc)})") from exc
+            try:
+                model = pin.buildModelFromXML(xml)
+            except (ValueError, RuntimeError) as exc:
+                raise fail(f"not a valid URDF ({_one_line(exc)})") from exc
+        problem = _model_problem(model)
+        if problem is not None:
+            raise fail(problem)
+        if ee_frame is not None and not model.existFrame(ee_frame):
+            raise fail(f"no frame named '{ee_frame}'")
+        return cls(name, model, ee_frame)
+
+    def with_parameters(self, theta: npt.ArrayLike) -> Arm:
+        """A copy of this arm whose body inertias are set from the dynamic-parameter vector
+        ``theta`` (same layout as :meth:`dynamic_parameters`), e.g. to build a "wrong model".
+
+        Raises :class:`ArmError` if ``theta`` has the wrong shape, is not finite, or a body has a
+        non-positive mass or a rotational inertia about its centre of mass that is not positive
+        semi-definite.
+        """
+        th = np.asarray(theta, dtype=np.float64)
+        n_bodies = self.model.njoints - 1
+        if th.shape != (_N_DYN * n_bodies,):
+            raise ArmError(
+                f"arm '{self.name}': theta must have shape ({_N_DYN * n_bodies},), got {th.shape}"
+            )
+        if not np.all(np.isfinite(th)):
+            raise ArmError(f"arm '{self.name}': theta is not finite")
+        model = pin.Model(self.model)
+        for i in range(n_bodies):
+            pi = th[_N_DYN * i : _N_DYN * (i + 1)]
+            if not pi[0] > 0.0:
+                raise ArmError(f"arm '{self.name}': body {i + 1} mass must be > 0, got {pi[0]}")
+            inertia = pin.Inertia.FromDynamicParameters(pi)
+            eig = np.linalg.eigvalsh(inertia.inertia)
+            if eig[0] < -1e-12 * max(1.0, float(eig[-1])):
+                raise ArmError(
+                    f"arm '{self.name}': body {i + 1} inertia about its centre of mass is not "
+                    f"positive semi-definite (eigenvalues {eig})"
+                )
+            model.inertias[i + 1] = inertia
+        arm = type(self)(self.name, model)
+        arm.ee_frame_id = self.ee_frame_id
+        return arm
+
+    def __repr__(self) -> str:
+        return f"Arm(name={self.name!r}, nq={self.nq})"
+
+    # ------------------------------------------------------------------ input checking
+    def _vec(self, x: npt.ArrayLike, what: str) -> Vec:
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.shape != (self.nq,):
+            raise ArmError(
+                f"arm '{self.name}': {what} must have shape ({self.nq},), got {arr.shape}"
+            )
+        return arr
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: npt.ArrayLike) -> Vec:
+        """The full symmetric inertia matrix ``M(q)`` (``crba`` is only guaranteed to fill the
+        upper triangle, so it is symmetrised from it)."""
+        M = pin.crba(self.model, self.data, self._vec(q, "q"))
+        upper = np.triu(M)
+        return upper + np.triu(M, 1).T
+
+    def coriolis_matrix(self, q: npt.ArrayLike, v: npt.ArrayLike) -> Vec:
+        """Pinocchio's Christoffel ``C(q, v)``: ``Ṁ = C + Cᵀ``."""
+        return np.array(
+            pin.computeCoriolisMatrix(self.model, self.data, self._vec(q, "q"), self._vec(v, "v"))
+        )
+
+    def gravity(self, q: npt.ArrayLike) -> Vec:
+        """The generalised gravity torque ``g(q)`` (the torque that holds the arm still)."""
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, self._vec(q, "q")))
+
+    def forward_dynamics(self, q: npt.ArrayLike, v: npt.ArrayLike, tau: npt.ArrayLike) -> Vec:
+        """``q̈ = M⁻¹ (τ − C q̇ − g)`` by the articulated-body algorithm."""
+        return np.array(
+            pin.aba(
+                self.model,
+                self.data,
+                self._vec(q, "q"),
+                self._vec(v, "v"),
+                self._vec(tau, "tau"),
+            )
+        )
+
+    def step(self, q: Vec, v: Vec, tau: Vec, dt_s: float) -> tuple[Vec, Vec]:
+        """Integrate ``M q̈ + C q̇ + g = τ`` over ``dt_s`` with ``τ`` held constant (zero-order
+        hold of the control torque); returns the new ``(q, v)`` as fresh arrays.
+
+        Integrator: one classical Runge–Kutta 4 step on ``pin.aba`` (four ABA calls).
+        Measured on the uncontrolled, undamped arm (τ = 0, gravity on) at dt = 1 ms over 10 s of
+        simulated time, the total-energy error relative to the energy exchanged (max kinetic
+        energy) is 2.5e-8 on planar2 from q = (0.5, -0.3) at rest (<= 1e-7 from random states)
+        and 3e-10 on sample6 from q = (0.5, -0.3, 0.4, 0.2, -0.6, 0.3) at rest: four orders
+        below the 0.1 % requirement. Measured cost: ~11.5 µs per step on planar2, ~17 µs on sample6.
+        Alternatives measured: midpoint RK2 costs ~6 µs but its error is 1.4e-4 to 4e-4 after
+        10 s (7e-4 after 30 s, up to 2.7e-3 relative to |E| when the potential sits near zero) —
+        too thin a margin, and it slowly *injects* energy (|R(iωh)| > 1), which is the wrong
+        side for a passivity test bed; RK4 is slightly dissipative for small ωh. Semi-implicit
+        Euler (~3 µs) misses the bound by ~60x (6e-2), 4 sub-steps (~10-14 µs) still 1.4e-2.
+        The cost is dominated by the per-call overhead of NumPy and the bindings (one ABA call is
+        ~0.8 µs on planar2), so the step reuses its temporaries in place.
+        """
+        if not dt_s > 0.0:
+            raise ArmError(f"arm '{self.name}': dt_s must be > 0, got {dt_s}")
+        try:
+            return self._rk4(q, v, tau, dt_s)
+        except (TypeError, ValueError, AttributeError):
+            # Lists, wrong shapes or dtypes: validate (raises ArmError on a wrong shape) and retry.
+            return self._rk4(self._vec(q, "q"), self._vec(v, "v"), self._vec(tau, "tau"), dt_s)
+
+    def _rk4(self, q: Vec, v: Vec, tau: Vec, dt: float) -> tuple[Vec, Vec]:
+        model, data, aba = self.model, self.data, pin.aba
+        if q.shape != v.shape:  # would broadcast silently in the in-place arithmetic below
+            raise ValueError("shape mismatch")
+        h = 0.5 * dt
+        a1 = aba(model, data, q, v, tau)  # aba returns a fresh array each call
+        q2 = h * v
+        q2 += q
+        v2 = h * a1
+        v2 += v
+        a2 = aba(model, data, q2, v2, tau)
+        q3 = h * v2
+        q3 += q
+        v3 = h * a2
+        v3 += v
+        a3 = aba(model, data, q3, v3, tau)
+        q4 = dt * v3
+        q4 += q
+        v4 = dt * a3
+        v4 += v
+        a4 = aba(model, data, q4, v4, tau)
+        s = dt / 6.0
+        # v' = v + dt/6 (a1 + 2 a2 + 2 a3 + a4), built in a2's storage
+        a2 += a3
+        a2 *= 2.0
+        a2 += a1
+        a2 += a4
+        a2 *= s
+        a2 += v
+        # q' = q + dt/6 (v + 2 v2 + 2 v3 + v4), built in v2's storage
+        v2 += v3
+        v2 *= 2.0
+        v2 += v
+        v2 += v4
+        v2 *= s
+        v2 += q
+        return v2, a2
+
+    # ------------------------------------------------------------------ energy
+    def kinetic_energy(self, q: npt.ArrayLike, v: npt.ArrayLike) -> float:
+        """``½ q̇ᵀ M(q) q̇``."""
+        return float(
+            pin.computeKineticEnergy(self.model, self.data, self._vec(q, "q"), self._vec(v, "v"))
+        )
+
+    def potential_energy(self, q: npt.ArrayLike) -> float:
+        """Gravitational potential energy, zero at height 0 of the world frame
+        (``∂P/∂q = g(q)``)."""
+        return float(pin.computePotentialEnergy(self.model, self.data, self._vec(q, "q")))
+
+    # ------------------------------------------------------------------ end effector
+    def ee_position(self, q: npt.ArrayLike) -> Vec:
+        """World position, shape (3,), of the end-effector frame."""
+        pin.forwardKinematics(self.model, self.data, self._vec(q, "q"))
+        placement = pin.updateFramePlacement(self.model, self.data, self.ee_frame_id)
+        return np.array(placement.translation, dtype=np.float64)
+
+    def ee_jacobian(self, q: npt.ArrayLike) -> Vec:
+        """Linear part, shape (3, nq), of the end-effector frame Jacobian in the
+        LOCAL_WORLD_ALIGNED convention: ``d ee_position / dt = J(q) q̇``."""
+        J = pin.computeFrameJacobian(
+            self.model,
+            self.data,
+            self._vec(q, "q"),
+            self.ee_frame_id,
+            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+        )
+        return np.array(J[:3, :], dtype=np.float64)
+
+    # ------------------------------------------------------------------ regressor
+    def dynamic_parameters(self) -> Vec:
+        """θ: the stacked ``inertia.toDynamicParameters()`` of every body, 10 per joint
+        ``[m, m·c_x, m·c_y, m·c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` (inertia about the joint
+        frame origin), the vector ``pin.computeJointTorqueRegressor`` multiplies."""
+        return np.concatenate(
+            [
+                np.asarray(self.model.inertias[j].toDynamicParameters(), dtype=np.float64)
+                for j in range(1, self.model.njoints)
+            ]
+        )
+
+    def regressor(
+        self,
+        q: npt.ArrayLike,
+        v: npt.ArrayLike | None,
+        x: npt.ArrayLike,
+        y: npt.ArrayLike,
+        a: npt.ArrayLike,
+        with_gravity: bool = True,
+    ) -> Vec:
+        """The Slotine–Li regressor ``Y`` (shape ``(nq, 10 * nq)``) with
+        ``Y @ θ == M(q) a + C(q, x) y + g(q)`` (``g`` omitted if ``with_gravity=False``), θ as in
+        :meth:`dynamic_parameters`.
+
+        ``v`` is accepted for the interface ``regressor(q, v, x, y, a)`` but unused (may be
+        None): the Coriolis term is ``C(q, x) y``; pass ``x = q̇`` for the usual ``C(q, q̇) y``.
+
+        Pinocchio's regressor gives ``R(q, w, b) θ = M b + h(w) + g`` with ``h(w) = C(q, w) w``.
+        ``C(q, x) y`` is a symmetric bilinear form (Christoffel C), so by polarisation
+        ``C(q, x) y = ¼ [h(x + y) − h(x − y)]`` and hence
+        ``M a + C(q, x) y = ¼ [R(q, x + y, 4a) − R(q, x − y, 0)]`` (gravity cancels), plus
+        ``R(q, 0, 0) = g``-regressor when asked: two or three calls instead of five.
+        """
+        del v  # unused, see the docstring
+        qq = self._vec(q, "q")
+        xx = self._vec(x, "x")
+        yy = self._vec(y, "y")
+        aa = self._vec(a, "a")
+        reg, model, data = pin.computeJointTorqueRegressor, self.model, self.data
+        Y = np.array(reg(model, data, qq, xx + yy, 4.0 * aa), dtype=np.float64)
+        Y -= reg(model, data, qq, xx - yy, self._zero)
+        Y *= 0.25
+        if with_gravity:
+            Y += reg(model, data, qq, self._zero, self._zero)
+        return Y

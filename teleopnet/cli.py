@@ -1,0 +1,171 @@
+"""The ``teleop`` command: ``controllers``, ``scenarios``, ``sim``, ``bench``.
+
+Every user error (bad flag value, scenario, arm, file) ends in one line on stderr naming the
+problem and the fix, and exit status 2; never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from teleopnet.errors import TeleopError
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="teleop",
+        description="Passivity-based bilateral teleoperation: laws, simulator and runtime.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sub.add_parser("controllers", help="list the registered control laws")
+    sub.add_parser("scenarios", help="list the shipped scenarios")
+
+    s = sub.add_parser("sim", help="run a scenario in the deterministic lockstep simulator")
+    s.add_argument("--controller", help="control law (see `teleop controllers`)")
+    s.add_argument("--scenario", default="push-release",
+                   help="shipped scenario name or path to a .toml file (default: push-release)")
+    s.add_argument("--arm", help="arm for both sides: planar2, sample6 or a .urdf path")
+    s.add_argument("--duration", type=_positive_float, help="simulated seconds")
+    s.add_argument("--seed", type=_seed, help="random seed of the channel impairments")
+    s.add_argument("--json", action="store_true", help="print the run's metrics as one JSON object")
+
+    b = sub.add_parser("bench", help="benchmarks that print figures")
+    b.add_argument("what", choices=["sim"], help="sim: lockstep real-time factor")
+    b.add_argument("--duration", type=_positive_float, default=5.0, help="simulated seconds per case")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(COMMANDS[args.command](args) or 0)
+    except TeleopError as e:
+        print(f"teleop: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("teleop: interrupted", file=sys.stderr)
+        return 130
+
+
+def cmd_controllers(args: argparse.Namespace) -> int:
+    from teleopnet.laws import REGISTRY
+
+    width = max(len(n) for n in REGISTRY)
+    for name, law in REGISTRY.items():
+        print(f"{name:<{width}}  {law.proposition:<20}  {law.summary}")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from teleopnet.scenario import load_scenario, shipped_names
+
+    names = shipped_names()
+    width = max(len(n) for n in names)
+    for name in names:
+        print(f"{name:<{width}}  {load_scenario(name).description}")
+    return 0
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    from teleopnet import lockstep
+    from teleopnet.laws import get_law
+    from teleopnet.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    if args.arm:
+        sc = sc.with_overrides(arm_local=args.arm, arm_remote=args.arm)
+    sc = sc.with_overrides(duration_s=args.duration, seed=args.seed)
+    law = get_law(args.controller or sc.controller)
+    res = lockstep.run(sc, law.name)
+    for c in res.conditions:
+        if not c.holds:
+            fix = (f"; the smallest equal damping B_l = B_r that satisfies it is "
+                   f"{c.min_damping:.3g}" if c.min_damping is not None else "")
+            print(f"warning: {law.name} gain condition {c.text} does not hold for this scenario's "
+                  f"delay bound (margin {c.margin:.3g}){fix}", file=sys.stderr)
+    if res.diverged:
+        print(f"warning: {law.name} on {sc.name}: {res.diverged} (run stopped)", file=sys.stderr)
+    if args.json:
+        print(json.dumps(res.metrics))
+    else:
+        _print_summary(res.metrics)
+    return 0
+
+
+def _print_summary(m: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{m['controller']} ({m['proposition']}) on {m['scenario']}", show_header=False)
+    t.add_column("metric")
+    t.add_column("value", justify="right")
+
+    def fmt(v: Any, unit: str = "") -> str:
+        if v is None:
+            return "—"
+        if isinstance(v, float):
+            return f"{v:.4g}{unit}"
+        return str(v)
+
+    rows = [
+        ("final velocity norm (last 1 s max)", fmt(m["final_velocity_norm"], " rad/s")),
+        ("final position error |q_l − q_r| (last 1 s max)", fmt(m["final_position_error"], " rad")),
+        ("RMS position error", fmt(m["rms_position_error"], " rad")),
+        ("max |torque|", fmt(m["max_abs_torque"], " N·m")),
+        ("min channel energy E(t)", fmt(m["channel_energy_min"], " J")),
+        ("max V(t) − V(0)", fmt(m["lyapunov_increase_max"], " J")),
+        ("Ṫ estimate RMS error", fmt(m["tdot_rms_error"])),
+        ("gain conditions", ", ".join(f"{k}: {'ok' if v else 'VIOLATED'}"
+                                      for k, v in m["gain_conditions"].items()) or "none needed"),
+        ("diverged", m["diverged"] or "no"),
+        ("simulated / wall", f"{m['sim_s']:.2f} s / {m['wall_s']:.2f} s "
+                             f"({m['realtime_factor']:.1f}× real time)"),
+    ]
+    for r in rows:
+        t.add_row(*r)
+    Console().print(t)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from teleopnet.bench import bench_sim
+
+    bench_sim(args.duration)
+    return 0
+
+
+COMMANDS = {
+    "controllers": cmd_controllers,
+    "scenarios": cmd_scenarios,
+    "sim": cmd_sim,
+    "bench": cmd_bench,
+}
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,78 @@
+"""Energy monitor: the terms of the general Lyapunov-like function (2), per tick.
+
+- ``V₁ = ½q̇_lᵀM_l q̇_l + β_r·½q̇_rᵀM_r q̇_r``, the kinetic energies (3);
+- ``V₂ = E_h + β_r E_e`` with ``E_h = −∫q̇_lᵀτ_h`` and ``E_e = ∫q̇_rᵀτ_e`` (5), the energy taken
+  from the human and given to the environment (A1);
+- ``E(t) = ∫(q̇_lsᵀτ_ls − q̇_rsᵀτ_rs)`` the channel energy of (25) for the wave schemes;
+- ``V₃`` the law's coupling storage (``Law.v3``), and ``V = V₁ + V₂ + V₃``.
+
+Sampled-data bookkeeping: torques are held over a tick, so the work a held torque does over the
+tick is exactly ``τᵀ(q_{k+1} − q_k)``; that is what ``E_h`` and ``E_e`` integrate. The channel's
+port powers are those of the tick (``Half.port_power``), times ``dt``. The delay-window integrals
+of (28) use the real age of the newest sample each side has received (the simulator knows it).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from teleopnet.laws.base import CouplingState
+
+if TYPE_CHECKING:
+    from teleopnet.laws.base import Law
+    from teleopnet.site import Site
+
+
+class EnergyMonitor:
+    def __init__(self, law: type[Law], gains: Any, local: Site, remote: Site, n_ticks: int) -> None:
+        self.law, self.gains = law, gains
+        self.local, self.remote = local, remote
+        self.dt = local.dt_s
+        self.beta_r = law.beta_r(gains)
+        self.E_h = 0.0
+        self.E_e = 0.0
+        self.E = 0.0
+        self.has_E = law.has_channel_energy()
+        # cumulative ∫|q̇|² per side, indexed by tick, for the windows of (28)
+        self.cum_l = np.zeros(n_ticks + 2)
+        self.cum_r = np.zeros(n_ticks + 2)
+        self.V0: float | None = None
+        self.V = 0.0
+        self.V1 = 0.0
+        self.V2 = 0.0
+        self.V3: float | None = None
+
+    def after_tick(self, k: int, q_l_prev: Any, q_r_prev: Any, dq_l_prev: Any, dq_r_prev: Any) -> None:
+        """Account for tick k (the sites hold their state at k+1 and last tick's torques)."""
+        loc, rem, dt = self.local, self.remote, self.dt
+        self.E_h -= float(np.dot(loc.tau_ext, loc.q - q_l_prev))
+        self.E_e += float(np.dot(rem.tau_ext, rem.q - q_r_prev))
+        if self.has_E:
+            self.E += dt * (loc.half.port_power - rem.half.port_power)
+        self.cum_l[k + 1] = self.cum_l[k] + dt * float(np.dot(dq_l_prev, dq_l_prev))
+        self.cum_r[k + 1] = self.cum_r[k] + dt * float(np.dot(dq_r_prev, dq_r_prev))
+
+    def evaluate(self, k: int) -> float:
+        """V(t) − V(0) after tick k (costs two kinetic energies: call it decimated)."""
+        loc, rem = self.local, self.remote
+        self.V1 = loc.arm.kinetic_energy(loc.q, loc.dq) + self.beta_r * rem.arm.kinetic_energy(
+            rem.q, rem.dq)
+        self.V2 = self.E_h + self.beta_r * self.E_e
+        self.V3 = self.law.v3(self.gains, self.coupling_state(k))
+        self.V = self.V1 + self.V2 + (self.V3 or 0.0)
+        if self.V0 is None:
+            self.V0 = self.V
+        return self.V - self.V0
+
+    def coupling_state(self, k: int) -> CouplingState:
+        dt = self.dt
+        loc, rem = self.local, self.remote
+        # the remote holds q̇_l(t − T_l(t)): the window is what is still in flight
+        j_l = 0 if rem.newest is None else min(k + 1, max(0, round(rem.newest.t_send_s / dt) + 1))
+        j_r = 0 if loc.newest is None else min(k + 1, max(0, round(loc.newest.t_send_s / dt) + 1))
+        w_l = float(self.cum_l[k + 1] - self.cum_l[j_l])
+        w_r = float(self.cum_r[k + 1] - self.cum_r[j_r])
+        return CouplingState(q_l=loc.q, q_r=rem.q, E=self.E, local=loc.half, remote=rem.half,
+                             window_l=w_l, window_r=w_r)

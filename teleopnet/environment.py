@@ -1,0 +1,115 @@
+"""The environment the remote arm touches (A1: passive).
+
+``τ_e`` enters the remote dynamics as ``M_r q̈_r + C_r q̇_r = τ_r − τ_e`` (eq. 1 with A2).
+
+- ``free``: ``τ_e = 0``;
+- ``joint-wall``: a unilateral stiff, damped wall on one joint at ``position_rad`` (``side`` upper
+  or lower): while penetrating by ``p > 0``, the wall pushes back with ``max(0, K p + B ṗ)``
+  (never pulls: unilateral);
+- ``plane``: a Cartesian plane through ``point_m`` with unit ``normal`` pointing to free space;
+  the end effector's frame origin penetrating by ``d > 0`` feels
+  ``F = n·max(0, K d − B n·ṗ)``, mapped to joints as ``τ_e = −J(q)ᵀ F``.
+
+The wall is a spring–damper that only pushes, hence passive: its stored energy is ``½K p²``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from teleopnet.errors import ConfigError
+from teleopnet.packet import Vec
+
+if TYPE_CHECKING:
+    from teleopnet.arm import Arm
+
+Kind = Literal["free", "joint-wall", "plane"]
+KINDS: tuple[str, ...] = ("free", "joint-wall", "plane")
+
+
+@dataclass(frozen=True, slots=True)
+class EnvironmentSpec:
+    kind: Kind = "free"
+    stiffness: float = 2000.0  #: N·m/rad (joint-wall) or N/m (plane)
+    damping: float = 20.0  #: N·m·s/rad or N·s/m
+    joint: int = 0
+    position_rad: float = 0.3
+    side: Literal["upper", "lower"] = "upper"
+    point_m: tuple[float, float, float] = (0.5, 0.0, 0.0)
+    normal: tuple[float, float, float] = (-1.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ConfigError(f"environment.kind = {self.kind!r}: choose one of {', '.join(KINDS)}")
+        for name in ("stiffness", "damping"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"environment.{name} = {v!r}: must be a finite number >= 0")
+        if self.side not in ("upper", "lower"):
+            raise ConfigError(f"environment.side = {self.side!r}: choose upper or lower")
+        if len(self.normal) != 3 or len(self.point_m) != 3:
+            raise ConfigError("environment.normal and point_m must have 3 entries (x, y, z)")
+        if not math.isclose(sum(c * c for c in self.normal), 1.0, rel_tol=1e-6):
+            norm = math.sqrt(sum(c * c for c in self.normal))
+            if norm == 0 or not math.isfinite(norm):
+                raise ConfigError(f"environment.normal = {list(self.normal)}: must be non-zero")
+
+
+class Environment:
+    """Evaluates ``τ_e`` for the remote arm, and the wall's stored energy."""
+
+    def __init__(self, spec: EnvironmentSpec, arm: Arm) -> None:
+        self.spec = spec
+        self.arm = arm
+        self.n = arm.nq
+        if spec.kind == "joint-wall" and not 0 <= spec.joint < self.n:
+            raise ConfigError(
+                f"environment.joint = {spec.joint}: the arm has joints 0..{self.n - 1}"
+            )
+        nrm = np.asarray(spec.normal, dtype=float)
+        self.normal = nrm / np.linalg.norm(nrm)
+        self.point = np.asarray(spec.point_m, dtype=float)
+        self._zero = np.zeros(self.n)
+        self.in_contact = False
+
+    def torque(self, q: Vec, dq: Vec) -> Vec:
+        s = self.spec
+        self.in_contact = False
+        if s.kind == "free":
+            return self._zero
+        if s.kind == "joint-wall":
+            j = s.joint
+            sign = 1.0 if s.side == "upper" else -1.0
+            pen = sign * (q[j] - s.position_rad)
+            if pen <= 0:
+                return self._zero
+            push = max(0.0, s.stiffness * pen + s.damping * sign * dq[j])
+            tau = np.zeros(self.n)
+            tau[j] = sign * push
+            self.in_contact = True
+            return tau
+        p = self.arm.ee_position(q)
+        d = -float(np.dot(self.normal, p - self.point))
+        if d <= 0:
+            return self._zero
+        J = self.arm.ee_jacobian(q)
+        vn = float(np.dot(self.normal, J @ dq))
+        f = max(0.0, s.stiffness * d - s.damping * vn)
+        self.in_contact = True
+        return -(J.T @ (f * self.normal))
+
+    def stored_energy(self, q: Vec) -> float:
+        """½K·penetration²: the wall's spring energy (for the V₂ bookkeeping)."""
+        s = self.spec
+        if s.kind == "joint-wall":
+            sign = 1.0 if s.side == "upper" else -1.0
+            pen = max(0.0, sign * (q[s.joint] - s.position_rad))
+            return 0.5 * s.stiffness * pen * pen
+        if s.kind == "plane":
+            d = max(0.0, -float(np.dot(self.normal, self.arm.ee_position(q) - self.point)))
+            return 0.5 * s.stiffness * d * d
+        return 0.0

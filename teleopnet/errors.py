@@ -1,0 +1,32 @@
+"""One exception base for the project; subclasses also inherit the matching builtin."""
+
+from __future__ import annotations
+
+
+class TeleopError(Exception):
+    """Base of every error teleopnet raises on purpose. Its message is one line for the user."""
+
+
+class ConfigError(TeleopError, ValueError):
+    """A parameter, flag or scenario value is out of range or of the wrong type."""
+
+
+class ScenarioError(ConfigError):
+    """A scenario file cannot be read or fails validation."""
+
+
+class ArmError(TeleopError, ValueError):
+    """An arm cannot be loaded or does not fit (unknown name, bad URDF, DOF mismatch)."""
+
+
+class DecodeError(TeleopError, ValueError):
+    """A packet failed validation; it is counted and dropped, never applied."""
+
+
+class Diverged(TeleopError, ArithmeticError):
+    """The simulated teleoperator left its bounded region (state too large or not finite)."""
+
+    def __init__(self, t_s: float, reason: str) -> None:
+        super().__init__(f"diverged at t={t_s:.3f} s: {reason}")
+        self.t_s = t_s
+        self.reason = reason

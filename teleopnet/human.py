@@ -1,0 +1,91 @@
+"""The human operator (A1: passive), a spring–damper toward a scripted set-point.
+
+``τ_h = K_h (q* (t) − q_l) − B_h q̇_l`` while the hand is on the arm, zero otherwise. Profiles of
+the set-point ``q*``, relative to the arm's initial position ``q₀``:
+
+- ``none``: no hand, ``τ_h = 0``;
+- ``step``: ``q* = q₀ + offset`` from ``start_s`` until ``release_s`` (default: never);
+- ``hold-release``: the same, with ``release_s`` the moment the hand lets go (``push-release``);
+- ``sine``: ``q* = q₀ + amplitude·sin(2π f (t − start_s))`` between ``start_s`` and ``release_s``.
+
+The hand supplies finite energy (it lets go or its set-point is bounded), so A1 holds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from teleopnet.errors import ConfigError
+from teleopnet.packet import Vec
+
+Profile = Literal["none", "step", "hold-release", "sine"]
+PROFILES: tuple[str, ...] = ("none", "step", "hold-release", "sine")
+
+
+@dataclass(frozen=True, slots=True)
+class HumanSpec:
+    profile: Profile = "none"
+    stiffness_Nm_rad: float = 20.0
+    damping_Nms_rad: float = 2.0
+    offset_rad: tuple[float, ...] = ()
+    amplitude_rad: tuple[float, ...] = ()
+    freq_hz: float = 0.5
+    start_s: float = 0.0
+    release_s: float = math.inf
+
+    def __post_init__(self) -> None:
+        if self.profile not in PROFILES:
+            raise ConfigError(
+                f"human.profile = {self.profile!r}: choose one of {', '.join(PROFILES)}"
+            )
+        for name in ("stiffness_Nm_rad", "damping_Nms_rad", "freq_hz", "start_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"human.{name} = {v!r}: must be a finite number >= 0")
+        if not self.release_s > self.start_s:
+            raise ConfigError(
+                f"human.release_s = {self.release_s!r}: must be later than start_s = {self.start_s}"
+            )
+
+
+class Human:
+    """Evaluates ``τ_h`` for the local arm at a tick."""
+
+    def __init__(self, spec: HumanSpec, q0: Vec) -> None:
+        n = q0.shape[0]
+        self.spec = spec
+        self.q0 = q0.copy()
+        self.offset = _vector(spec.offset_rad, n, "human.offset_rad")
+        self.amplitude = _vector(spec.amplitude_rad, n, "human.amplitude_rad")
+        self._zero = np.zeros(n)
+
+    def engaged(self, t_s: float) -> bool:
+        s = self.spec
+        return s.profile != "none" and s.start_s <= t_s < s.release_s
+
+    def setpoint(self, t_s: float) -> Vec:
+        s = self.spec
+        if s.profile == "sine":
+            return self.q0 + self.amplitude * math.sin(2 * math.pi * s.freq_hz * (t_s - s.start_s))
+        return self.q0 + self.offset
+
+    def torque(self, t_s: float, q: Vec, dq: Vec) -> Vec:
+        if not self.engaged(t_s):
+            return self._zero
+        s = self.spec
+        return s.stiffness_Nm_rad * (self.setpoint(t_s) - q) - s.damping_Nms_rad * dq
+
+
+def _vector(values: tuple[float, ...], n: int, where: str) -> Vec:
+    if not values:
+        return np.zeros(n)
+    if len(values) != n:
+        raise ConfigError(f"{where} has {len(values)} entries: the arm has {n} joints")
+    v = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(v)):
+        raise ConfigError(f"{where} = {list(values)}: entries must be finite")
+    return v

@@ -1,0 +1,72 @@
+"""The two scattering terminations shared by the wave laws (§4): each solves the wave equation
+(13) together with its own controller for the unknown port variable, in closed form.
+
+Sampling: solved algebraically at each tick with the newest received wave (already scaled by γ
+for the variable-delay laws, (24)); the integrator ``q̃ = ∫(q̇ − q̇_s)`` is forward Euler at the
+tick (the value used at ``t_k`` integrates up to ``t_k``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from teleopnet.packet import Vec
+
+
+class LocalPort:
+    """Local termination. Receives ``s_l⁻``, sends ``s_l⁺``.
+
+    - ``K_d is None``: velocity-driven (Prop. 4, 6): ``q̇_ls = q̇_l`` and, from (13) and (11),
+      ``τ_ls = √(2b) s_l⁻ + b q̇_l``.
+    - otherwise a PI/D coupling (16)/(23): ``τ_ls = K q̃_l + K_d (q̇_l − q̇_ls)`` with (15)
+      ``q̇_ls = (τ_ls − √(2b) s_l⁻)/b``, solved: ``q̇_ls = (K q̃_l + K_d q̇_l − √(2b) s_l⁻)/(b + K_d)``.
+    """
+
+    def __init__(self, n: int, b: float, K: float, K_d: float | None, dt_s: float) -> None:
+        self.b, self.K, self.K_d, self.dt_s = b, K, K_d, dt_s
+        self.r2b = math.sqrt(2.0 * b)
+        self.q_tilde = np.zeros(n)
+        self.tau_s = np.zeros(n)
+        self.dq_s = np.zeros(n)
+
+    def step(self, dq: Vec, s_minus: Vec) -> tuple[Vec, Vec, float]:
+        """→ (τ_ls, s_l⁺ to send, port power q̇_lsᵀτ_ls)."""
+        b, r2b = self.b, self.r2b
+        if self.K_d is None:
+            dq_s = dq
+            tau_s = r2b * s_minus + b * dq  # (11) with (13)
+        else:
+            dq_s = (self.K * self.q_tilde + self.K_d * dq - r2b * s_minus) / (b + self.K_d)  # (15)
+            tau_s = self.K * self.q_tilde + self.K_d * (dq - dq_s)  # (16) / (23)
+            self.q_tilde += self.dt_s * (dq - dq_s)
+        self.tau_s, self.dq_s = tau_s, dq_s
+        s_plus = (tau_s + b * dq_s) / r2b  # (13)
+        return tau_s, s_plus, float(np.dot(dq_s, tau_s))
+
+
+class RemotePort:
+    """Remote termination. Receives ``s_r⁺``, sends ``s_r⁻``.
+
+    ``τ_rs = −K q̃_r − K_d (q̇_r − q̇_rs)`` (Prop. 4, (16); ``K = 0`` gives (18)/(23)), with (10)
+    ``s_r⁺ = (τ_rs + b q̇_rs)/√(2b)`` solved for the scattered velocity:
+    ``q̇_rs = (√(2b) s_r⁺ + K q̃_r + K_d q̇_r)/(b + K_d)``.
+    """
+
+    def __init__(self, n: int, b: float, K: float, K_d: float, dt_s: float) -> None:
+        self.b, self.K, self.K_d, self.dt_s = b, K, K_d, dt_s
+        self.r2b = math.sqrt(2.0 * b)
+        self.q_tilde = np.zeros(n)
+        self.tau_s = np.zeros(n)
+        self.dq_s = np.zeros(n)
+
+    def step(self, dq: Vec, s_plus: Vec) -> tuple[Vec, Vec, float]:
+        """→ (τ_rs, s_r⁻ to send, port power q̇_rsᵀτ_rs)."""
+        b, r2b, K, K_d = self.b, self.r2b, self.K, self.K_d
+        dq_s = (r2b * s_plus + K * self.q_tilde + K_d * dq) / (b + K_d)  # (10) solved
+        tau_s = -K * self.q_tilde - K_d * (dq - dq_s)
+        self.q_tilde += self.dt_s * (dq - dq_s)
+        self.tau_s, self.dq_s = tau_s, dq_s
+        s_minus = (tau_s - b * dq_s) / r2b  # (13)
+        return tau_s, s_minus, float(np.dot(dq_s, tau_s))

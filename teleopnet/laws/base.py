@@ -1,0 +1,251 @@
+"""The law interface: a law is a pair of halves, one per site, each a small object with explicit
+state and a pure ``step``.
+
+``step(meas, peer) -> (tau, payload)``:
+
+- ``meas``: the site's own arm at this tick (``t_s``, ``q``, ``dq``);
+- ``peer``: the newest packet received from the peer (values already passed through the site's
+  receive policy: waves zeroed or held on loss, positions held) and the delay-rate estimate γ of
+  the incoming direction (Remark 4);
+- ``tau``: the tutorial's controller torque ``τ_l`` or ``τ_r`` (A2 form: gravity is added by the
+  site, and the local torque is *subtracted* from the local arm's dynamics, eq. 1);
+- ``payload``: the named vectors to send to the peer this tick.
+
+A step does no I/O and reads no clock. The same objects run in the lockstep simulator and in the
+real-time site processes.
+
+Sampling (common to every law): the controller runs at the tick ``t_k = k·dt``; it samples its own
+``q(t_k), q̇(t_k)``, uses the newest peer sample received by ``t_k`` (that sample *is* the delayed
+signal ``x(t − T(t))`` of the tutorial: sender time ``f(t − T(t))``), and its torque is held over
+``[t_k, t_k + dt)`` by the physics. Internal integrators (``q̃ = ∫(q̇ − q̇_s)``) are forward-Euler
+at the tick: the value used at ``t_k`` integrates up to ``t_k``, then advances by ``dt``.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
+
+import numpy as np
+
+from teleopnet.errors import ConfigError
+from teleopnet.packet import Vec
+
+if TYPE_CHECKING:
+    from teleopnet.arm import Arm
+
+Side = Literal["local", "remote"]
+
+
+@dataclass(slots=True)
+class Measurement:
+    """The site's own arm at a tick: time (site clock, s), joint positions (rad), velocities (rad/s)."""
+
+    t_s: float
+    q: Vec
+    dq: Vec
+
+
+@dataclass(slots=True)
+class PeerView:
+    """What the receive path hands the law at a tick.
+
+    ``values`` holds the newest peer payload by name (before any packet arrives: waves and
+    velocities are zero, positions are the receiver's own initial position, so the coupling starts
+    at rest). ``gamma`` is ``√(1 − Ṫ̂)`` for the incoming direction, (24); the constant-delay laws
+    ignore it.
+    """
+
+    values: dict[str, Vec]
+    gamma: float = 1.0
+    tdot: float = 0.0
+    received: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Gains:
+    """Base of every law's gains: all float fields must be finite and > 0 unless listed in
+    ``NONNEGATIVE`` (then ≥ 0). Units: stiffness N·m/rad, damping N·m·s/rad, impedance b
+    N·m·s/rad."""
+
+    NONNEGATIVE: ClassVar[frozenset[str]] = frozenset()
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool):
+                continue
+            if isinstance(v, (int, float)):
+                ok = math.isfinite(v) and (v >= 0 if f.name in self.NONNEGATIVE else v > 0)
+                if not ok:
+                    rng = ">= 0" if f.name in self.NONNEGATIVE else "> 0"
+                    raise ConfigError(
+                        f"gain {f.name} = {v!r}: must be a finite number {rng}"
+                    )
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any], where: str = "gains") -> Gains:
+        """Build from a TOML table, rejecting unknown names and wrong types with one line."""
+        names = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ConfigError(
+                f"{where}: unknown gain {unknown[0]!r}; this law takes {', '.join(sorted(names))}"
+            )
+        clean: dict[str, Any] = {}
+        for k, v in values.items():
+            default = getattr(cls, k, None)
+            if isinstance(default, bool):
+                if not isinstance(v, bool):
+                    raise ConfigError(f"{where}.{k} = {v!r}: must be true or false")
+            elif isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(f"{where}.{k} = {v!r}: must be a number")
+            else:
+                v = float(v)
+            clean[k] = v
+        try:
+            return cls(**clean)
+        except ConfigError as e:
+            raise ConfigError(f"{where}: {e}") from None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True, slots=True)
+class DelayBounds:
+    """Known delays (A3): ``T_l`` local→remote, ``T_r`` remote→local, upper bounds ``T̄`` (s)."""
+
+    T_l: float
+    T_r: float
+    variable: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Condition:
+    """A proposition's sufficient gain condition evaluated for given gains and delay bounds.
+
+    ``margin`` is ``lhs − rhs`` of the strict inequality ``lhs > rhs`` (or ``≥``), so it holds
+    when ``margin > 0`` (``≥ 0`` for non-strict). ``min_damping`` is the smallest equal damping
+    ``B_l = B_r`` that would satisfy it with the other gains unchanged (None where no damping
+    enters the condition).
+    """
+
+    name: str
+    text: str
+    holds: bool
+    lhs: float
+    rhs: float
+    min_damping: float | None = None
+
+    @property
+    def margin(self) -> float:
+        return self.lhs - self.rhs
+
+
+def damping_condition(
+    name: str, text: str, B_l: float, B_r: float, coeff: float, T_l: float, T_r: float, KK: float
+) -> Condition:
+    """``coeff·B_l·B_r > (T̄_l² + T̄_r²)·KK``: the common form of (19), Prop. 9, 10 and 12."""
+    lhs = coeff * B_l * B_r
+    rhs = (T_l**2 + T_r**2) * KK
+    return Condition(
+        name=name, text=text, holds=lhs > rhs, lhs=lhs, rhs=rhs,
+        min_damping=math.sqrt(rhs / coeff),
+    )
+
+
+@dataclass(slots=True)
+class CouplingState:
+    """What the energy monitor gives a law to evaluate its coupling storage V₃ (lockstep only:
+    it needs both sides). ``E`` is the channel energy of (25); ``window_l``/``window_r`` are
+    ``∫_{t−T_l}^t |q̇_l|²`` and ``∫_{t−T_r}^t |q̇_r|²``."""
+
+    q_l: Vec
+    q_r: Vec
+    E: float
+    local: Half
+    remote: Half
+    window_l: float = 0.0
+    window_r: float = 0.0
+
+
+class Half(ABC):
+    """One site's half of a law. Subclasses set ``side`` and implement ``step``."""
+
+    side: ClassVar[Side]
+
+    def __init__(self, gains: Any, arm: Arm, dt_s: float) -> None:
+        self.gains = gains
+        self.arm = arm
+        self.dt_s = dt_s
+        self.n = arm.nq
+        #: q̇_sᵀτ_s at the last step (power into the channel port; 0 for non-wave laws).
+        self.port_power = 0.0
+
+    def reset(self, meas: Measurement) -> None:  # noqa: B027 - optional hook
+        """Called once before the first step with the initial measurement."""
+
+    @abstractmethod
+    def step(self, meas: Measurement, peer: PeerView) -> tuple[Vec, dict[str, Vec]]:
+        """(own measurement, newest peer data) → (torque τ_i, payload to send)."""
+
+    def state(self) -> dict[str, Any]:
+        """Internal state for telemetry and V₃ (integrators, scattered velocities ...)."""
+        return {}
+
+
+@dataclass(slots=True)
+class LawInfo:
+    """Table-1 facts about a law (what the tutorial claims), used by tests and reports."""
+
+    constant_delay: bool = True
+    variable_delay: bool = False
+    position_tracking: bool = False
+    scattering: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Law:
+    """A registered control law: its halves, gains, packet layout, claims and conditions."""
+
+    name: ClassVar[str]
+    proposition: ClassVar[str]
+    summary: ClassVar[str]
+    GainsT: ClassVar[type[Gains]]
+    Local: ClassVar[type[Half]]
+    Remote: ClassVar[type[Half]]
+    LOCAL_SENDS: ClassVar[tuple[str, ...]]
+    REMOTE_SENDS: ClassVar[tuple[str, ...]]
+    #: payload names that are scattering waves (get the wave loss policy)
+    WAVE_FIELDS: ClassVar[frozenset[str]] = frozenset()
+    #: A2: gravity pre-compensated by the site (False for the adaptive laws, §6)
+    GRAVITY_COMPENSATED: ClassVar[bool] = True
+    #: the law scales received signals by γ (variable-delay laws)
+    USES_GAMMA: ClassVar[bool] = False
+    INFO: ClassVar[LawInfo] = LawInfo()
+
+    @classmethod
+    def conditions(cls, gains: Any, delays: DelayBounds) -> list[Condition]:
+        """The proposition's sufficient conditions (empty: any positive gains)."""
+        return []
+
+    @classmethod
+    def v3(cls, gains: Any, s: CouplingState) -> float | None:
+        """The coupling storage V₃ of the proposition's proof (None where none is given)."""
+        return None
+
+    @classmethod
+    def beta_r(cls, gains: Any) -> float:
+        """Weight β_r of the remote side's energy in V (β_l = 1), from the proposition's proof."""
+        return 1.0
+
+    @classmethod
+    def has_channel_energy(cls) -> bool:
+        return bool(cls.WAVE_FIELDS)
+
+
+def zeros(n: int) -> Vec:
+    return np.zeros(n)

@@ -1,0 +1,227 @@
+"""The deterministic lockstep simulator: both sites and a simulated channel in simulated time.
+
+Each tick ``k`` (``t = k·dt``): the channel releases every packet due by ``t`` in each direction
+(``netem.channel.Direction``, the same impairment models the proxy uses); each site ticks with
+what arrived (receive → control → actuate → integrate one period) and sends its packet, which
+enters the channel at ``t``. A packet therefore reaches the peer's loop at the first tick at or
+after ``t + d`` (at least one period later), as in the real-time runtime, so the effective delay
+bound is ``T̄ + dt`` — the gain conditions are evaluated with it. Same seed, same result.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from netem.channel import Direction
+from teleopnet.arm import Arm
+from teleopnet.energy import EnergyMonitor
+from teleopnet.environment import Environment
+from teleopnet.errors import ArmError, Diverged
+from teleopnet.human import Human
+from teleopnet.laws import get_law
+from teleopnet.laws.base import Condition, DelayBounds, Law
+from teleopnet.scenario import Scenario
+from teleopnet.site import Site
+
+#: a run whose joint speed passes this (rad/s) is stopped as diverged
+DIVERGED_SPEED_RAD_S = 100.0
+ENERGY_EVERY = 5  # evaluate V every this many ticks (the power integrals run every tick)
+WARMUP_S = 1.0
+#: a packet due within this of a tick is delivered at that tick (float rounding of k·dt + d)
+RELEASE_EPS_S = 1e-9  # Ṫ error is scored after this
+
+
+@dataclass
+class Trace:
+    """Per-tick arrays of a run (``t`` in s; angles rad; torques N·m; energies J)."""
+
+    t: np.ndarray
+    q_l: np.ndarray
+    q_r: np.ndarray
+    dq_l: np.ndarray
+    dq_r: np.ndarray
+    tau_l: np.ndarray
+    tau_r: np.ndarray
+    E: np.ndarray
+    dV: np.ndarray  # V(t) − V(0), NaN between evaluations
+    tdot_l_est: np.ndarray  # local's estimate of Ṫ_r (remote→local)
+    tdot_r_est: np.ndarray
+    tdot_l_true: np.ndarray
+    tdot_r_true: np.ndarray
+
+
+@dataclass
+class SimResult:
+    controller: str
+    scenario: str
+    metrics: dict[str, Any]
+    trace: Trace
+    conditions: list[Condition] = field(default_factory=list)
+    diverged: str | None = None
+
+
+def delay_bounds(sc: Scenario) -> DelayBounds:
+    """A3's bounds T̄ per direction, plus one control period (the sampling adds up to one)."""
+    l2r, r2l = sc.local_to_remote.delay, sc.remote_to_local.delay
+    return DelayBounds(
+        T_l=l2r.upper_bound_s() + sc.dt_s,
+        T_r=r2l.upper_bound_s() + sc.dt_s,
+        variable=l2r.max_abs_rate() > 0 or r2l.max_abs_rate() > 0,
+    )
+
+
+def make_gains(law: type[Law], sc: Scenario) -> Any:
+    return law.GainsT.from_mapping(sc.gains.get(law.name, {}), where=f"gains.{law.name}")
+
+
+def load_arms(sc: Scenario) -> tuple[Arm, Arm]:
+    arm_l = Arm.load(sc.arm_local)
+    arm_r = Arm.load(sc.arm_remote)  # each site owns its Pinocchio model and data
+    if arm_l.nq != arm_r.nq:
+        raise ArmError(
+            f"local arm {arm_l.name} has {arm_l.nq} joints but remote arm {arm_r.name} has "
+            f"{arm_r.nq}: both sides need the same DOF"
+        )
+    return arm_l, arm_r
+
+
+def build_sites(sc: Scenario, law: type[Law], gains: Any, arm_l: Arm, arm_r: Arm) -> tuple[Site, Site]:
+    n = arm_l.nq
+    q_l = np.array(sc.q_local if sc.q_local is not None else np.zeros(n), dtype=float)
+    q_r = np.array(sc.q_remote if sc.q_remote is not None else q_l, dtype=float)
+    human = Human(sc.human, q_l)
+    local = Site("local", law, gains, arm_l, sc.dt_s, q_l, human=human, policy=sc.policy)
+    remote = Site("remote", law, gains, arm_r, sc.dt_s, q_r,
+                  environment=Environment(sc.environment, arm_r), policy=sc.policy)
+    return local, remote
+
+
+def run(sc: Scenario, controller: str | None = None) -> SimResult:
+    """Simulate ``sc`` with ``controller`` (default: the scenario's) and score the run."""
+    law = get_law(controller or sc.controller)
+    gains = make_gains(law, sc)
+    arm_l, arm_r = load_arms(sc)
+    sc = sc.for_dof(arm_l.nq)
+    local, remote = build_sites(sc, law, gains, arm_l, arm_r)
+    bounds = delay_bounds(sc)
+    conditions = law.conditions(gains, bounds)
+    seeds = np.random.SeedSequence(sc.seed).generate_state(2)
+    l2r = Direction(sc.local_to_remote, seed=int(seeds[0]))
+    r2l = Direction(sc.remote_to_local, seed=int(seeds[1]))
+    dt = sc.dt_s
+    N = int(round(sc.duration_s / dt))
+    n = arm_l.nq
+    tr = Trace(
+        t=np.arange(N) * dt,
+        q_l=np.zeros((N, n)), q_r=np.zeros((N, n)), dq_l=np.zeros((N, n)), dq_r=np.zeros((N, n)),
+        tau_l=np.zeros((N, n)), tau_r=np.zeros((N, n)), E=np.zeros(N), dV=np.full(N, np.nan),
+        tdot_l_est=np.zeros(N), tdot_r_est=np.zeros(N),
+        tdot_l_true=np.zeros(N), tdot_r_true=np.zeros(N),
+    )
+    mon = EnergyMonitor(law, gains, local, remote, N)
+    score_tdot = bounds.variable
+    vmax2 = DIVERGED_SPEED_RAD_S**2
+    diverged: str | None = None
+    wall0 = time.perf_counter()
+    k_end = N
+    for k in range(N):
+        t = k * dt
+        to_remote = l2r.pop_due(t + RELEASE_EPS_S)
+        to_local = r2l.pop_due(t + RELEASE_EPS_S)
+        q_l0, q_r0, dq_l0, dq_r0 = local.q, remote.q, local.dq, remote.dq
+        tr.q_l[k], tr.q_r[k], tr.dq_l[k], tr.dq_r[k] = q_l0, q_r0, dq_l0, dq_r0
+        pkt_l = local.tick(t, [(t, p) for p in to_local])
+        pkt_r = remote.tick(t, [(t, p) for p in to_remote])
+        l2r.submit(pkt_l, t)
+        r2l.submit(pkt_r, t)
+        tr.tau_l[k], tr.tau_r[k] = local.tau, remote.tau
+        mon.after_tick(k, q_l0, q_r0, dq_l0, dq_r0)
+        tr.E[k] = mon.E
+        if k % ENERGY_EVERY == 0:
+            tr.dV[k] = mon.evaluate(k)
+        if score_tdot and k % 10 == 0:
+            tr.tdot_l_est[k] = local.estimator.tdot()
+            tr.tdot_r_est[k] = remote.estimator.tdot()
+            tr.tdot_l_true[k] = sc.remote_to_local.delay.tdot_true(t)
+            tr.tdot_r_true[k] = sc.local_to_remote.delay.tdot_true(t)
+        s_l = float(np.dot(local.dq, local.dq))
+        s_r = float(np.dot(remote.dq, remote.dq))
+        if not (s_l < vmax2 and s_r < vmax2):
+            bad = "local" if not s_l < vmax2 else "remote"
+            speed = math.sqrt(max(s_l, s_r)) if math.isfinite(max(s_l, s_r)) else math.inf
+            diverged = str(Diverged(t, f"{bad} joint speed {speed:.3g} rad/s exceeds "
+                                       f"{DIVERGED_SPEED_RAD_S:g} rad/s"))
+            k_end = k + 1
+            break
+    wall = time.perf_counter() - wall0
+    if k_end < N:
+        tr = _truncate(tr, k_end)
+    metrics = score(sc, law, tr, conditions, wall, diverged, score_tdot, l2r, r2l)
+    return SimResult(law.name, sc.name, metrics, tr, conditions, diverged)
+
+
+def _truncate(tr: Trace, k: int) -> Trace:
+    return Trace(**{name: getattr(tr, name)[:k] for name in tr.__dataclass_fields__})
+
+
+def score(sc: Scenario, law: type[Law], tr: Trace, conditions: list[Condition], wall_s: float,
+          diverged: str | None, score_tdot: bool, l2r: Direction, r2l: Direction) -> dict[str, Any]:
+    dt = sc.dt_s
+    N = len(tr.t)
+    sim_s = N * dt
+    last = slice(max(0, N - int(round(1.0 / dt))), N)
+    speed = np.maximum(np.linalg.norm(tr.dq_l, axis=1), np.linalg.norm(tr.dq_r, axis=1))
+    err = np.linalg.norm(tr.q_l - tr.q_r, axis=1)
+    dV = tr.dV[~np.isnan(tr.dV)]
+    v3_defined = _defines_v3(law)
+    tdot_err: float | None = None
+    if score_tdot:
+        idx = np.arange(0, N, 10)
+        idx = idx[idx * dt >= WARMUP_S]
+        if idx.size:
+            e = np.concatenate([tr.tdot_l_est[idx] - tr.tdot_l_true[idx],
+                                tr.tdot_r_est[idx] - tr.tdot_r_true[idx]])
+            tdot_err = float(np.sqrt(np.mean(e**2)))
+    return {
+        "controller": law.name,
+        "scenario": sc.name,
+        "proposition": law.proposition,
+        "seed": sc.seed,
+        "arms": {"local": sc.arm_local, "remote": sc.arm_remote},
+        "diverged": diverged,
+        "final_velocity_norm": _f(speed[last].max()) if N else None,
+        "final_position_error": _f(err[last].max()) if N else None,
+        "rms_position_error": _f(np.sqrt(np.mean(err**2))) if N else None,
+        "max_abs_torque": _f(max(np.abs(tr.tau_l).max(), np.abs(tr.tau_r).max())) if N else None,
+        "channel_energy_min": _f(tr.E.min()) if law.has_channel_energy() and N else None,
+        "lyapunov_increase_max": _f(dV.max()) if v3_defined and dV.size else None,
+        "gain_conditions": {c.name: c.holds for c in conditions},
+        "tdot_rms_error": tdot_err,
+        "packets": {
+            "local_to_remote": _counts(l2r),
+            "remote_to_local": _counts(r2l),
+        },
+        "sim_s": sim_s,
+        "wall_s": wall_s,
+        "realtime_factor": sim_s / wall_s if wall_s > 0 else None,
+    }
+
+
+def _counts(d: Direction) -> dict[str, int]:
+    st = d.stats
+    return {"sent": st.sent, "dropped": st.dropped, "duplicated": st.duplicated,
+            "delivered": st.delivered}
+
+
+def _defines_v3(law: type[Law]) -> bool:
+    return any("v3" in c.__dict__ for c in law.__mro__ if c is not Law)
+
+
+def _f(x: Any) -> float | None:
+    v = float(x)
+    return v if math.isfinite(v) else None

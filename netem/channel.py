@@ -219,7 +219,8 @@ class Direction(Generic[T]):
         self._counter += 1
         out = [release]
         release_dup = _NAN
-        if self._dup_p > 0.0 and rng.random() < self._dup_p:
+        duplicated = self._dup_p > 0.0 and rng.random() < self._dup_p
+        if duplicated:
             st.duplicated += 1
             release_dup = t_arr + self._delay.sample(t_send_s, rng)
             if self._fifo and release_dup < self._last_release:
@@ -235,7 +236,7 @@ class Direction(Generic[T]):
             st._release.append(release)
             st._release_dup.append(release_dup)
             st._dropped.append(0)
-            st._dup.append(0 if release_dup != release_dup else 1)
+            st._dup.append(1 if duplicated else 0)
         return out
 
     def pop_due(self, t_now_s: float) -> list[T]:

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import numbers
 import re
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -132,7 +133,7 @@ def _check_keys(spec: Mapping[Any, Any], where: str, allowed: Iterable[str], wha
 
 
 def _as_float(value: Any, where: str, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         _fail(where, key, value, f"must be a number, got {type(value).__name__}")
     try:
         x = float(value)
@@ -277,7 +278,8 @@ class DelayModel(ABC):
         return 0.0
 
     def send_time_for(self, t_recv_s: float) -> float:
-        """The send time ``t_s`` with ``t_s + d(t_s) = t_recv_s`` (smooth part)."""
+        """The send time ``t_s`` with ``t_s + d(t_s) = t_recv_s`` (smooth part; the default is
+        for a constant nominal, the time-varying models override it)."""
         return t_recv_s - self.nominal(t_recv_s)
 
     def tdot_true(self, t_recv_s: float) -> float:
@@ -296,6 +298,8 @@ class DelayModel(ABC):
     def mean_over(self, t0_s: float, t1_s: float) -> float:
         """The time average of ``expected_at`` over send times ``[t0_s, t1_s]`` (midpoint rule
         on 4096 points for the time-varying models; exact for the stationary ones)."""
+        if type(self).expected_at is DelayModel.expected_at:
+            return self.mean_s()  # stationary
         if t1_s <= t0_s:
             return self.expected_at(t0_s)
         h = (t1_s - t0_s) / _MEAN_GRID
@@ -369,7 +373,9 @@ class UniformDelay(DelayModel):
 @dataclass(frozen=True)
 class NormalDelay(DelayModel):
     """Normal(mean_s, std_s) truncated to ``[0, mean_s + 4·std_s]`` by resampling (a true
-    truncated normal, no atoms). ``mean_s()``/``std_s_true()`` are those of the truncated law."""
+    truncated normal, no atoms). The bound T̄ = mean_s + 4·std_s is the 0.99997 quantile of the
+    untruncated law. ``nominal`` is the parameter mean_s; ``mean_s()`` and ``std_s_true()`` are
+    the moments of the truncated law. The field is called ``mean`` (``mean_s`` is the method)."""
 
     mean: float
     std_s: float
@@ -431,8 +437,9 @@ class NormalDelay(DelayModel):
 @dataclass(frozen=True)
 class ParetoDelay(DelayModel):
     """``delay_s + scale_s·Y`` with ``Y ~ Lomax(shape)`` (Pareto II: ``P(Y > y) = (1+y)^-shape``,
-    so ``delay_s`` is the minimum), capped at ``cap_s`` (default ``delay_s + 20·scale_s``).
-    ``mean_s`` is the exact mean of the capped law."""
+    so ``delay_s`` is the minimum and ``nominal``), clipped at ``cap_s`` = T̄ (default
+    ``delay_s + 20·scale_s``, the ``1 - 21^-shape`` quantile: 99.95 % at shape 2.5).
+    ``mean_s`` is the exact mean of the clipped law."""
 
     delay_s: float
     shape: float

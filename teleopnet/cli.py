@@ -55,17 +55,28 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=_seed, help="random seed of the channel impairments")
     s.add_argument("--json", action="store_true", help="print the run's metrics as one JSON object")
 
+    for module in PLUGINS:
+        import importlib
+
+        importlib.import_module(module).add_parser(sub)
+
     b = sub.add_parser("bench", help="benchmarks that print figures")
     b.add_argument("what", choices=["sim"], help="sim: lockstep real-time factor")
     b.add_argument("--duration", type=_positive_float, default=5.0, help="simulated seconds per case")
     return p
 
 
+#: modules adding subcommands: each has ``add_parser(subparsers)`` that registers its command
+#: and sets ``func=handler`` (``handler(args) -> int``) with ``set_defaults``
+PLUGINS: list[str] = []
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(COMMANDS[args.command](args) or 0)
+        handler = getattr(args, "func", None) or COMMANDS[args.command]
+        return int(handler(args) or 0)
     except TeleopError as e:
         print(f"teleop: error: {e}", file=sys.stderr)
         return 2

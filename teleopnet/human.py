@@ -62,6 +62,7 @@ class Human:
         self.offset = _vector(spec.offset_rad, n, "human.offset_rad")
         self.amplitude = _vector(spec.amplitude_rad, n, "human.amplitude_rad")
         self._zero = np.zeros(n)
+        self._fixed = self.q0 + self.offset  # the set-point of step / hold-release
 
     def engaged(self, t_s: float) -> bool:
         s = self.spec
@@ -71,13 +72,14 @@ class Human:
         s = self.spec
         if s.profile == "sine":
             return self.q0 + self.amplitude * math.sin(2 * math.pi * s.freq_hz * (t_s - s.start_s))
-        return self.q0 + self.offset
+        return self._fixed
 
     def torque(self, t_s: float, q: Vec, dq: Vec) -> Vec:
-        if not self.engaged(t_s):
-            return self._zero
         s = self.spec
-        return s.stiffness_Nm_rad * (self.setpoint(t_s) - q) - s.damping_Nms_rad * dq
+        if s.profile == "none" or not s.start_s <= t_s < s.release_s:
+            return self._zero
+        sp = self._fixed if s.profile != "sine" else self.setpoint(t_s)
+        return s.stiffness_Nm_rad * (sp - q) - s.damping_Nms_rad * dq
 
 
 def _vector(values: tuple[float, ...], n: int, where: str) -> Vec:

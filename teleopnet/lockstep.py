@@ -135,8 +135,8 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
         to_local = r2l.pop_due(t + RELEASE_EPS_S)
         q_l0, q_r0, dq_l0, dq_r0 = local.q, remote.q, local.dq, remote.dq
         tr.q_l[k], tr.q_r[k], tr.dq_l[k], tr.dq_r[k] = q_l0, q_r0, dq_l0, dq_r0
-        pkt_l = local.tick(t, [(t, p) for p in to_local])
-        pkt_r = remote.tick(t, [(t, p) for p in to_remote])
+        pkt_l = local.tick(t, to_local)
+        pkt_r = remote.tick(t, to_remote)
         l2r.submit(pkt_l, t)
         r2l.submit(pkt_r, t)
         tr.tau_l[k], tr.tau_r[k] = local.tau, remote.tau
@@ -162,6 +162,7 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
     if k_end < N:
         tr = _truncate(tr, k_end)
     metrics = score(sc, law, tr, conditions, wall, diverged, score_tdot, l2r, r2l)
+    metrics.update(law.extra_metrics(local.half, remote.half))
     return SimResult(law.name, sc.name, metrics, tr, conditions, diverged)
 
 
@@ -200,6 +201,9 @@ def score(sc: Scenario, law: type[Law], tr: Trace, conditions: list[Condition], 
         "max_abs_torque": _f(max(np.abs(tr.tau_l).max(), np.abs(tr.tau_r).max())) if N else None,
         "channel_energy_min": _f(tr.E.min()) if law.has_channel_energy() and N else None,
         "lyapunov_increase_max": _f(dV.max()) if v3_defined and dV.size else None,
+        # max over s < t of V(t) − V(s): ≈ 0 where the proof gives V̇ ≤ 0 (V non-increasing)
+        "lyapunov_rise_max": (_f(np.max(dV - np.minimum.accumulate(dV)))
+                              if v3_defined and dV.size else None),
         "gain_conditions": {c.name: c.holds for c in conditions},
         "tdot_rms_error": tdot_err,
         "packets": {

@@ -9,7 +9,7 @@ loss policy, positions and velocities are simply held.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,9 +17,10 @@ from numpy.typing import NDArray
 Vec = NDArray[np.float64]
 
 
-@dataclass(frozen=True, slots=True)
-class Packet:
-    """One sample sent by a site: ``seq`` counts from 0, ``t_send_s`` is the sender's clock."""
+class Packet(NamedTuple):
+    """One sample sent by a site: ``seq`` counts from 0, ``t_send_s`` is the sender's clock.
+
+    A named tuple (immutable, and cheap to build a thousand times a second)."""
 
     seq: int
     t_send_s: float

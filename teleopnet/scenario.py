@@ -249,7 +249,8 @@ def _get(d: dict[str, Any], key: str, typ: type, default: Any, where: str = "") 
     if typ is int and isinstance(v, bool):
         raise ConfigError(f"{_path(where, key)} = {v!r}: must be an integer")
     if not isinstance(v, typ):
-        raise ConfigError(f"{_path(where, key)} = {v!r}: must be a {typ.__name__}")
+        what = {int: "an integer", str: "a string"}.get(typ, typ.__name__)
+        raise ConfigError(f"{_path(where, key)} = {v!r}: must be {what}")
     return v
 
 

@@ -109,7 +109,10 @@ class Site:
         self.dq_prev = np.zeros(self.n)
         self._defaults = {k: (self.q.copy() if k == "q" else np.zeros(self.n)) for k in self.receives}
         self.view = PeerView(values=dict(self._defaults))
-        self.half.reset(Measurement(0.0, self.q, self.dq))
+        self._applied: Packet | None = None  # the packet whose payload is in self.view
+        self._zeroed = False  # its waves were replaced by zeros (lost)
+        self._meas = Measurement(0.0, self.q, self.dq)
+        self.half.reset(self._meas)
 
     # -- receive -----------------------------------------------------------------------------
     def receive(self, t_recv_s: float, packet: Packet) -> None:
@@ -126,25 +129,33 @@ class Site:
         view = self.view
         newest = self.newest
         if newest is not None:
-            view.values.update(newest.payload)
-            view.received = True
-            if self.waves and t_s - self.newest_arrival_s > self.policy.wave_hold_s:
+            if newest is not self._applied:
+                view.values.update(newest.payload)
+                view.received = True
+                self._applied = newest
+                self._zeroed = False
+            elif self.waves and t_s - self.newest_arrival_s > self.policy.wave_hold_s:
                 self.waves_lost_ticks += 1
-                if self.policy.wave_loss == "zero":
+                if self.policy.wave_loss == "zero" and not self._zeroed:
                     for k in self.waves:
                         view.values[k] = self._defaults[k]
+                    self._zeroed = True
         if self.law.USES_GAMMA:
-            view.tdot = self.estimator.tdot()
-            view.gamma = self.estimator.gamma(t_s)
+            est = self.estimator
+            view.tdot = est.tdot()
+            view.gamma = est.gamma(t_s)
         return view
 
     # -- one control period -----------------------------------------------------------------
-    def tick(self, t_s: float, arrived: Iterable[tuple[float, Packet]] = ()) -> Packet:
-        """Run one control period at ``t_s`` (this site's clock) and return the packet to send."""
-        for t_recv, pkt in arrived:
-            self.receive(t_recv, pkt)
+    def tick(self, t_s: float, arrived: Iterable[Packet] = ()) -> Packet:
+        """Run one control period at ``t_s`` (this site's clock) with the packets that arrived
+        since the last tick (received at ``t_s``: the loop drains its buffer at the tick), and
+        return the packet to send."""
+        for pkt in arrived:
+            self.receive(t_s, pkt)
         view = self._peer_view(t_s)
-        meas = Measurement(t_s, self.q, self.dq)
+        meas = self._meas
+        meas.t_s, meas.q, meas.dq = t_s, self.q, self.dq
         tau, payload = self.half.step(meas, view)
         self.tau = tau
         self.actuate(t_s, tau)
@@ -156,18 +167,17 @@ class Site:
         """Apply τ_i to the simulated arm with A2 and eq. (1)'s signs, and integrate a period."""
         q, dq = self.q, self.dq
         if self.side == "local":
-            u = -tau
+            u = -tau  # eq. (1): τ_l is subtracted
             ext = self.human.torque(t_s, q, dq) if self.human is not None else None
-            total = u if ext is None else u + ext
         else:
-            u = tau
+            u = tau.copy()
             ext = self.environment.torque(q, dq) if self.environment is not None else None
-            total = u if ext is None else u - ext
         if self.gravity_compensated:
-            g = self.arm.gravity(q)
-            u = u + g
-            total = total + g
+            u += self.arm.gravity(q)  # A2
         self.u = u
-        if ext is not None:
+        if ext is None:
+            total = u
+        else:
             self.tau_ext = ext
+            total = u + ext if self.side == "local" else u - ext  # +τ_h, or −τ_e (eq. 1)
         self.q, self.dq = self.arm.step(q, dq, total, self.dt_s)

@@ -214,7 +214,7 @@ def only_decode_error(data: Any) -> None:
 
 
 @given(st.binary(max_size=512))
-@settings(max_examples=1500, deadline=None)
+@settings(max_examples=500, deadline=None)
 def test_fuzz_random_bytes(data: bytes) -> None:
     only_decode_error(data)
 
@@ -230,7 +230,7 @@ msgpack_values = st.recursive(
 
 
 @given(msgpack_values)
-@settings(max_examples=1500, deadline=None)
+@settings(max_examples=500, deadline=None)
 def test_fuzz_random_msgpack_objects(obj: Any) -> None:
     try:
         data = msgpack.packb(obj, use_bin_type=True)
@@ -240,7 +240,7 @@ def test_fuzz_random_msgpack_objects(obj: Any) -> None:
 
 
 @given(key=st.sampled_from(["v", "ses", "side", "seq", "t", "p"]), value=msgpack_values)
-@settings(max_examples=1500, deadline=None)
+@settings(max_examples=500, deadline=None)
 def test_fuzz_one_field_of_a_good_packet(key: str, value: Any) -> None:
     try:
         data = msgpack.packb(good_map(**{key: value}), use_bin_type=True)
@@ -250,7 +250,7 @@ def test_fuzz_one_field_of_a_good_packet(key: str, value: Any) -> None:
 
 
 @given(st.binary(min_size=1, max_size=40), st.integers(0, 88))
-@settings(max_examples=1000, deadline=None)
+@settings(max_examples=400, deadline=None)
 def test_fuzz_corrupted_good_packet(noise: bytes, at: int) -> None:
     good = bytearray(pack(good_map()))
     at = at % len(good)

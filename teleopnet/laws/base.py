@@ -243,6 +243,11 @@ class Law:
         return 1.0
 
     @classmethod
+    def extra_metrics(cls, local: Half, remote: Half) -> dict[str, Any]:
+        """Law-specific figures added to a run's metrics (e.g. parameter errors of §6)."""
+        return {}
+
+    @classmethod
     def has_channel_energy(cls) -> bool:
         return bool(cls.WAVE_FIELDS)
 

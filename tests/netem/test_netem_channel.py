@@ -18,8 +18,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from netem.channel import Direction, DirectionSpec
-from netem.delay import ConstantDelay, UniformDelay, delay_model_from_spec
-from netem.loss import BernoulliLoss, GilbertElliottLoss, NoLoss, loss_model_from_spec
+from netem.delay import DELAY_MODELS, ConstantDelay, UniformDelay, delay_model_from_spec
+from netem.loss import (
+    LOSS_MODELS,
+    BernoulliLoss,
+    GilbertElliottLoss,
+    NoLoss,
+    loss_model_from_spec,
+)
 from teleopnet.errors import ConfigError
 
 W = "channel.local_to_remote"
@@ -288,14 +294,26 @@ garbage = st.dictionaries(st.one_of(st.sampled_from(KEYS), st.integers(), st.tex
                           values, max_size=6)
 
 
-delay_like = st.fixed_dictionaries(
-    {"model": st.sampled_from(MODELS[:7])},
-    optional={k: values for k in KEYS[1:14]},
-)
-loss_like = st.fixed_dictionaries(
-    {"model": st.sampled_from(["none", "bernoulli", "gilbert-elliott"])},
-    optional={k: st.one_of(values, st.floats(0, 1)) for k in KEYS[14:21]},
-)
+# "Plausible" specs: a real model with its own keys and mostly numeric values, so that a good
+# share is accepted and then exercised.
+numbers = st.one_of(st.floats(-0.2, 1.5), st.integers(-1, 4), st.floats(0.0, 0.2),
+                    st.sampled_from([0.0, 1.0, 1e-300, 1e300]))
+step_lists = st.lists(st.tuples(st.floats(0.0, 10.0), st.floats(0.0, 0.5)).map(list),
+                      min_size=1, max_size=4).map(lambda xs: [[0.0, xs[0][1]], *sorted(xs[1:])])
+FILES = st.sampled_from(["builtin:example-delay.csv", "missing.csv", "builtin:nope.csv"])
+
+
+def _plausible(models: dict[str, Any], special: dict[str, Any]) -> Any:
+    def one(name: str) -> Any:
+        return st.fixed_dictionaries(
+            {"model": st.just(name)},
+            optional={k: special.get(k, numbers) for k in models[name][0]},
+        )
+    return st.sampled_from(sorted(models)).flatmap(one)
+
+
+delay_like = _plausible(DELAY_MODELS, {"steps": st.one_of(step_lists, values), "file": FILES})
+loss_like = _plausible(LOSS_MODELS, {})
 direction_like = st.fixed_dictionaries(
     {}, optional={"delay": st.one_of(delay_like, values), "loss": st.one_of(loss_like, values),
                   "duplicate_p": st.one_of(values, st.floats(0, 1)),

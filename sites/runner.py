@@ -1,0 +1,407 @@
+"""The real-time loop shared by ``teleop-local`` and ``teleop-remote``.
+
+A site process builds its :class:`~teleopnet.site.Site` from a scenario and flags (the same
+objects the lockstep simulator runs), opens a Zenoh session, declares its control publisher and
+ring-buffered subscriber (:class:`~teleopnet.transport.SiteLink`), prints ``READY <side>
+<session>`` on stdout, and ticks on the absolute schedule of :class:`~teleopnet.rt_clock.RtClock`:
+
+1. ``t = clock.wait()``: sleep to the tick's deadline; ``t`` is the site's clock ``f(t)``
+   (seconds since its first deadline, see ``rt_clock`` for the stall rule);
+2. *receive*: drain the ring with ``try_recv`` (never blocks), decode and validate every sample
+   (``wire.Decoder``; a rejected packet is counted by reason and dropped, the first of each reason
+   is reported once on stderr);
+3. ``site.tick(t, arrived)``: receive → control → actuate → integrate one period;
+4. encode and publish the packet it returns.
+
+Nothing else runs in the loop but a few float operations and, every ``log_every`` ticks, one row
+of the decimated log. SIGINT/SIGTERM set a flag the loop checks every tick; the process then
+undeclares its entities, closes the Zenoh session, writes ``--log PATH.npz`` (decimated state,
+Ṫ estimate, channel-port energy, and every accepted packet's ``seq, t_send, t_recv``) and prints
+one JSON summary line on stdout (also written to ``--summary-json PATH``). Exit status: 0 when
+stopped or at the end of ``--duration``, 1 on a fault (the arm diverged, the session failed),
+2 on a bad flag, scenario or endpoint (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import resource
+import signal
+import sys
+import time
+from array import array
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from teleopnet.errors import ConfigError, TeleopError
+
+SIDES = ("local", "remote")
+DIVERGED_SPEED_RAD_S = 100.0  # as the lockstep simulator
+RX_LOG_MAX = 1 << 21  # accepted packets kept in the log (~35 min at 1 kHz)
+
+
+# -- command line ---------------------------------------------------------------------------
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return v
+
+
+def finite_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r} must be finite")
+    return v
+
+
+def nonneg_float(text: str) -> float:
+    v = finite_float(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return v
+
+
+def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--session", default="default",
+                   help="session name: the Zenoh keys are teleop/<session>/... (default: default)")
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)")
+    p.add_argument("--zenoh-config", metavar="FILE.json5",
+                   help="Zenoh JSON5 configuration for anything else (routers, TLS, ACL); the "
+                        "flags are applied on top")
+
+
+def build_parser(side: str) -> OneLineParser:
+    peer = "remote" if side == "local" else "local"
+    p = OneLineParser(
+        prog=f"teleop-{side}",
+        description=f"The {side} site of a bilateral teleoperator: its arm and its half of the "
+                    "control law at a fixed rate, exchanging packets with the "
+                    f"{peer} site over Zenoh (through teleop-netem, or --direct).",
+    )
+    p.add_argument("--scenario", default="push-release",
+                   help="shipped scenario name or path to a .toml file (default: push-release)")
+    p.add_argument("--controller", help="control law (see `teleop controllers`)")
+    p.add_argument("--arm", help=f"the {side} arm: planar2, sample6 or a .urdf path")
+    add_zenoh_arguments(p)
+    p.add_argument("--direct", action="store_true",
+                   help=f"no proxy: subscribe to the {peer} site's output directly")
+    p.add_argument("--duration", type=positive_float, metavar="S",
+                   help="run this many seconds, then exit (default: until SIGINT/SIGTERM)")
+    p.add_argument("--rate-hz", type=positive_float, help="control rate (default: the scenario's)")
+    p.add_argument("--phase-offset-s", type=finite_float, metavar="S",
+                   help="tick phase on the monotonic clock's period grid (default: "
+                        + ("0" if side == "local" else "half a period") + ")")
+    p.add_argument("--sched-fifo", action="store_true",
+                   help="run the loop thread under SCHED_FIFO (needs root or CAP_SYS_NICE)")
+    p.add_argument("--fifo-priority", type=int, default=50, help=argparse.SUPPRESS)
+    p.add_argument("--wait-peer", type=nonneg_float, default=0.0, metavar="S",
+                   help="before the first tick, wait up to S seconds for a subscriber of this "
+                        "site's output (the proxy or the peer); READY is printed after it")
+    p.add_argument("--log", metavar="PATH.npz",
+                   help="write a decimated log of the run on exit (for `teleop demo`)")
+    p.add_argument("--log-every", type=int, default=10, metavar="TICKS",
+                   help="decimation of --log (default: 10, i.e. 100 Hz at 1 kHz)")
+    p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary there")
+    return p
+
+
+# -- the site -------------------------------------------------------------------------------
+
+class Recorder:
+    """The decimated log: preallocated rows, grown (rarely) by doubling."""
+
+    def __init__(self, n: int, rows: int) -> None:
+        rows = max(16, rows)
+        self.n = n
+        self.i = 0
+        self.t = np.zeros(rows)
+        self.q = np.zeros((rows, n))
+        self.dq = np.zeros((rows, n))
+        self.tau = np.zeros((rows, n))
+        self.tau_ext = np.zeros((rows, n))
+        self.tdot = np.zeros(rows)
+        self.gamma = np.zeros(rows)
+        self.E_port = np.zeros(rows)
+        self.peer_t = np.full(rows, np.nan)
+        self.rx_seq = array("q")
+        self.rx_t_send = array("d")
+        self.rx_t_recv = array("d")
+
+    def _grow(self) -> None:
+        for name in ("t", "q", "dq", "tau", "tau_ext", "tdot", "gamma", "E_port", "peer_t"):
+            a = getattr(self, name)
+            b = np.zeros((2 * a.shape[0], *a.shape[1:]))
+            b[: a.shape[0]] = a
+            setattr(self, name, b)
+
+    def row(self, t: float, site: Any, E_port: float) -> None:
+        if self.i == self.t.shape[0]:
+            self._grow()
+        i = self.i
+        self.t[i] = t
+        self.q[i] = site.q
+        self.dq[i] = site.dq
+        self.tau[i] = site.tau
+        self.tau_ext[i] = site.tau_ext
+        est = site.estimator
+        self.tdot[i] = est.tdot()
+        self.gamma[i] = est.gamma()
+        self.E_port[i] = E_port
+        if site.newest is not None:
+            self.peer_t[i] = site.newest.t_send_s
+        self.i = i + 1
+
+    def save(self, path: str, meta: dict[str, Any]) -> None:
+        k = self.i
+        np.savez(
+            path, meta=np.array(json.dumps(meta)), t=self.t[:k], q=self.q[:k], dq=self.dq[:k],
+            tau=self.tau[:k], tau_ext=self.tau_ext[:k], tdot=self.tdot[:k],
+            gamma=self.gamma[:k], E_port=self.E_port[:k], peer_t=self.peer_t[:k],
+            rx_seq=np.array(self.rx_seq, dtype=np.int64),
+            rx_t_send=np.array(self.rx_t_send, dtype=np.float64),
+            rx_t_recv=np.array(self.rx_t_recv, dtype=np.float64),
+        )
+
+
+def build_site(side: str, scenario: str, controller: str | None, arm_spec: str | None,
+               rate_hz: float | None) -> tuple[Any, Any, Any]:
+    """(scenario, law, Site) of one side, as ``lockstep.build_sites`` builds them."""
+    from teleopnet import lockstep
+    from teleopnet.arm import Arm
+    from teleopnet.environment import Environment
+    from teleopnet.human import Human
+    from teleopnet.laws import get_law
+    from teleopnet.scenario import load_scenario
+    from teleopnet.site import Site
+
+    sc = load_scenario(scenario)
+    if arm_spec:
+        sc = sc.with_overrides(**{f"arm_{side}": arm_spec})
+    if rate_hz is not None:
+        sc = sc.with_overrides(rate_hz=rate_hz)
+    law = get_law(controller or sc.controller)
+    gains = lockstep.make_gains(law, sc)
+    arm = Arm.load(sc.arm_local if side == "local" else sc.arm_remote)
+    sc = sc.for_dof(arm.nq)
+    n = arm.nq
+    q_l = np.array(sc.q_local if sc.q_local is not None else np.zeros(n), dtype=float)
+    q_r = np.array(sc.q_remote if sc.q_remote is not None else q_l, dtype=float)
+    if side == "local":
+        site = Site("local", law, gains, arm, sc.dt_s, q_l, human=Human(sc.human, q_l),
+                    policy=sc.policy)
+    else:
+        site = Site("remote", law, gains, arm, sc.dt_s, q_r,
+                    environment=Environment(sc.environment, arm), policy=sc.policy)
+    return sc, law, site
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the loop polls it every tick."""
+
+    def __init__(self) -> None:
+        self.set = False
+        self.signal: int | None = None
+
+    def install(self) -> None:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, self._handler)
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.set = True
+        self.signal = signum
+
+
+def _matched(pub: Any) -> bool:
+    ms = pub.matching_status
+    return bool(getattr(ms, "matching", ms))
+
+
+def run(side: str, argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``teleop-<side>``; returns the exit status."""
+    prog = f"teleop-{side}"
+    args = build_parser(side).parse_args(argv)
+    stop = StopFlag()
+    stop.install()
+    try:
+        return _run(side, args, stop)
+    except TeleopError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
+    from teleopnet import transport
+    from teleopnet.rt_clock import RtClock, set_timer_slack, try_sched_fifo
+    from teleopnet.wire import Decoder, WireError, encode
+
+    prog = f"teleop-{side}"
+    peer = transport.peer_of(side)
+    session_name = transport.check_session_name(args.session)
+    if args.log_every < 1:
+        raise ConfigError(f"--log-every {args.log_every}: must be >= 1")
+    sc, law, site = build_site(side, args.scenario, args.controller, args.arm, args.rate_hz)
+    dt = sc.dt_s
+    phase = args.phase_offset_s if args.phase_offset_s is not None else (
+        0.0 if side == "local" else dt / 2)
+    clock = RtClock(sc.rate_hz, phase_offset_s=phase)
+    cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
+    n_ticks = round(args.duration * sc.rate_hz) if args.duration else None
+    dec = Decoder(session=session_name, expect_side=peer, fields=site.receives, n=site.n)
+    logging = args.log is not None
+    rec = Recorder(site.n, ((n_ticks or 60 * round(sc.rate_hz)) // args.log_every) + 2
+                   if logging else 16)
+    timer_slack = set_timer_slack(1)
+
+    zs = transport.open_session(cfg)
+    link: transport.SiteLink | None = None
+    fault: str | None = None
+    fifo_note: str | None = None
+    wait_note: str | None = None
+    k = 0
+    E_port = 0.0
+    sent = 0
+    wall0 = time.monotonic()
+    ru0 = resource.getrusage(resource.RUSAGE_SELF)
+    try:
+        link = transport.SiteLink(zs, session_name, side, direct=args.direct)
+        pub, sub = link.pub, link.sub
+        assert pub is not None and sub is not None
+        if args.wait_peer > 0:
+            t_end = time.monotonic() + args.wait_peer
+            while not _matched(pub) and time.monotonic() < t_end and not stop.set:
+                time.sleep(0.01)
+            if not _matched(pub):
+                wait_note = (f"no subscriber of {link.pub_key} after {args.wait_peer:g} s; "
+                             "starting anyway")
+                print(f"{prog}: warning: {wait_note}", file=sys.stderr)
+        if args.sched_fifo:
+            fifo_note = try_sched_fifo(args.fifo_priority)
+            if fifo_note:
+                print(f"{prog}: warning: {fifo_note}", file=sys.stderr)
+        print(f"READY {side} {session_name}", flush=True)
+        wall0 = time.monotonic()
+        ru0 = resource.getrusage(resource.RUSAGE_SELF)
+
+        # -- the loop: keep it lean --------------------------------------------------------
+        arrived: list[Any] = []
+        put = pub.put
+        try_recv = sub.try_recv
+        decode = dec.decode
+        tick = site.tick
+        every = args.log_every
+        vmax2 = DIVERGED_SPEED_RAD_S**2
+        rx_log = rec.rx_seq
+        rx_seq, rx_ts, rx_tr = rec.rx_seq.append, rec.rx_t_send.append, rec.rx_t_recv.append
+        clock.start()
+        while not stop.set:
+            t = clock.wait()
+            arrived.clear()
+            s = try_recv()
+            while s is not None:
+                try:
+                    pkt = decode(s.payload.to_bytes())
+                except WireError as e:
+                    if dec.stats.rejected_by_reason[e.reason] == 1:
+                        print(f"{prog}: rejected a packet ({e.reason}): {e}", file=sys.stderr)
+                else:
+                    arrived.append(pkt)
+                    if logging and len(rx_log) < RX_LOG_MAX:
+                        rx_seq(pkt.seq)
+                        rx_ts(pkt.t_send_s)
+                        rx_tr(t)
+                s = try_recv()
+            out = tick(t, arrived)
+            put(encode(out, session_name, side))
+            sent += 1
+            E_port += dt * site.half.port_power
+            if logging and k % every == 0:
+                rec.row(t, site, E_port)
+            k += 1
+            dq = site.dq
+            if not float(np.dot(dq, dq)) < vmax2:
+                fault = (f"diverged at t={t:.3f} s: joint speed exceeds "
+                         f"{DIVERGED_SPEED_RAD_S:g} rad/s; stopping")
+                break
+            if n_ticks is not None and k >= n_ticks:
+                break
+    except TeleopError as e:
+        fault = str(e)
+    finally:
+        wall = max(time.monotonic() - wall0, 1e-9)
+        ru1 = resource.getrusage(resource.RUSAGE_SELF)
+        if link is not None:
+            link.close()
+        transport.close_quietly(zs)
+    cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall * 100.0
+    if fault:
+        print(f"{prog}: error: {fault}", file=sys.stderr)
+    summary: dict[str, Any] = {
+        "side": side,
+        "session": session_name,
+        "controller": law.name,
+        "scenario": sc.name,
+        "rate_hz": sc.rate_hz,
+        "direct": bool(args.direct),
+        "wall_s": wall,
+        "cpu_percent": cpu,
+        **clock.summary(),
+        "sim_s": clock.ticks * dt,
+        "sent": sent,
+        "received": dec.stats.accepted,
+        "rejected": dec.stats.rejected,
+        "rejected_by_reason": dict(dec.stats.rejected_by_reason),
+        "ignored_old": site.ignored_old,
+        "waves_lost_ticks": site.waves_lost_ticks,
+        "final_q": site.q.tolist(),
+        "t0_mono_ns": clock.t0_ns,
+        "timer_slack_1ns": timer_slack,
+        "sched_fifo": bool(args.sched_fifo) and fifo_note is None,
+        "stop_signal": stop.signal,
+        "fault": fault,
+    }
+    if wait_note:
+        summary["warning"] = wait_note
+    if args.log is not None:
+        meta = {k2: summary[k2] for k2 in ("side", "session", "controller", "scenario", "rate_hz",
+                                           "t0_mono_ns", "ticks", "skipped_ticks")}
+        meta.update(dt_s=dt, n=site.n, log_every=args.log_every,
+                    has_channel_energy=law.has_channel_energy(), sends=list(site.sends))
+        try:
+            rec.save(args.log, meta)
+        except OSError as e:
+            print(f"{prog}: error: cannot write --log {args.log!r}: {e.strerror or e}",
+                  file=sys.stderr)
+            return 1
+    line = json.dumps(summary)
+    if args.summary_json:
+        try:
+            Path(args.summary_json).write_text(line + "\n", encoding="utf-8")
+        except OSError as e:
+            print(f"{prog}: error: cannot write --summary-json {args.summary_json!r}: "
+                  f"{e.strerror or e}", file=sys.stderr)
+            return 1
+    print(line, flush=True)
+    return 1 if fault else 0

@@ -1,0 +1,220 @@
+"""Zenoh plumbing of the runtime: configuration, key expressions, control-channel QoS.
+
+Sessions
+--------
+:func:`zenoh_config` builds a peer-mode configuration with multicast scouting off; peers find
+each other through ``--listen``/``--connect`` endpoints (``tcp/HOST:PORT``, ``udp/HOST:PORT``,
+``tls/...``, ``quic/...``; IPv6 hosts in brackets) and Zenoh's gossip, which meshes the peers
+that know one common endpoint. Anything else (routers, client mode, TLS certificates,
+authentication, ACL) goes in a JSON5 file (``--zenoh-config``): its values are kept and the flags
+are applied on top (their endpoints are added to the file's; the mode and multicast scouting are
+set only where the file leaves them unset: peer, off). Without a file, ``--listen`` replaces
+Zenoh's default listener (``tcp/[::]:0``, an ephemeral port on every interface, which is what
+lets the peers that connect to one endpoint mesh with each other).
+
+Keys
+----
+``teleop/<session>/<side>/out`` is what a site publishes; ``teleop/<session>/<side>/in`` is what
+it subscribes to. The proxy bridges ``local/out → remote/in`` and ``remote/out → local/in``.
+With ``--direct`` (no proxy) a site subscribes to the peer's ``out`` instead. Sessions are
+key-expression-safe names (letters, digits, ``_``, ``-``, ``.``; ≤ 64 characters), so several
+teleoperation pairs share one Zenoh network.
+
+QoS
+---
+Control data is published ``express`` (no batching), at ``Priority.REAL_TIME``, with
+``CongestionControl.DROP`` and best-effort reliability: stale control data is dropped, never
+queued behind newer data. A site receives through a ``handlers.RingChannel`` drained with
+``try_recv`` at the start of each tick: no work runs in a Zenoh thread, and when the ring is full
+the oldest samples go first.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from teleopnet.errors import ConfigError, TeleopError
+
+__all__ = [
+    "CONTROL_QOS",
+    "SiteLink",
+    "TransportError",
+    "check_endpoint",
+    "check_session_name",
+    "close_quietly",
+    "in_key",
+    "open_session",
+    "out_key",
+    "peer_of",
+    "zenoh_config",
+]
+
+SESSION_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+_ENDPOINT_RE = re.compile(r"^(?P<proto>[a-z][a-z0-9-]*)/(?P<addr>[^?#]+)(?P<meta>[?#].*)?$")
+_HOSTPORT_PROTOS = ("tcp", "udp", "tls", "quic", "ws")
+_KNOWN_PROTOS = (*_HOSTPORT_PROTOS, "unixsock-stream", "unixpipe", "vsock", "serial")
+_MODES = ("peer", "client", "router")
+
+CONTROL_QOS: dict[str, Any] = {
+    "express": True,
+    "priority": zenoh.Priority.REAL_TIME,
+    "congestion_control": zenoh.CongestionControl.DROP,
+    "reliability": zenoh.Reliability.BEST_EFFORT,
+}
+
+
+class TransportError(TeleopError, OSError):
+    """A Zenoh session cannot be opened or an entity declared (address in use, bad TLS ...)."""
+
+
+def _zerr(e: BaseException) -> str:
+    """A Zenoh error on one short line, without the Rust source locations."""
+    text = " ".join(str(e).split())
+    text = re.sub(r" at /\S+\.rs:\d+\.?", "", text)
+    return text if len(text) <= 240 else text[:237] + "..."
+
+
+def check_session_name(name: str) -> str:
+    if not isinstance(name, str) or not SESSION_RE.match(name):
+        raise ConfigError(
+            f"session name {name!r}: use 1 to 64 letters, digits, '_', '-' or '.' (it becomes "
+            "part of the Zenoh key teleop/<session>/...)"
+        )
+    return name
+
+
+def peer_of(side: str) -> str:
+    return "remote" if side == "local" else "local"
+
+
+def out_key(session: str, side: str) -> str:
+    """What ``side`` publishes."""
+    return f"teleop/{check_session_name(session)}/{side}/out"
+
+
+def in_key(session: str, side: str) -> str:
+    """What ``side`` subscribes to when a proxy sits in between."""
+    return f"teleop/{check_session_name(session)}/{side}/in"
+
+
+def check_endpoint(endpoint: str, flag: str = "endpoint") -> str:
+    """Validate ``proto/HOST:PORT`` (or another Zenoh locator) with a one-line error."""
+    m = _ENDPOINT_RE.match(endpoint) if isinstance(endpoint, str) else None
+    hint = "expected PROTOCOL/HOST:PORT, e.g. tcp/127.0.0.1:7447 or tcp/[::1]:7447"
+    if m is None:
+        raise ConfigError(f"{flag} {endpoint!r}: {hint}")
+    proto, addr = m["proto"], m["addr"]
+    if proto not in _KNOWN_PROTOS:
+        raise ConfigError(f"{flag} {endpoint!r}: unknown protocol {proto!r}; use one of "
+                          f"{', '.join(_KNOWN_PROTOS)}")
+    if proto in _HOSTPORT_PROTOS:
+        host, sep, port = addr.rpartition(":")
+        if not sep or not host or (host.startswith("[") != host.endswith("]")):
+            raise ConfigError(f"{flag} {endpoint!r}: {hint}")
+        if not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise ConfigError(f"{flag} {endpoint!r}: port {port!r} must be an integer in "
+                              "[0, 65535]")
+    return endpoint
+
+
+def _get(cfg: zenoh.Config, key: str) -> Any:
+    try:
+        return json.loads(cfg.get_json(key))
+    except zenoh.ZError:
+        return None
+
+
+def _insert(cfg: zenoh.Config, key: str, value: Any, what: str) -> None:
+    try:
+        cfg.insert_json5(key, json.dumps(value))
+    except zenoh.ZError as e:
+        raise ConfigError(f"{what}: {_zerr(e)}") from None
+
+
+def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = None,
+                 config_file: str | None = None, mode: str | None = None) -> zenoh.Config:
+    """A Zenoh configuration: peer mode and no multicast scouting unless ``config_file`` says
+    otherwise (``mode`` forces a mode), plus the ``listen`` and ``connect`` endpoints."""
+    listen = [check_endpoint(e, "--listen") for e in (listen or [])]
+    connect = [check_endpoint(e, "--connect") for e in (connect or [])]
+    if mode is not None and mode not in _MODES:
+        raise ConfigError(f"zenoh mode {mode!r}: choose one of {', '.join(_MODES)}")
+    if config_file is not None:
+        p = Path(config_file)
+        if not p.is_file():
+            raise ConfigError(f"--zenoh-config {config_file!r}: no such file (a Zenoh JSON5 "
+                              "configuration)")
+        try:
+            cfg = zenoh.Config.from_file(str(p))
+        except zenoh.ZError as e:
+            raise ConfigError(f"--zenoh-config {config_file!r}: {_zerr(e)}") from None
+    else:
+        cfg = zenoh.Config()
+    if mode is not None or _get(cfg, "mode") is None:
+        _insert(cfg, "mode", mode or "peer", "zenoh mode")
+    if _get(cfg, "scouting/multicast/enabled") is None:
+        _insert(cfg, "scouting/multicast/enabled", False, "scouting")
+    for key, eps, flag in (("listen/endpoints", listen, "--listen"),
+                           ("connect/endpoints", connect, "--connect")):
+        if not eps:
+            continue
+        have = _get(cfg, key) if config_file is not None else None
+        if isinstance(have, dict):  # per-mode endpoints: add ours to every mode
+            merged: Any = {m: list(v or []) + eps for m, v in have.items()}
+        else:
+            merged = list(have or []) + eps
+        _insert(cfg, key, merged, flag)
+    return cfg
+
+
+def open_session(cfg: zenoh.Config) -> zenoh.Session:
+    try:
+        return zenoh.open(cfg)
+    except zenoh.ZError as e:
+        raise TransportError(f"cannot open the Zenoh session: {_zerr(e)}") from None
+
+
+def close_quietly(*objs: Any) -> None:
+    """Undeclare publishers/subscribers and close sessions, in the order given, ignoring errors
+    (a session left open can hang the interpreter at exit)."""
+    for o in objs:
+        if o is None:
+            continue
+        try:
+            if isinstance(o, zenoh.Session):
+                if not o.is_closed():
+                    o.close()
+            else:
+                o.undeclare()
+        except Exception:
+            pass
+
+
+class SiteLink:
+    """One site's control channel: a publisher on its ``out`` key and a ring-buffered
+    subscriber on its ``in`` key (or, ``direct``, on the peer's ``out``)."""
+
+    def __init__(self, session: zenoh.Session, name: str, side: str, *, direct: bool = False,
+                 ring_capacity: int = 64) -> None:
+        self.session = session
+        self.pub_key = out_key(name, side)
+        self.sub_key = out_key(name, peer_of(side)) if direct else in_key(name, side)
+        self.pub: zenoh.Publisher | None = None
+        self.sub: Any = None
+        try:
+            self.pub = session.declare_publisher(self.pub_key, **CONTROL_QOS)
+            self.sub = session.declare_subscriber(self.sub_key,
+                                                  zenoh.handlers.RingChannel(ring_capacity))
+        except zenoh.ZError as e:
+            self.close()
+            raise TransportError(f"cannot declare {self.pub_key} / {self.sub_key}: {_zerr(e)}"
+                                 ) from None
+
+    def close(self) -> None:
+        close_quietly(self.sub, self.pub)
+        self.sub = self.pub = None

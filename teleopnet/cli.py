@@ -62,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="benchmarks that print figures")
     b.add_argument("what", choices=["sim"], help="sim: lockstep real-time factor")
-    b.add_argument("--duration", type=_positive_float, default=5.0, help="simulated seconds per case")
+    b.add_argument("--duration", type=_positive_float, default=5.0,
+                   help="simulated seconds per case")
     return p
 
 
@@ -83,6 +84,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("teleop: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `teleop sim --json | head`: the reader left; not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 def cmd_controllers(args: argparse.Namespace) -> int:

@@ -44,7 +44,9 @@ class EnergyMonitor:
         self.V2 = 0.0
         self.V3: float | None = None
 
-    def after_tick(self, k: int, q_l_prev: Any, q_r_prev: Any, dq_l_prev: Any, dq_r_prev: Any) -> None:
+    def after_tick(
+        self, k: int, q_l_prev: Any, q_r_prev: Any, dq_l_prev: Any, dq_r_prev: Any
+    ) -> None:
         """Account for tick k (the sites hold their state at k+1 and last tick's torques)."""
         loc, rem, dt = self.local, self.remote, self.dt
         self.E_h -= float(np.dot(loc.tau_ext, loc.q - q_l_prev))

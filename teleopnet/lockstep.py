@@ -25,6 +25,7 @@ from teleopnet.errors import ArmError, Diverged
 from teleopnet.human import Human
 from teleopnet.laws import get_law
 from teleopnet.laws.base import Condition, DelayBounds, Law
+from teleopnet.packet import Packet
 from teleopnet.scenario import Scenario
 from teleopnet.site import Site
 
@@ -90,7 +91,9 @@ def load_arms(sc: Scenario) -> tuple[Arm, Arm]:
     return arm_l, arm_r
 
 
-def build_sites(sc: Scenario, law: type[Law], gains: Any, arm_l: Arm, arm_r: Arm) -> tuple[Site, Site]:
+def build_sites(
+    sc: Scenario, law: type[Law], gains: Any, arm_l: Arm, arm_r: Arm
+) -> tuple[Site, Site]:
     n = arm_l.nq
     q_l = np.array(sc.q_local if sc.q_local is not None else np.zeros(n), dtype=float)
     q_r = np.array(sc.q_remote if sc.q_remote is not None else q_l, dtype=float)
@@ -111,10 +114,10 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
     bounds = delay_bounds(sc)
     conditions = law.conditions(gains, bounds)
     seeds = np.random.SeedSequence(sc.seed).generate_state(2)
-    l2r = Direction(sc.local_to_remote, seed=int(seeds[0]))
-    r2l = Direction(sc.remote_to_local, seed=int(seeds[1]))
+    l2r: Direction[Packet] = Direction(sc.local_to_remote, seed=int(seeds[0]))
+    r2l: Direction[Packet] = Direction(sc.remote_to_local, seed=int(seeds[1]))
     dt = sc.dt_s
-    N = int(round(sc.duration_s / dt))
+    N = round(sc.duration_s / dt)
     n = arm_l.nq
     tr = Trace(
         t=np.arange(N) * dt,
@@ -171,11 +174,12 @@ def _truncate(tr: Trace, k: int) -> Trace:
 
 
 def score(sc: Scenario, law: type[Law], tr: Trace, conditions: list[Condition], wall_s: float,
-          diverged: str | None, score_tdot: bool, l2r: Direction, r2l: Direction) -> dict[str, Any]:
+          diverged: str | None, score_tdot: bool, l2r: Direction[Packet],
+          r2l: Direction[Packet]) -> dict[str, Any]:
     dt = sc.dt_s
     N = len(tr.t)
     sim_s = N * dt
-    last = slice(max(0, N - int(round(1.0 / dt))), N)
+    last = slice(max(0, N - round(1.0 / dt)), N)
     speed = np.maximum(np.linalg.norm(tr.dq_l, axis=1), np.linalg.norm(tr.dq_r, axis=1))
     err = np.linalg.norm(tr.q_l - tr.q_r, axis=1)
     dV = tr.dV[~np.isnan(tr.dV)]
@@ -216,7 +220,7 @@ def score(sc: Scenario, law: type[Law], tr: Trace, conditions: list[Condition], 
     }
 
 
-def _counts(d: Direction) -> dict[str, int]:
+def _counts(d: Direction[Packet]) -> dict[str, int]:
     st = d.stats
     return {"sent": st.sent, "dropped": st.dropped, "duplicated": st.duplicated,
             "delivered": st.delivered}

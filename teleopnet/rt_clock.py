@@ -91,14 +91,16 @@ def try_sched_fifo(priority: int = 50) -> str | None:
 
 
 class Histogram:
-    """Counts of non-negative durations in 1 µs bins up to ``max_us``, an overflow bin and the
-    exact maximum. ``add`` allocates nothing but the int it is given."""
+    """Counts of non-negative durations in bins of ``bin_us`` µs up to ``max_us``, an overflow
+    bin and the exact maximum. ``add`` allocates nothing but the int it is given."""
 
-    __slots__ = ("_bins", "count", "max_ns", "max_us", "overflow", "sum_ns")
+    __slots__ = ("_bin_ns", "_bins", "bin_us", "count", "max_ns", "max_us", "overflow", "sum_ns")
 
-    def __init__(self, max_us: int = 100_000) -> None:
+    def __init__(self, max_us: int = 100_000, bin_us: int = 1) -> None:
         self.max_us = max_us
-        self._bins = array("q", bytes(8 * (max_us + 1)))
+        self.bin_us = bin_us
+        self._bin_ns = bin_us * 1000
+        self._bins = array("q", bytes(8 * (max_us // bin_us + 1)))
         self.count = 0
         self.overflow = 0
         self.max_ns = 0
@@ -111,11 +113,11 @@ class Histogram:
         self.sum_ns += ns
         if ns > self.max_ns:
             self.max_ns = ns
-        us = (ns + 500) // 1000
-        if us > self.max_us:
+        i = (ns + self._bin_ns // 2) // self._bin_ns
+        if i >= len(self._bins):
             self.overflow += 1
         else:
-            self._bins[us] += 1
+            self._bins[i] += 1
 
     def percentile_us(self, p: float) -> float | None:
         """The ``p``-th percentile (0–100) in µs, to the bin (overflow: the maximum)."""
@@ -125,7 +127,7 @@ class Histogram:
         cum = np.cumsum(np.frombuffer(self._bins, dtype=np.int64))
         if cum[-1] < rank:
             return self.max_ns / 1000.0
-        return float(np.searchsorted(cum, rank))
+        return float(np.searchsorted(cum, rank) * self.bin_us)
 
     def summary(self) -> dict[str, float | None]:
         mean = self.sum_ns / self.count / 1000.0 if self.count else None

@@ -237,7 +237,9 @@ def _table(doc: dict[str, Any], key: str, where: str = "") -> dict[str, Any]:
 def _only(d: dict[str, Any], allowed: set[str], where: str) -> None:
     unknown = sorted(set(d) - allowed)
     if unknown:
-        raise ConfigError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+        raise ConfigError(
+            f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}"
+        )
 
 
 def _path(where: str, key: str) -> str:
@@ -297,7 +299,7 @@ def _coerce(v: Any, default: Any, where: str) -> Any:
         if not isinstance(v, bool):
             raise ConfigError(f"{where} = {v!r}: must be true or false")
         return v
-    if isinstance(default, int) and not isinstance(default, bool) and not isinstance(default, float):
+    if isinstance(default, int):  # bool was handled above
         if isinstance(v, bool) or not isinstance(v, int):
             raise ConfigError(f"{where} = {v!r}: must be an integer")
         return v

@@ -19,7 +19,7 @@ with the packets that arrived since the last tick. A tick is:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -51,7 +51,7 @@ class ReceivePolicy:
 
     wave_loss: WaveLoss = "zero"
     wave_hold_s: float = 0.004
-    delay_rate: DelayRateConfig = DelayRateConfig()
+    delay_rate: DelayRateConfig = field(default_factory=DelayRateConfig)
 
     def __post_init__(self) -> None:
         if self.wave_loss not in ("zero", "hold"):
@@ -107,7 +107,9 @@ class Site:
         self.tau_ext = np.zeros(self.n)  # τ_h (local) or τ_e (remote)
         self.u = np.zeros(self.n)  # total actuator torque applied to the arm
         self.dq_prev = np.zeros(self.n)
-        self._defaults = {k: (self.q.copy() if k == "q" else np.zeros(self.n)) for k in self.receives}
+        self._defaults = {
+            k: (self.q.copy() if k == "q" else np.zeros(self.n)) for k in self.receives
+        }
         self.view = PeerView(values=dict(self._defaults))
         self._applied: Packet | None = None  # the packet whose payload is in self.view
         self._zeroed = False  # its waves were replaced by zeros (lost)

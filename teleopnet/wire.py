@@ -185,7 +185,8 @@ def decode(data: Any, *, session: str, expect_side: str, fields: Sequence[str], 
         raise WireError("type", f"payload 'p' is a {type(p).__name__}, not a map")
     if len(p) != len(fields) or any(f not in p for f in fields):
         got = ", ".join(sorted(_short(k) for k in p)) or "nothing"
-        raise WireError("fields", f"payload has {got}; a {side} half sends {', '.join(fields)}")
+        raise WireError("fields", f"payload has {got}; a {side} half of this controller sends "
+                                  f"{', '.join(fields)}: run the same --controller on both sides")
     payload: dict[str, Vec] = {}
     for name in fields:
         vals = p[name]

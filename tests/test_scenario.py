@@ -22,7 +22,9 @@ def test_the_required_scenarios_ship() -> None:
 
 
 @pytest.mark.parametrize("name", shipped_names())
-def test_every_shipped_scenario_runs_with_its_controller(sim: Callable[..., Any], name: str) -> None:
+def test_every_shipped_scenario_runs_with_its_controller(
+    sim: Callable[..., Any], name: str
+) -> None:
     sc = load_scenario(name)
     m = sim(sc.controller, name).metrics
     assert m["diverged"] is None and m["final_velocity_norm"] < 1e-2

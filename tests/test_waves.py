@@ -48,5 +48,6 @@ def test_channel_energy_identity_constant_delay(seed: int, T_l_ticks: int, T_r_t
         p_local = waves.wave_power(s_l_plus[k], s_l_minus)  # q̇_lsᵀτ_ls
         p_remote = waves.wave_power(s_r_plus, s_r_minus[k])  # q̇_rsᵀτ_rs
         E += dt * (p_local - p_remote)
-    in_flight = dt * (np.sum(s_l_plus[N - T_l_ticks:] ** 2) + np.sum(s_r_minus[N - T_r_ticks:] ** 2))
+    in_flight = dt * (np.sum(s_l_plus[N - T_l_ticks:] ** 2)
+                      + np.sum(s_r_minus[N - T_r_ticks:] ** 2))
     assert math.isclose(2 * E, in_flight, rel_tol=1e-9)

@@ -41,7 +41,8 @@ Side = Literal["local", "remote"]
 
 @dataclass(slots=True)
 class Measurement:
-    """The site's own arm at a tick: time (site clock, s), joint positions (rad), velocities (rad/s)."""
+    """The site's own arm at a tick: time (site clock, s), joint positions (rad) and
+    velocities (rad/s)."""
 
     t_s: float
     q: Vec

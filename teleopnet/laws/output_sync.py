@@ -1,6 +1,7 @@
 """Passive output synchronisation (Chopra & Spong), Prop. 14 / Cor. 15, eq. (31); Remark 8.
 
-``τ_l = K_d[q̇_l − γ_r q̇_r(t − T_r(t))] + B_l q̇_l``, ``τ_r = −K_d[q̇_r − γ_l q̇_l(t − T_l(t))] − B_r q̇_r``.
+``τ_l = K_d[q̇_l − γ_r q̇_r(t − T_r(t))] + B_l q̇_l``,
+``τ_r = −K_d[q̇_r − γ_l q̇_l(t − T_l(t))] − B_r q̇_r``.
 With ``B_l = B_r = 0`` this is (31) exactly: velocities synchronise
 (``|q̇_l − γ_r q̇_r(t − T_r)| → 0``) but need not vanish, and positions drift. Remark 8's damping
 (the default, ``B_i = 0.5``) makes it a D+d controller and ``q̇_i → 0``. Any K_d > 0.

@@ -11,7 +11,7 @@ Sampling: see ``_ports``; the received wave is the newest one, held between pack
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -71,7 +71,7 @@ class Scattering(Law):
     name = "scattering"
     proposition = "Prop. 4"
     summary = "classical scattering: wave channel, PI on the remote, damping both sides"
-    GainsT = ScatteringGains
+    GainsT: ClassVar[type[Gains]] = ScatteringGains
     Local = ScatteringLocal
     Remote = ScatteringRemote
     LOCAL_SENDS = ("s_plus",)

@@ -9,7 +9,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -42,7 +42,7 @@ class ScatteringMatched(Scattering):
     name = "scattering-matched"
     proposition = "Prop. 5"
     summary = "symmetric impedance matching: PI couplings on both sides, K_di = b"
-    GainsT = MatchedGains
+    GainsT: ClassVar[type[Gains]] = MatchedGains
     Local = MatchedLocal
     Remote = ScatteringRemote
     INFO = LawInfo(constant_delay=True, variable_delay=False, position_tracking=False,

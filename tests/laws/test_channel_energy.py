@@ -13,7 +13,9 @@ E_TOL = 1e-6  # J
 
 @pytest.mark.parametrize("name", ["scattering-vtd", "scattering-tracking-vtd"])
 @pytest.mark.parametrize("scenario", ["push-release-vtd", "lossy"])
-def test_vtd_schemes_keep_channel_passive(sim: Callable[..., Any], name: str, scenario: str) -> None:
+def test_vtd_schemes_keep_channel_passive(
+    sim: Callable[..., Any], name: str, scenario: str
+) -> None:
     assert sim(name, scenario).metrics["channel_energy_min"] >= -E_TOL
 
 

@@ -1,0 +1,377 @@
+"""``teleop-netem``: a Zenoh application-level proxy imposing delay, loss and duplication.
+
+It subscribes to each site's output (``teleop/<session>/<side>/out``) and republishes every
+surviving packet, unchanged, to the peer's input (``teleop/<session>/<peer>/in``) after the
+impairments of that direction (:class:`netem.channel.Direction`: the same models, specs and
+seeds the lockstep simulator uses, from the scenario's ``[channel]`` tables, or from flags).
+
+Event-driven, not a tick loop (a tick grid would add its own delay):
+
+- *receive*: a Zenoh callback per direction reads the packet's header (``wire.peek_header``:
+  session, side, sequence number and sender time ``f(t)``; a packet that fails is counted as
+  rejected and dropped), and under the lock submits the raw bytes to the direction with the
+  proxy's monotonic clock as arrival time. The delay models are drawn by the *sender's* time, so
+  a sinusoid's phase starts with the sender, as in the simulator. If the new packet is due before
+  the release thread's current wake-up, the thread is notified.
+- *release*: one thread sleeps on a condition variable until the earliest due release of either
+  direction (``Direction.next_due_s``), pops what is due and publishes it (outside the lock) with
+  the control QoS (express, real-time priority, drop, best effort).
+
+Ground truth per packet (``--ground-truth PATH.npz`` or ``.csv``, written on exit): direction,
+submission index, sequence number, sender time, arrival, drawn delay, scheduled and actual
+release (and a duplicate's), dropped, duplicated; proxy times are absolute ``CLOCK_MONOTONIC``
+seconds, so the sites' logs (which carry their clock's origin) line up with it on one host.
+The exit summary (one JSON line on stdout) gives, per direction, the counts, the one-way delay
+imposed (actual release − arrival) and the release error (actual − scheduled) percentiles.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import resource
+import sys
+import threading
+import time
+from array import array
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from netem.channel import Direction, DirectionSpec
+from sites.runner import (
+    OneLineParser,
+    StopFlag,
+    add_zenoh_arguments,
+    nonneg_float,
+    positive_float,
+)
+from teleopnet.errors import ConfigError, TeleopError
+from teleopnet.rt_clock import Histogram, set_timer_slack
+from teleopnet.wire import WireError, peek_header
+
+DIRECTIONS = (("local", "remote"), ("remote", "local"))
+
+
+def _ns() -> int:
+    return time.monotonic_ns()
+
+
+class _Item:
+    """A packet in flight: submission index, bytes, arrival, its copies' scheduled releases
+    (sorted; the heap pops a packet's copies in that order), the original copy's, and how many
+    copies were released."""
+
+    __slots__ = ("arrival", "data", "index", "original", "pops", "releases")
+
+    def __init__(self, index: int, data: bytes, arrival: float) -> None:
+        self.index = index
+        self.data = data
+        self.arrival = arrival
+        self.pops = 0
+        self.releases: list[float] = []
+        self.original = math.nan
+
+
+class Bridge:
+    """One direction: ``src`` site's output → impairments → ``dst`` site's input."""
+
+    def __init__(self, src: str, dst: str, spec: DirectionSpec, seed: int, record: bool) -> None:
+        self.src, self.dst = src, dst
+        self.name = f"{src}_to_{dst}"
+        self.direction: Direction[_Item] = Direction(spec, seed=seed, record_ground_truth=record)
+        self.record = record
+        self.rejected = 0
+        self.rejected_by_reason: dict[str, int] = {}
+        self.published = 0
+        self.publish_errors = 0
+        self.release_error = Histogram(max_us=100_000)
+        self.imposed_delay = Histogram(max_us=10_000_000, bin_us=10)
+        # per submitted packet (index = submission order), when recording
+        self.seq = array("q")
+        self.actual = array("d")
+        self.actual_dup = array("d")
+        self.pub: Any = None
+
+    def summary(self) -> dict[str, Any]:
+        st = self.direction.stats
+        re, de = self.release_error.summary(), self.imposed_delay.summary()
+        return {
+            "sent": st.sent, "dropped": st.dropped, "duplicated": st.duplicated,
+            "delivered": self.published, "pending_at_exit": len(self.direction),
+            "rejected": self.rejected, "rejected_by_reason": dict(self.rejected_by_reason),
+            "imposed_delay_p50_ms": _ms(de["p50_us"]), "imposed_delay_p99_ms": _ms(de["p99_us"]),
+            "imposed_delay_mean_ms": _ms(de["mean_us"]),
+            "release_error_p50_us": re["p50_us"], "release_error_p99_us": re["p99_us"],
+            "release_error_max_us": re["max_us"],
+        }
+
+    def ground_truth(self) -> dict[str, np.ndarray]:
+        gt = self.direction.stats.ground_truth()
+        n = len(gt.index)
+        return {
+            "index": gt.index, "seq": np.array(self.seq[:n], dtype=np.int64),
+            "t_send": gt.t_send, "arrival": gt.t_arrive, "delay": gt.delay,
+            "release_scheduled": gt.release, "release_actual": np.array(self.actual[:n]),
+            "release_dup_scheduled": gt.release_dup,
+            "release_dup_actual": np.array(self.actual_dup[:n]),
+            "dropped": gt.dropped, "duplicated": gt.duplicated,
+        }
+
+
+def _ms(us: float | None) -> float | None:
+    return None if us is None else us / 1000.0
+
+
+class Proxy:
+    """The two bridges, the receive callbacks and the release thread."""
+
+    def __init__(self, session_name: str, specs: dict[str, DirectionSpec], seed: int,
+                 record: bool) -> None:
+        self.session_name = session_name
+        seeds = np.random.SeedSequence(seed).generate_state(2)
+        self.bridges = [Bridge(src, dst, specs[f"{src}_to_{dst}"], int(s), record)
+                        for (src, dst), s in zip(DIRECTIONS, seeds, strict=True)]
+        self.cv = threading.Condition()
+        self.stopping = False
+        self.wake_at = math.inf  # when the release thread will wake next (s)
+        self.thread = threading.Thread(target=self._release_loop, name="netem-release",
+                                       daemon=True)
+        self.subs: list[Any] = []
+
+    # -- receive (Zenoh callback thread) -------------------------------------------------------
+    def on_sample(self, bridge: Bridge, sample: Any) -> None:
+        t_arr = _ns() / 1e9
+        try:
+            data = sample.payload.to_bytes()
+            ses, side, seq, t_send = peek_header(data)
+            if ses != self.session_name or side != bridge.src:
+                raise WireError("session" if ses != self.session_name else "side",
+                                "packet of another session or side")
+        except WireError as e:
+            with self.cv:
+                bridge.rejected += 1
+                bridge.rejected_by_reason[e.reason] = bridge.rejected_by_reason.get(e.reason, 0) + 1
+            return
+        with self.cv:
+            item = _Item(bridge.direction.stats.sent, data, t_arr)
+            rel = bridge.direction.submit(item, t_send, t_arr)
+            if rel:
+                item.original = rel[0]
+                rel.sort()
+            item.releases = rel
+            if bridge.record:
+                bridge.seq.append(seq)
+                bridge.actual.append(math.nan)
+                bridge.actual_dup.append(math.nan)
+            if rel and rel[0] < self.wake_at:
+                self.cv.notify()
+
+    # -- release thread ----------------------------------------------------------------------
+    def _release_loop(self) -> None:
+        cv = self.cv
+        bridges = self.bridges
+        out: list[tuple[Bridge, _Item, float]] = []
+        while True:
+            with cv:
+                if self.stopping:
+                    return
+                now = _ns() / 1e9
+                for b in bridges:
+                    for item in b.direction.pop_due(now):
+                        k = item.pops
+                        item.pops = k + 1
+                        out.append((b, item, item.releases[k]))
+                if not out:
+                    nxt = math.inf
+                    for b in bridges:
+                        d = b.direction.next_due_s()
+                        if d is not None and d < nxt:
+                            nxt = d
+                    self.wake_at = nxt
+                    cv.wait(None if nxt == math.inf else max(0.0, nxt - _ns() / 1e9))
+                    self.wake_at = math.inf
+                    continue
+            for b, item, sched in out:
+                try:
+                    b.pub.put(item.data)
+                except Exception:
+                    b.publish_errors += 1
+                    continue
+                t_pub = _ns() / 1e9
+                b.published += 1
+                b.release_error.add(round((t_pub - sched) * 1e9))
+                b.imposed_delay.add(round((t_pub - item.arrival) * 1e9))
+                if b.record:
+                    if sched == item.original and math.isnan(b.actual[item.index]):
+                        b.actual[item.index] = t_pub
+                    else:
+                        b.actual_dup[item.index] = t_pub
+            out.clear()
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def stop(self) -> None:
+        with self.cv:
+            self.stopping = True
+            self.cv.notify_all()
+        self.thread.join(timeout=2.0)
+
+
+def build_parser() -> OneLineParser:
+    p = OneLineParser(
+        prog="teleop-netem",
+        description="Zenoh proxy between teleop-local and teleop-remote imposing per-direction "
+                    "delay, loss and duplication (the scenario's [channel] tables, or flags).",
+    )
+    p.add_argument("--scenario", default="push-release",
+                   help="shipped scenario name or .toml path whose [channel] tables to apply "
+                        "(default: push-release)")
+    add_zenoh_arguments(p)
+    p.add_argument("--delay-ms", type=nonneg_float,
+                   help="override both directions: constant delay (with --jitter-ms: uniform "
+                        "±jitter around it)")
+    p.add_argument("--jitter-ms", type=nonneg_float, help="uniform jitter half-width (needs "
+                                                          "--delay-ms)")
+    p.add_argument("--loss", type=nonneg_float, metavar="P",
+                   help="override both directions: Bernoulli loss probability in [0, 1]")
+    p.add_argument("--order", choices=["fifo", "arrival"],
+                   help="override both directions: FIFO or release in due order (reordering)")
+    p.add_argument("--seed", type=int, help="impairment seed (default: the scenario's)")
+    p.add_argument("--ground-truth", metavar="PATH",
+                   help="write per-packet ground truth on exit (.npz, or .csv)")
+    p.add_argument("--duration", type=positive_float, metavar="S",
+                   help="run this many seconds (default: until SIGINT/SIGTERM)")
+    p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary there")
+    return p
+
+
+def direction_specs(args: argparse.Namespace) -> tuple[dict[str, DirectionSpec], int, str]:
+    from netem.delay import delay_model_from_spec
+    from netem.loss import loss_model_from_spec
+    from teleopnet.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    specs = {"local_to_remote": sc.local_to_remote, "remote_to_local": sc.remote_to_local}
+    changes: dict[str, Any] = {}
+    if args.jitter_ms is not None and args.delay_ms is None:
+        raise ConfigError("--jitter-ms needs --delay-ms (the mean delay)")
+    if args.delay_ms is not None:
+        d = args.delay_ms / 1e3
+        spec = ({"model": "uniform", "delay_s": d, "jitter_s": args.jitter_ms / 1e3}
+                if args.jitter_ms else {"model": "constant", "delay_s": d})
+        changes["delay"] = delay_model_from_spec(spec, "--delay-ms/--jitter-ms")
+    if args.loss is not None:
+        if not 0.0 <= args.loss <= 1.0:
+            raise ConfigError(f"--loss {args.loss!r}: must be a probability in [0, 1]")
+        changes["loss"] = loss_model_from_spec({"model": "bernoulli", "p": args.loss}, "--loss")
+    if args.order is not None:
+        changes["order"] = args.order
+    if changes:
+        specs = {k: dataclasses.replace(v, **changes) for k, v in specs.items()}
+    seed = sc.seed if args.seed is None else args.seed
+    if seed < 0:
+        raise ConfigError(f"--seed {seed}: must be >= 0")
+    return specs, seed, sc.name
+
+
+def write_ground_truth(path: str, proxy: Proxy, meta: dict[str, Any]) -> None:
+    p = Path(path)
+    tables = {b.name: b.ground_truth() for b in proxy.bridges}
+    if p.suffix == ".csv":
+        cols = list(next(iter(tables.values())).keys())
+        with p.open("w", encoding="utf-8") as f:
+            f.write("direction," + ",".join(cols) + "\n")
+            for name, t in tables.items():
+                for i in range(len(t["index"])):
+                    f.write(name + "," + ",".join(
+                        str(int(t[c][i])) if t[c].dtype.kind in "bi" else repr(float(t[c][i]))
+                        for c in cols) + "\n")
+        return
+    arrays = {f"{name}_{k}": v for name, t in tables.items() for k, v in t.items()}
+    np.savez(p, meta=np.array(json.dumps(meta)), **arrays)  # type: ignore[arg-type]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    stop = StopFlag()
+    stop.install()
+    try:
+        return _run(args, stop)
+    except TeleopError as e:
+        print(f"teleop-netem: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace, stop: StopFlag) -> int:
+    import zenoh
+
+    from teleopnet import transport
+
+    name = transport.check_session_name(args.session)
+    specs, seed, scenario = direction_specs(args)
+    cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
+    if args.ground_truth:
+        gt = Path(args.ground_truth)
+        if gt.suffix not in (".npz", ".csv"):
+            raise ConfigError(f"--ground-truth {args.ground_truth!r}: use a .npz or .csv path")
+        if not gt.parent.is_dir():
+            raise ConfigError(f"--ground-truth {args.ground_truth!r}: no such directory")
+    timer_slack = set_timer_slack(1)  # inherited by the threads created below
+    proxy = Proxy(name, specs, seed, record=bool(args.ground_truth))
+    zs = transport.open_session(cfg)
+    wall0 = time.monotonic()
+    ru0 = resource.getrusage(resource.RUSAGE_SELF)
+    try:
+        for b in proxy.bridges:
+            b.pub = zs.declare_publisher(transport.in_key(name, b.dst), **transport.CONTROL_QOS)
+        proxy.start()
+        for b in proxy.bridges:
+            def cb(sample: Any, b: Bridge = b) -> None:
+                proxy.on_sample(b, sample)
+            proxy.subs.append(zs.declare_subscriber(transport.out_key(name, b.src), cb))
+        print(f"READY proxy {name}", flush=True)
+        t_end = None if args.duration is None else time.monotonic() + args.duration
+        while not stop.set and (t_end is None or time.monotonic() < t_end):
+            time.sleep(0.02)
+    except zenoh.ZError as e:
+        raise transport.TransportError(f"cannot declare the proxy's keys: {e}") from None
+    finally:
+        wall = max(time.monotonic() - wall0, 1e-9)
+        ru1 = resource.getrusage(resource.RUSAGE_SELF)
+        transport.close_quietly(*proxy.subs)
+        proxy.stop()
+        transport.close_quietly(*(b.pub for b in proxy.bridges), zs)
+    cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall * 100.0
+    summary: dict[str, Any] = {
+        "side": "proxy", "session": name, "scenario": scenario, "seed": seed, "wall_s": wall,
+        "cpu_percent": cpu, "timer_slack_1ns": timer_slack, "stop_signal": stop.signal,
+        "directions": {b.name: b.summary() for b in proxy.bridges},
+    }
+    if args.ground_truth:
+        try:
+            write_ground_truth(args.ground_truth, proxy, {k: summary[k] for k in (
+                "session", "scenario", "seed")})
+        except OSError as e:
+            print(f"teleop-netem: error: cannot write --ground-truth {args.ground_truth!r}: "
+                  f"{e.strerror or e}", file=sys.stderr)
+            return 1
+    line = json.dumps(summary)
+    if args.summary_json:
+        try:
+            Path(args.summary_json).write_text(line + "\n", encoding="utf-8")
+        except OSError as e:
+            print(f"teleop-netem: error: cannot write --summary-json {args.summary_json!r}: "
+                  f"{e.strerror or e}", file=sys.stderr)
+            return 1
+    print(line, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -46,15 +46,21 @@ class EnergyMonitor:
 
     def after_tick(
         self, k: int, q_l_prev: Any, q_r_prev: Any, dq_l_prev: Any, dq_r_prev: Any
-    ) -> None:
-        """Account for tick k (the sites hold their state at k+1 and last tick's torques)."""
+    ) -> tuple[float, float]:
+        """Account for tick k (the sites hold their state at k+1 and last tick's torques).
+        Returns |q̇_l(k)|², |q̇_r(k)|² (the simulator's divergence check reuses them)."""
         loc, rem, dt = self.local, self.remote, self.dt
-        self.E_h -= float(np.dot(loc.tau_ext, loc.q - q_l_prev))
-        self.E_e += float(np.dot(rem.tau_ext, rem.q - q_r_prev))
+        if loc.ext_active:
+            self.E_h -= float(np.dot(loc.tau_ext, loc.q - q_l_prev))
+        if rem.ext_active:
+            self.E_e += float(np.dot(rem.tau_ext, rem.q - q_r_prev))
         if self.has_E:
             self.E += dt * (loc.half.port_power - rem.half.port_power)
-        self.cum_l[k + 1] = self.cum_l[k] + dt * float(np.dot(dq_l_prev, dq_l_prev))
-        self.cum_r[k + 1] = self.cum_r[k] + dt * float(np.dot(dq_r_prev, dq_r_prev))
+        s_l = float(np.dot(dq_l_prev, dq_l_prev))
+        s_r = float(np.dot(dq_r_prev, dq_r_prev))
+        self.cum_l[k + 1] = self.cum_l[k] + dt * s_l
+        self.cum_r[k + 1] = self.cum_r[k] + dt * s_r
+        return s_l, s_r
 
     def evaluate(self, k: int) -> float:
         """V(t) − V(0) after tick k (costs two kinetic energies: call it decimated)."""

@@ -73,20 +73,20 @@ class Environment:
         nrm = np.asarray(spec.normal, dtype=float)
         self.normal = nrm / np.linalg.norm(nrm)
         self.point = np.asarray(spec.point_m, dtype=float)
-        self._zero = np.zeros(self.n)
         self.in_contact = False
 
-    def torque(self, q: Vec, dq: Vec) -> Vec:
+    def torque(self, q: Vec, dq: Vec) -> Vec | None:
+        """``τ_e`` at this state, or None out of contact (no force)."""
         s = self.spec
         self.in_contact = False
         if s.kind == "free":
-            return self._zero
+            return None
         if s.kind == "joint-wall":
             j = s.joint
             sign = 1.0 if s.side == "upper" else -1.0
             pen = sign * (q[j] - s.position_rad)
             if pen <= 0:
-                return self._zero
+                return None
             push = max(0.0, s.stiffness * pen + s.damping * sign * dq[j])
             tau = np.zeros(self.n)
             tau[j] = sign * push
@@ -95,7 +95,7 @@ class Environment:
         p = self.arm.ee_position(q)
         d = -float(np.dot(self.normal, p - self.point))
         if d <= 0:
-            return self._zero
+            return None
         J = self.arm.ee_jacobian(q)
         vn = float(np.dot(self.normal, J @ dq))
         f = max(0.0, s.stiffness * d - s.damping * vn)

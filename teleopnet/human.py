@@ -74,10 +74,11 @@ class Human:
             return self.q0 + self.amplitude * math.sin(2 * math.pi * s.freq_hz * (t_s - s.start_s))
         return self._fixed
 
-    def torque(self, t_s: float, q: Vec, dq: Vec) -> Vec:
+    def torque(self, t_s: float, q: Vec, dq: Vec) -> Vec | None:
+        """``τ_h`` at ``t_s``, or None while the hand is off the arm (no force)."""
         s = self.spec
         if s.profile == "none" or not s.start_s <= t_s < s.release_s:
-            return self._zero
+            return None
         sp = self._fixed if s.profile != "sine" else self.setpoint(t_s)
         return s.stiffness_Nm_rad * (sp - q) - s.damping_Nms_rad * dq
 

@@ -26,6 +26,7 @@ from teleopnet.human import Human
 from teleopnet.laws import get_law
 from teleopnet.laws.base import Condition, DelayBounds, Law
 from teleopnet.packet import Packet
+from teleopnet.safety import SAFE_HOLD
 from teleopnet.scenario import Scenario
 from teleopnet.site import Site
 
@@ -54,6 +55,8 @@ class Trace:
     tdot_r_est: np.ndarray
     tdot_l_true: np.ndarray
     tdot_r_true: np.ndarray
+    hold_l: np.ndarray  # the site was in safe hold at this tick (only with [safety])
+    hold_r: np.ndarray
 
 
 @dataclass
@@ -98,9 +101,12 @@ def build_sites(
     q_l = np.array(sc.q_local if sc.q_local is not None else np.zeros(n), dtype=float)
     q_r = np.array(sc.q_remote if sc.q_remote is not None else q_l, dtype=float)
     human = Human(sc.human, q_l)
-    local = Site("local", law, gains, arm_l, sc.dt_s, q_l, human=human, policy=sc.policy)
+    b = delay_bounds(sc)
+    local = Site("local", law, gains, arm_l, sc.dt_s, q_l, human=human, policy=sc.policy,
+                 safety=sc.safety, delay_bound_s=b.T_r)
     remote = Site("remote", law, gains, arm_r, sc.dt_s, q_r,
-                  environment=Environment(sc.environment, arm_r), policy=sc.policy)
+                  environment=Environment(sc.environment, arm_r), policy=sc.policy,
+                  safety=sc.safety, delay_bound_s=b.T_l)
     return local, remote
 
 
@@ -114,8 +120,10 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
     bounds = delay_bounds(sc)
     conditions = law.conditions(gains, bounds)
     seeds = np.random.SeedSequence(sc.seed).generate_state(2)
-    l2r: Direction[Packet] = Direction(sc.local_to_remote, seed=int(seeds[0]))
-    r2l: Direction[Packet] = Direction(sc.remote_to_local, seed=int(seeds[1]))
+    l2r: Direction[Packet] = Direction(sc.local_to_remote, seed=int(seeds[0]),
+                                       record_ground_truth=False)
+    r2l: Direction[Packet] = Direction(sc.remote_to_local, seed=int(seeds[1]),
+                                       record_ground_truth=False)
     dt = sc.dt_s
     N = round(sc.duration_s / dt)
     n = arm_l.nq
@@ -125,6 +133,7 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
         tau_l=np.zeros((N, n)), tau_r=np.zeros((N, n)), E=np.zeros(N), dV=np.full(N, np.nan),
         tdot_l_est=np.zeros(N), tdot_r_est=np.zeros(N),
         tdot_l_true=np.zeros(N), tdot_r_true=np.zeros(N),
+        hold_l=np.zeros(N, dtype=bool), hold_r=np.zeros(N, dtype=bool),
     )
     mon = EnergyMonitor(law, gains, local, remote, N)
     score_tdot = bounds.variable
@@ -143,7 +152,10 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
         l2r.submit(pkt_l, t)
         r2l.submit(pkt_r, t)
         tr.tau_l[k], tr.tau_r[k] = local.tau, remote.tau
-        mon.after_tick(k, q_l0, q_r0, dq_l0, dq_r0)
+        s_l, s_r = mon.after_tick(k, q_l0, q_r0, dq_l0, dq_r0)
+        if sc.safety is not None:
+            tr.hold_l[k] = local.safety is not None and local.safety.state == SAFE_HOLD
+            tr.hold_r[k] = remote.safety is not None and remote.safety.state == SAFE_HOLD
         tr.E[k] = mon.E
         if k % ENERGY_EVERY == 0:
             tr.dV[k] = mon.evaluate(k)
@@ -152,9 +164,7 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
             tr.tdot_r_est[k] = remote.estimator.tdot()
             tr.tdot_l_true[k] = sc.remote_to_local.delay.tdot_true(t)
             tr.tdot_r_true[k] = sc.local_to_remote.delay.tdot_true(t)
-        s_l = float(np.dot(local.dq, local.dq))
-        s_r = float(np.dot(remote.dq, remote.dq))
-        if not (s_l < vmax2 and s_r < vmax2):
+        if not (s_l < vmax2 and s_r < vmax2):  # speeds at tick k (NaN fails too)
             bad = "local" if not s_l < vmax2 else "remote"
             speed = math.sqrt(max(s_l, s_r)) if math.isfinite(max(s_l, s_r)) else math.inf
             diverged = str(Diverged(t, f"{bad} joint speed {speed:.3g} rad/s exceeds "

@@ -35,6 +35,9 @@ key, the value and what is allowed. Layout::
 
     [site]                    # receive policy, see teleopnet.site.ReceivePolicy
     wave_loss = "zero"
+
+    [safety]                  # limits, watchdog, safe hold: see teleopnet.safety (optional in
+    enabled = true            # the simulator; the real-time sites always run it)
 """
 
 from __future__ import annotations
@@ -51,11 +54,12 @@ from teleopnet.delay_rate import DelayRateConfig
 from teleopnet.environment import EnvironmentSpec
 from teleopnet.errors import ConfigError, ScenarioError
 from teleopnet.human import HumanSpec
+from teleopnet.safety import SafetyConfig
 from teleopnet.site import ReceivePolicy
 
 TOP_KEYS = {
     "name", "description", "duration_s", "seed", "rate_hz", "controller", "arms", "initial",
-    "gains", "human", "environment", "channel", "site",
+    "gains", "human", "environment", "channel", "site", "safety",
 }
 
 
@@ -77,6 +81,9 @@ class Scenario:
     local_to_remote: DirectionSpec
     remote_to_local: DirectionSpec
     policy: ReceivePolicy
+    #: the ``[safety]`` table; None when absent (the simulator then runs the bare laws, the
+    #: real-time sites use ``SafetyConfig()`` defaults)
+    safety: SafetyConfig | None = None
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
@@ -189,6 +196,8 @@ def _build(doc: dict[str, Any], source: str, base_dir: Path | None) -> Scenario:
     site = dict(_table(doc, "site"))
     dr = _dataclass_from(DelayRateConfig, site.pop("delay_rate", {}) or {}, "site.delay_rate")
     policy = _dataclass_from(ReceivePolicy, site, "site", delay_rate=dr)
+    safety = (_dataclass_from(SafetyConfig, _table(doc, "safety"), "safety")
+              if "safety" in doc else None)
     return Scenario(
         name=name,
         description=_get(doc, "description", str, ""),
@@ -206,6 +215,7 @@ def _build(doc: dict[str, Any], source: str, base_dir: Path | None) -> Scenario:
         local_to_remote=l2r,
         remote_to_local=r2l,
         policy=policy,
+        safety=safety,
         source=source,
         raw=doc,
     )

@@ -28,6 +28,7 @@ from teleopnet.delay_rate import DelayRateConfig, DelayRateEstimator
 from teleopnet.errors import ConfigError
 from teleopnet.laws.base import Half, Law, Measurement, PeerView, Side
 from teleopnet.packet import Packet, Vec
+from teleopnet.safety import RUNNING, SAFE_HOLD, SafetyConfig, SafetyMonitor
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -75,6 +76,8 @@ class Site:
         human: Human | None = None,
         environment: Environment | None = None,
         policy: ReceivePolicy | None = None,
+        safety: SafetyConfig | None = None,
+        delay_bound_s: float = 0.0,
     ) -> None:
         self.side = side
         self.law = law
@@ -85,6 +88,7 @@ class Site:
             raise ConfigError(f"initial q_{side} has {q0.shape[0]} entries: the arm has {self.n}")
         self.policy = policy or ReceivePolicy()
         half_cls = law.Local if side == "local" else law.Remote
+        self.gains = gains
         self.half: Half = half_cls(gains, arm, dt_s)
         self.sends = law.LOCAL_SENDS if side == "local" else law.REMOTE_SENDS
         self.receives = law.REMOTE_SENDS if side == "local" else law.LOCAL_SENDS
@@ -104,7 +108,9 @@ class Site:
         self.waves_lost_ticks = 0
         # last tick's outputs (telemetry, energy bookkeeping)
         self.tau = np.zeros(self.n)  # the tutorial's τ_i
-        self.tau_ext = np.zeros(self.n)  # τ_h (local) or τ_e (remote)
+        self._no_ext = np.zeros(self.n)
+        self.tau_ext = self._no_ext  # τ_h (local) or τ_e (remote) of the last tick
+        self.ext_active = False  # the hand or the wall applied a force at the last tick
         self.u = np.zeros(self.n)  # total actuator torque applied to the arm
         self.dq_prev = np.zeros(self.n)
         self._defaults = {
@@ -115,6 +121,10 @@ class Site:
         self._zeroed = False  # its waves were replaced by zeros (lost)
         self._meas = Measurement(0.0, self.q, self.dq)
         self.half.reset(self._meas)
+        self.safety: SafetyMonitor | None = None
+        if safety is not None and safety.enabled:
+            timeout = safety.watchdog_timeout_s or (delay_bound_s + 0.1)
+            self.safety = SafetyMonitor(safety, side, arm, timeout)
 
     # -- receive -----------------------------------------------------------------------------
     def receive(self, t_recv_s: float, packet: Packet) -> None:
@@ -155,15 +165,41 @@ class Site:
         return the packet to send."""
         for pkt in arrived:
             self.receive(t_s, pkt)
+        sm = self.safety
+        if sm is not None:
+            sm.update(t_s, self.newest_arrival_s, self.q, self.dq)
         view = self._peer_view(t_s)
         meas = self._meas
         meas.t_s, meas.q, meas.dq = t_s, self.q, self.dq
         tau, payload = self.half.step(meas, view)
+        if sm is not None:
+            tau, payload = self._supervise(sm, t_s, tau, payload)
         self.tau = tau
         self.actuate(t_s, tau)
         pkt = Packet(self.seq, t_s, payload)
         self.seq += 1
         return pkt
+
+    def _supervise(self, sm: SafetyMonitor, t_s: float, tau: Vec,
+                   payload: dict[str, Vec]) -> tuple[Vec, dict[str, Vec]]:
+        """Safety layer: never apply a non-finite torque; safe hold; resume ramp."""
+        if not (np.isfinite(tau).all() and all(np.isfinite(v).all() for v in payload.values())):
+            sm.nonfinite += 1
+            sm.enter_hold(t_s, "the law produced a non-finite torque: not applied, law state "
+                               "reset", self.q, self.newest_arrival_s)
+            half_cls = type(self.half)
+            self.half = half_cls(self.gains, self.arm, self.dt_s)
+            self.half.reset(self._meas)
+            _, payload = self.half.step(self._meas, self.view)
+            payload = {k: (v if np.isfinite(v).all() else np.zeros(self.n))  # never send NaN
+                       for k, v in payload.items()}
+        if sm.state == SAFE_HOLD:
+            return sm.hold_torque(self.q, self.dq), payload
+        if sm.state == RUNNING:
+            s = sm.blend(t_s)
+            if s < 1.0:
+                return s * tau + (1.0 - s) * sm.hold_torque(self.q, self.dq), payload
+        return tau, payload
 
     def actuate(self, t_s: float, tau: Vec) -> None:
         """Apply τ_i to the simulated arm with A2 and eq. (1)'s signs, and integrate a period."""
@@ -176,10 +212,15 @@ class Site:
             ext = self.environment.torque(q, dq) if self.environment is not None else None
         if self.gravity_compensated:
             u += self.arm.gravity(q)  # A2
+        if self.safety is not None:
+            u = self.safety.clip(u)  # actuator limits
         self.u = u
         if ext is None:
             total = u
+            self.ext_active = False
+            self.tau_ext = self._no_ext
         else:
+            self.ext_active = True
             self.tau_ext = ext
             total = u + ext if self.side == "local" else u - ext  # +τ_h, or −τ_e (eq. 1)
         self.q, self.dq = self.arm.step(q, dq, total, self.dt_s)

@@ -1,0 +1,151 @@
+"""Safe states and limits of a site: the watchdog, the safe hold, the resume ramp, torque limits.
+
+A site runs a small state machine (``SafetyMonitor``) around its law half:
+
+- ``waiting``: no valid packet from the peer yet. The law runs (its peer view is at rest) but
+  nothing couples the arms.
+- ``running``: valid packets arrive; the law's torque is applied (scaled by the resume ramp).
+- ``safe-hold``: entered when no valid packet arrived for ``watchdog_timeout_s`` (default: the
+  delay bound plus 100 ms), or when the law produced a non-finite torque (the torque is never
+  applied; the law half is rebuilt from a clean state), or when a joint exceeded its velocity
+  limit. The remote *damps to rest and holds* (``τ_r = −K_hold (q_r − q_hold) − B_hold q̇_r``,
+  ``q_hold`` where it entered the hold); the local *stops reflecting force* (only a light damping
+  ``B_local`` remains). Both are passive. The reason is kept for telemetry.
+- When fresh packets return (and the torque is finite) the site goes back to ``running`` and the
+  law's torque is blended in over ``resume_ramp_s`` (``τ = s·τ_law + (1 − s)·τ_hold``, ``s`` from 0
+  to 1), so a large position error accumulated during the hold does not produce a jolt.
+
+Torque limits clip the total actuator torque (law + gravity compensation) per joint to the arm's
+effort limits (URDF ``<limit effort>``) unless overridden; clipped ticks are counted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from teleopnet.errors import ConfigError
+from teleopnet.packet import Vec
+
+if TYPE_CHECKING:
+    from teleopnet.arm import Arm
+
+WAITING, RUNNING, SAFE_HOLD = "waiting", "running", "safe-hold"
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyConfig:
+    """Limits and watchdog of a site (times in s, torques N·m, dampings N·m·s/rad).
+
+    ``watchdog_timeout_s = 0`` means "the delay bound plus 100 ms" (filled in by the site
+    builder from the scenario). ``torque_limit_Nm`` / ``velocity_limit_rad_s`` empty: the arm's
+    URDF limits.
+    """
+
+    enabled: bool = True
+    watchdog_timeout_s: float = 0.0
+    resume_ramp_s: float = 0.5
+    torque_limit_Nm: tuple[float, ...] = ()
+    velocity_limit_rad_s: tuple[float, ...] = ()
+    hold_damping: float = 2.0
+    hold_stiffness: float = 5.0
+    local_damping: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("watchdog_timeout_s", "resume_ramp_s", "hold_damping", "hold_stiffness",
+                     "local_damping"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                math.isfinite(v) and v >= 0
+            ):
+                raise ConfigError(f"safety.{name} = {v!r}: must be a finite number >= 0")
+        for name in ("torque_limit_Nm", "velocity_limit_rad_s"):
+            for x in getattr(self, name):
+                if not (math.isfinite(x) and x > 0):
+                    raise ConfigError(f"safety.{name} entries must be finite and > 0, got {x!r}")
+
+
+class SafetyMonitor:
+    """The state machine of one site (pure logic; the site calls it every tick)."""
+
+    def __init__(self, cfg: SafetyConfig, side: str, arm: Arm, timeout_s: float) -> None:
+        n = arm.nq
+        self.cfg = cfg
+        self.side = side
+        self.timeout_s = timeout_s
+        self.tau_max = _limits(cfg.torque_limit_Nm, arm.effort_limit, n, "torque_limit_Nm")
+        self.v_max = _limits(cfg.velocity_limit_rad_s, arm.velocity_limit, n,
+                             "velocity_limit_rad_s")
+        self.state = WAITING
+        self.reason = "waiting for the peer's first packet"
+        self.since_s = 0.0
+        self.q_hold: Vec | None = None
+        self.ramp_start_s = -math.inf
+        self.holds = 0
+        self.clipped_ticks = 0
+        self.nonfinite = 0
+        self._hold_seen_arrival = -math.inf
+
+    def enter_hold(self, t_s: float, reason: str, q: Vec, last_arrival_s: float) -> None:
+        if self.state != SAFE_HOLD:
+            self.holds += 1
+            self.q_hold = q.copy()
+        self.state, self.reason, self.since_s = SAFE_HOLD, reason, t_s
+        self._hold_seen_arrival = last_arrival_s
+
+    def update(self, t_s: float, last_arrival_s: float, q: Vec, dq: Vec) -> None:
+        """Watchdog and velocity limit, before the law runs."""
+        age = t_s - last_arrival_s
+        if self.state == WAITING:
+            if age <= self.timeout_s:
+                self.state, self.reason, self.since_s = RUNNING, "", t_s
+                self.ramp_start_s = t_s
+            return
+        over = np.abs(dq) > self.v_max
+        if over.any():
+            j = int(np.argmax(over))
+            self.enter_hold(t_s, f"joint {j} speed {abs(dq[j]):.3g} rad/s over its limit "
+                                 f"{self.v_max[j]:.3g} rad/s", q, last_arrival_s)
+            return
+        if self.state == RUNNING and age > self.timeout_s:
+            self.enter_hold(t_s, f"no valid packet from the peer for {age:.3f} s "
+                                 f"(watchdog {self.timeout_s:.3f} s)", q, last_arrival_s)
+        elif self.state == SAFE_HOLD and last_arrival_s > self._hold_seen_arrival \
+                and age <= self.timeout_s:
+            self.state, self.reason, self.since_s = RUNNING, "", t_s
+            self.ramp_start_s = t_s
+            self.q_hold = None
+
+    def hold_torque(self, q: Vec, dq: Vec) -> Vec:
+        """The tutorial-convention τ_i of the safe state (the site applies it like a law's)."""
+        c = self.cfg
+        if self.side == "remote":
+            q_hold = self.q_hold if self.q_hold is not None else q
+            return -c.hold_stiffness * (q - q_hold) - c.hold_damping * dq  # added to the arm
+        return c.local_damping * dq  # subtracted from the arm (eq. 1): a light damping
+
+    def blend(self, t_s: float) -> float:
+        """Resume-ramp factor s ∈ [0, 1] of the law's torque."""
+        r = self.cfg.resume_ramp_s
+        if r <= 0:
+            return 1.0
+        return min(1.0, max(0.0, (t_s - self.ramp_start_s) / r))
+
+    def clip(self, u: Vec) -> Vec:
+        if (np.abs(u) > self.tau_max).any():
+            self.clipped_ticks += 1
+            return np.clip(u, -self.tau_max, self.tau_max)
+        return u
+
+
+def _limits(override: tuple[float, ...], urdf: Vec, n: int, name: str) -> Vec:
+    if override:
+        if len(override) != n:
+            raise ConfigError(f"safety.{name} has {len(override)} entries: the arm has {n} joints")
+        return np.asarray(override, dtype=float)
+    lim = np.asarray(urdf, dtype=float).copy()
+    lim[~(np.isfinite(lim) & (lim > 0))] = np.inf  # a URDF without limits: no clipping
+    return lim

@@ -14,8 +14,10 @@ Event-driven, not a tick loop (a tick grid would add its own delay):
   a sinusoid's phase starts with the sender, as in the simulator. If the new packet is due before
   the release thread's current wake-up, the thread is notified.
 - *release*: one thread sleeps on a condition variable until the earliest due release of either
-  direction (``Direction.next_due_s``), pops what is due and publishes it (outside the lock) with
-  the control QoS (express, real-time priority, drop, best effort).
+  direction (``Direction.next_due_s``), pops what is due and publishes it with the control QoS
+  (express, real-time priority, drop, best effort). A packet due at once (no delay) is published
+  by the receive callback itself. Pops and publications happen under the lock, so the two
+  threads never reorder a direction.
 
 Ground truth per packet (``--ground-truth PATH.npz`` or ``.csv``, written on exit): direction,
 submission index, sequence number, sender time, arrival, drawn delay, scheduled and actual
@@ -168,50 +170,54 @@ class Proxy:
                 bridge.seq.append(seq)
                 bridge.actual.append(math.nan)
                 bridge.actual_dup.append(math.nan)
-            if rel and rel[0] < self.wake_at:
+            if not rel:
+                return
+            if rel[0] <= t_arr:  # no delay: publish from here, no thread hand-off
+                self._release(bridge, _ns() / 1e9)
+            if rel[-1] > t_arr and rel[0] < self.wake_at:
                 self.cv.notify()
 
-    # -- release thread ----------------------------------------------------------------------
+    # -- release (under the lock, so one direction's order is never changed by two threads) ---
+    def _release(self, b: Bridge, now: float) -> None:
+        for item in b.direction.pop_due(now):
+            sched = item.releases[item.pops]
+            item.pops += 1
+            try:
+                b.pub.put(item.data)
+            except Exception:
+                b.publish_errors += 1
+                continue
+            t_pub = _ns() / 1e9
+            b.published += 1
+            b.release_error.add(round((t_pub - sched) * 1e9))
+            b.imposed_delay.add(round((t_pub - item.arrival) * 1e9))
+            if b.record:
+                if sched == item.original and math.isnan(b.actual[item.index]):
+                    b.actual[item.index] = t_pub
+                else:
+                    b.actual_dup[item.index] = t_pub
+
     def _release_loop(self) -> None:
         cv = self.cv
         bridges = self.bridges
-        out: list[tuple[Bridge, _Item, float]] = []
-        while True:
-            with cv:
-                if self.stopping:
-                    return
+        with cv:
+            while not self.stopping:
                 now = _ns() / 1e9
                 for b in bridges:
-                    for item in b.direction.pop_due(now):
-                        k = item.pops
-                        item.pops = k + 1
-                        out.append((b, item, item.releases[k]))
-                if not out:
-                    nxt = math.inf
-                    for b in bridges:
-                        d = b.direction.next_due_s()
-                        if d is not None and d < nxt:
-                            nxt = d
-                    self.wake_at = nxt
-                    cv.wait(None if nxt == math.inf else max(0.0, nxt - _ns() / 1e9))
-                    self.wake_at = math.inf
-                    continue
-            for b, item, sched in out:
-                try:
-                    b.pub.put(item.data)
-                except Exception:
-                    b.publish_errors += 1
-                    continue
-                t_pub = _ns() / 1e9
-                b.published += 1
-                b.release_error.add(round((t_pub - sched) * 1e9))
-                b.imposed_delay.add(round((t_pub - item.arrival) * 1e9))
-                if b.record:
-                    if sched == item.original and math.isnan(b.actual[item.index]):
-                        b.actual[item.index] = t_pub
-                    else:
-                        b.actual_dup[item.index] = t_pub
-            out.clear()
+                    self._release(b, now)
+                nxt = math.inf
+                for b in bridges:
+                    d = b.direction.next_due_s()
+                    if d is not None and d < nxt:
+                        nxt = d
+                self.wake_at = nxt
+                if nxt == math.inf:
+                    cv.wait()
+                else:
+                    wait = nxt - _ns() / 1e9
+                    if wait > 0:
+                        cv.wait(wait)
+                self.wake_at = math.inf
 
     def start(self) -> None:
         self.thread.start()
@@ -334,7 +340,10 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         for b in proxy.bridges:
             def cb(sample: Any, b: Bridge = b) -> None:
                 proxy.on_sample(b, sample)
-            proxy.subs.append(zs.declare_subscriber(transport.out_key(name, b.src), cb))
+            # indirect=False: the callback runs in Zenoh's receive thread (no extra Python
+            # thread hop); it only parses the header and pushes to the heap
+            handler = zenoh.handlers.Callback(cb, indirect=False)
+            proxy.subs.append(zs.declare_subscriber(transport.out_key(name, b.src), handler))
         print(f"READY proxy {name}", flush=True)
         t_end = None if args.duration is None else time.monotonic() + args.duration
         while not stop.set and (t_end is None or time.monotonic() < t_end):

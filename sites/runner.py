@@ -191,11 +191,8 @@ def build_site(side: str, scenario: str, controller: str | None, arm_spec: str |
     """(scenario, law, Site) of one side, as ``lockstep.build_sites`` builds them."""
     from teleopnet import lockstep
     from teleopnet.arm import Arm
-    from teleopnet.environment import Environment
-    from teleopnet.human import Human
     from teleopnet.laws import get_law
     from teleopnet.scenario import load_scenario
-    from teleopnet.site import Site
 
     sc = load_scenario(scenario)
     if arm_spec:
@@ -206,15 +203,7 @@ def build_site(side: str, scenario: str, controller: str | None, arm_spec: str |
     gains = lockstep.make_gains(law, sc)
     arm = Arm.load(sc.arm_local if side == "local" else sc.arm_remote)
     sc = sc.for_dof(arm.nq)
-    n = arm.nq
-    q_l = np.array(sc.q_local if sc.q_local is not None else np.zeros(n), dtype=float)
-    q_r = np.array(sc.q_remote if sc.q_remote is not None else q_l, dtype=float)
-    if side == "local":
-        site = Site("local", law, gains, arm, sc.dt_s, q_l, human=Human(sc.human, q_l),
-                    policy=sc.policy)
-    else:
-        site = Site("remote", law, gains, arm, sc.dt_s, q_r,
-                    environment=Environment(sc.environment, arm), policy=sc.policy)
+    site = lockstep.build_site(sc, law, gains, side, arm)
     return sc, law, site
 
 

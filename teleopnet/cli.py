@@ -55,10 +55,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=_seed, help="random seed of the channel impairments")
     s.add_argument("--json", action="store_true", help="print the run's metrics as one JSON object")
 
-    for module in PLUGINS:
-        import importlib
+    import importlib
 
-        importlib.import_module(module).add_parser(sub)
+    for module in PLUGINS:
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as e:  # TEMPORARY while plugins are written in parallel
+            if e.name == module:
+                continue
+            raise
+        mod.add_parser(sub)
 
     b = sub.add_parser("bench", help="benchmarks that print figures")
     b.add_argument("what", choices=["sim"], help="sim: lockstep real-time factor")
@@ -69,7 +75,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: modules adding subcommands: each has ``add_parser(subparsers)`` that registers its command
 #: and sets ``func=handler`` (``handler(args) -> int``) with ``set_defaults``
-PLUGINS: list[str] = []
+PLUGINS: list[str] = [
+    "teleopnet.demo",        # teleop demo
+    "teleopnet.gain_check",  # teleop check
+    "teleopnet.table1",      # teleop table1
+    "teleopnet.report",      # teleop report
+    "teleopnet.dash",        # teleop dash
+]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -94,20 +94,30 @@ def load_arms(sc: Scenario) -> tuple[Arm, Arm]:
     return arm_l, arm_r
 
 
+def initial_positions(sc: Scenario, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(q_l(0), q_r(0)): the scenario's, or zeros; the remote starts where the local does."""
+    q_l = np.array(sc.q_local if sc.q_local is not None else np.zeros(n), dtype=float)
+    q_r = np.array(sc.q_remote if sc.q_remote is not None else q_l, dtype=float)
+    return q_l, q_r
+
+
+def build_site(sc: Scenario, law: type[Law], gains: Any, side: str, arm: Arm) -> Site:
+    """One side's :class:`Site` as the scenario describes it (the real-time sites use this too)."""
+    q_l, q_r = initial_positions(sc, arm.nq)
+    b = delay_bounds(sc)
+    if side == "local":
+        return Site("local", law, gains, arm, sc.dt_s, q_l, human=Human(sc.human, q_l),
+                    policy=sc.policy, safety=sc.safety, delay_bound_s=b.T_r)
+    return Site("remote", law, gains, arm, sc.dt_s, q_r,
+                environment=Environment(sc.environment, arm), policy=sc.policy,
+                safety=sc.safety, delay_bound_s=b.T_l)
+
+
 def build_sites(
     sc: Scenario, law: type[Law], gains: Any, arm_l: Arm, arm_r: Arm
 ) -> tuple[Site, Site]:
-    n = arm_l.nq
-    q_l = np.array(sc.q_local if sc.q_local is not None else np.zeros(n), dtype=float)
-    q_r = np.array(sc.q_remote if sc.q_remote is not None else q_l, dtype=float)
-    human = Human(sc.human, q_l)
-    b = delay_bounds(sc)
-    local = Site("local", law, gains, arm_l, sc.dt_s, q_l, human=human, policy=sc.policy,
-                 safety=sc.safety, delay_bound_s=b.T_r)
-    remote = Site("remote", law, gains, arm_r, sc.dt_s, q_r,
-                  environment=Environment(sc.environment, arm_r), policy=sc.policy,
-                  safety=sc.safety, delay_bound_s=b.T_l)
-    return local, remote
+    return (build_site(sc, law, gains, "local", arm_l),
+            build_site(sc, law, gains, "remote", arm_r))
 
 
 def run(sc: Scenario, controller: str | None = None) -> SimResult:

@@ -1,0 +1,611 @@
+"""``teleop demo``: remote, proxy and local on loopback, a progress display, and a summary.
+
+The demo starts ``teleop-remote`` listening on a Zenoh endpoint (a free TCP port on 127.0.0.1
+unless ``--listen`` is given; printed, so other peers — a dashboard, a recorder, a test — can
+join with ``--connect``), then ``teleop-netem`` and ``teleop-local`` connected to it (Zenoh's
+gossip meshes the three peers; no ``zenohd``). Each is a subprocess (``python -m ...``) whose
+``READY`` line the demo waits for. It runs ``--duration`` seconds (default: until Ctrl-C), then
+stops everything (SIGINT; SIGTERM, then SIGKILL after timeouts) and prints a summary computed
+from what the processes wrote on exit: each site's decimated log (``--log``), the proxy's
+per-packet ground truth and the exit summaries. The sites exchange nothing but their control
+packets; the figures that need both sides (position error, channel energy) line up the two logs
+on ``CLOCK_MONOTONIC``, which is shared by the processes of one host.
+
+Summary (``--json``: one JSON object):
+
+- ``sites.<side>``: ``ticks``, ``late_ticks`` (> 1 ms late), ``skipped_ticks``,
+  ``period_jitter_p50_us``/``p99_us``/``max_us``, ``cpu_percent`` and more;
+- ``channel.<direction>``: ``sent`` (by the sender), ``delivered`` (accepted by the receiver),
+  ``dropped`` (by the impairment), ``rejected`` (failed validation, proxy + receiver),
+  ``one_way_delay_p50_ms``/``p99_ms`` (sender tick → proxy release, from the proxy's ground
+  truth), ``end_to_end_delay_p50_ms`` (sender tick → receiver's loop), ``tdot_rms_error`` (the
+  receiver's online Ṫ estimate, logged at 100 Hz, against the imposed delay model's Ṫ at the
+  receiver time, after 1 s);
+- ``final_position_error`` (max ``|q_l − q_r|`` over the last second), ``rms_position_error``,
+  ``channel_energy_min`` (wave laws), as the lockstep simulator computes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import ctypes
+import ctypes.util
+import json
+import math
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from teleopnet.errors import ConfigError, TeleopError
+
+__all__ = ["DemoOptions", "Proc", "add_parser", "analyze", "cmd_demo", "free_tcp_port",
+           "run_demo"]
+
+READY_TIMEOUT_S = 30.0
+WARMUP_S = 1.0  # Ṫ errors are scored after the first packet + this
+PR_SET_PDEATHSIG = 1
+
+
+# -- processes ------------------------------------------------------------------------------
+
+def free_tcp_port(host: str = "127.0.0.1") -> int:
+    """A TCP port free at the time of the call (the OS picks it)."""
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def _load_prctl() -> Any:
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _load_prctl()  # loaded in the parent: the child only calls it
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: get SIGTERM if the demo dies (so nothing is left running)."""
+    if _PRCTL is not None:
+        _PRCTL(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+
+
+class Proc:
+    """A child process whose stdout is read line by line: ``READY`` and the JSON summary."""
+
+    def __init__(self, name: str, argv: Sequence[str], stderr_path: Path,
+                 env: dict[str, str] | None = None, new_session: bool = True) -> None:
+        self.name = name
+        self.argv = list(argv)
+        self.stderr_path = stderr_path
+        self._stderr: IO[bytes] = stderr_path.open("wb")
+        self.ready = threading.Event()
+        self.lines: list[str] = []
+        self.summary: dict[str, Any] | None = None
+        self.popen = subprocess.Popen(
+            self.argv, stdout=subprocess.PIPE, stderr=self._stderr, stdin=subprocess.DEVNULL,
+            env=env, start_new_session=new_session, preexec_fn=_die_with_parent,
+        )
+        self._reader = threading.Thread(target=self._read, name=f"{name}-stdout", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.popen.stdout is not None
+        for raw in self.popen.stdout:
+            line = raw.decode("utf-8", "replace").rstrip("\n")
+            self.lines.append(line)
+            if line.startswith("READY "):
+                self.ready.set()
+            elif line.startswith("{"):
+                with contextlib.suppress(ValueError):
+                    self.summary = json.loads(line)
+        self.ready.set()  # EOF: wake any waiter (it checks poll())
+
+    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> None:
+        """Block until the READY line; a one-line TeleopError if the process exits first."""
+        ok = self.ready.wait(timeout_s)
+        if self.popen.poll() is not None and not any(x.startswith("READY") for x in self.lines):
+            raise TeleopError(f"{self.name} exited with status {self.popen.returncode} before "
+                              f"it was ready: {self.stderr_tail()}")
+        if not ok:
+            raise TeleopError(f"{self.name} not ready after {timeout_s:g} s: "
+                              f"{self.stderr_tail()}")
+
+    def stderr_tail(self, n: int = 3) -> str:
+        with contextlib.suppress(OSError):
+            self._stderr.flush()
+            text = self.stderr_path.read_text(encoding="utf-8", errors="replace").strip()
+            if text:
+                return " | ".join(text.splitlines()[-n:])
+        return "(no output on stderr)"
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def signal(self, sig: int) -> None:
+        if self.alive():
+            with contextlib.suppress(ProcessLookupError):
+                self.popen.send_signal(sig)
+
+    def stop(self, int_timeout_s: float = 8.0, term_timeout_s: float = 3.0) -> int:
+        """SIGINT, then SIGTERM, then SIGKILL; returns the exit status (negative: a signal)."""
+        for sig, timeout in ((signal.SIGINT, int_timeout_s), (signal.SIGTERM, term_timeout_s),
+                             (signal.SIGKILL, 5.0)):
+            self.signal(sig)
+            try:
+                self.popen.wait(timeout)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+        self._reader.join(timeout=2.0)
+        self._stderr.close()
+        return int(self.popen.returncode if self.popen.returncode is not None else -9)
+
+
+def stop_all(procs: Sequence[Proc], int_timeout_s: float = 8.0) -> dict[str, int]:
+    """Send SIGINT to all at once, then stop each (escalating); exit statuses by name."""
+    for p in procs:
+        p.signal(signal.SIGINT)
+    return {p.name: p.stop(int_timeout_s) for p in procs}
+
+
+# -- the demo -------------------------------------------------------------------------------
+
+@dataclass
+class DemoOptions:
+    scenario: str = "push-release"
+    controller: str | None = None
+    arm: str | None = None
+    duration_s: float | None = None
+    session: str = "demo"
+    listen: list[str] = field(default_factory=list)
+    connect: list[str] = field(default_factory=list)
+    zenoh_config: str | None = None
+    delay_ms: float | None = None
+    jitter_ms: float | None = None
+    loss: float | None = None
+    seed: int | None = None
+    rate_hz: float | None = None
+    sched_fifo: bool = False
+    log_dir: str | None = None
+    site_args: list[str] = field(default_factory=list)
+
+
+@dataclass
+class DemoResult:
+    summary: dict[str, Any]
+    exit_codes: dict[str, int]
+    endpoint: str
+    log_dir: Path
+
+
+def _connectable(endpoint: str) -> str:
+    """The endpoint a local peer connects to for a listener on ``endpoint``."""
+    proto, _, addr = endpoint.partition("/")
+    host, _, port = addr.rpartition(":")
+    host = {"0.0.0.0": "127.0.0.1", "[::]": "[::1]"}.get(host, host)
+    return f"{proto}/{host}:{port}"
+
+
+def _common_args(o: DemoOptions) -> list[str]:
+    a = ["--scenario", o.scenario, "--session", o.session]
+    if o.zenoh_config:
+        a += ["--zenoh-config", o.zenoh_config]
+    return a
+
+
+def _site_args(o: DemoOptions) -> list[str]:
+    a: list[str] = []
+    if o.controller:
+        a += ["--controller", o.controller]
+    if o.arm:
+        a += ["--arm", o.arm]
+    if o.rate_hz:
+        a += ["--rate-hz", repr(o.rate_hz)]
+    if o.sched_fifo:
+        a += ["--sched-fifo"]
+    return a + list(o.site_args)
+
+
+def proxy_args(o: DemoOptions) -> list[str]:
+    a: list[str] = []
+    for flag, v in (("--delay-ms", o.delay_ms), ("--jitter-ms", o.jitter_ms),
+                    ("--loss", o.loss), ("--seed", o.seed)):
+        if v is not None:
+            a += [flag, repr(v)]
+    return a
+
+
+def validate(o: DemoOptions) -> tuple[Any, Any, dict[str, Any]]:
+    """Load the scenario, law and impairment specs here, so a bad value is one line before
+    any process starts. Returns (scenario, law, specs by direction)."""
+    from netem.proxy import build_parser as proxy_parser
+    from netem.proxy import direction_specs
+    from teleopnet.arm import Arm
+    from teleopnet.laws import get_law
+    from teleopnet.scenario import load_scenario
+    from teleopnet.transport import check_endpoint, check_session_name
+
+    check_session_name(o.session)
+    for e in o.listen:
+        check_endpoint(e, "--listen")
+    for e in o.connect:
+        check_endpoint(e, "--connect")
+    sc = load_scenario(o.scenario)
+    law = get_law(o.controller or sc.controller)
+    if o.arm:
+        Arm.load(o.arm)
+    if o.rate_hz is not None:
+        sc = sc.with_overrides(rate_hz=o.rate_hz)
+    pargs = proxy_parser().parse_args(_common_args(o) + proxy_args(o))
+    specs, _, _ = direction_specs(pargs)
+    return sc, law, specs
+
+
+def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None = None,
+             on_endpoint: Callable[[str], None] | None = None) -> DemoResult:
+    """Start remote, proxy and local; run; stop; analyse. ``on_tick(elapsed_s, procs)`` is
+    called ~5 times a second and returns False to stop early."""
+    sc, law, specs = validate(o)
+    tmp: tempfile.TemporaryDirectory[str] | None = None
+    if o.log_dir:
+        log_dir = Path(o.log_dir)
+        log_dir.mkdir(parents=True, exist_ok=True)
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix="teleop-demo-")
+        log_dir = Path(tmp.name)
+    py = [sys.executable, "-m"]
+    paths = {k: log_dir / f"{k}.npz" for k in ("local", "remote", "ground_truth")}
+    procs: list[Proc] = []
+    codes: dict[str, int] = {}
+    try:
+        endpoint = ""
+        for attempt in range(3):
+            endpoint = o.listen[0] if o.listen else f"tcp/127.0.0.1:{free_tcp_port()}"
+            flags = [x for e in (o.listen or [endpoint]) for x in ("--listen", e)]
+            flags += [x for e in o.connect for x in ("--connect", e)]
+            remote = Proc("teleop-remote",
+                          [*py, "sites.remote", *_common_args(o), *flags, *_site_args(o),
+                           "--log", str(paths["remote"])], log_dir / "remote.stderr")
+            try:
+                remote.wait_ready()
+            except TeleopError:
+                remote.stop()
+                if o.listen or attempt == 2 or "in use" not in remote.stderr_tail():
+                    raise
+                continue  # the free port was taken meanwhile: pick another
+            procs.append(remote)
+            break
+        if on_endpoint:
+            on_endpoint(endpoint)
+        ep = _connectable(endpoint)
+        proxy = Proc("teleop-netem",
+                     [*py, "netem.proxy", *_common_args(o), "--connect", ep, *proxy_args(o),
+                      "--ground-truth", str(paths["ground_truth"])], log_dir / "proxy.stderr")
+        procs.append(proxy)
+        proxy.wait_ready()
+        local = Proc("teleop-local",
+                     [*py, "sites.local", *_common_args(o), "--connect", ep, *_site_args(o),
+                      "--wait-peer", "15", "--log", str(paths["local"])],
+                     log_dir / "local.stderr")
+        procs.append(local)
+        local.wait_ready()
+        t0 = time.monotonic()
+        while True:
+            el = time.monotonic() - t0
+            if o.duration_s is not None and el >= o.duration_s:
+                break
+            dead = [p for p in procs if not p.alive()]
+            if dead:
+                raise TeleopError(f"{dead[0].name} stopped with status "
+                                  f"{dead[0].popen.returncode}: {dead[0].stderr_tail()}")
+            if on_tick is not None and not on_tick(el, procs):
+                break
+            time.sleep(0.2)
+    finally:
+        # stop the local first (the human), then the others
+        codes = stop_all(list(reversed(procs)))
+    summary = analyze(paths["local"], paths["remote"], paths["ground_truth"],
+                      {p.name: p.summary for p in procs}, specs, law.has_channel_energy())
+    summary.update(scenario=sc.name, controller=law.name, session=o.session, endpoint=endpoint,
+                   exit_codes=codes)
+    if tmp is not None:
+        tmp.cleanup()
+    return DemoResult(summary, codes, endpoint, log_dir)
+
+
+# -- analysis -------------------------------------------------------------------------------
+
+def _load(path: Path) -> dict[str, Any] | None:
+    if not path.is_file():
+        return None
+    with np.load(path) as f:
+        d = {k: f[k] for k in f.files}
+    d["meta"] = json.loads(str(d["meta"]))
+    return d
+
+
+def _pct(x: np.ndarray, p: float, scale: float = 1.0) -> float | None:
+    return float(np.percentile(x, p) * scale) if x.size else None
+
+
+def _fin(v: Any) -> float | None:
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+SITE_KEYS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p50_us",
+             "period_jitter_p99_us", "period_jitter_p999_us", "period_jitter_max_us",
+             "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "cpu_percent", "sent",
+             "received", "rejected", "rejected_by_reason", "ignored_old", "waves_lost_ticks",
+             "sched_fifo", "fault")
+
+
+def analyze(local_log: Path, remote_log: Path, ground_truth: Path | None,
+            summaries: dict[str, dict[str, Any] | None], specs: dict[str, Any] | None,
+            has_channel_energy: bool) -> dict[str, Any]:
+    """The demo's summary from the sites' logs, the proxy's ground truth and the exit lines."""
+    logs = {"local": _load(local_log), "remote": _load(remote_log)}
+    gt = _load(ground_truth) if ground_truth is not None else None
+    sums = {"local": summaries.get("teleop-local"), "remote": summaries.get("teleop-remote")}
+    psum = summaries.get("teleop-netem")
+    out: dict[str, Any] = {"sites": {}, "channel": {}}
+    for side in ("local", "remote"):
+        s = sums[side] or {}
+        out["sites"][side] = {k: s.get(k) for k in SITE_KEYS}
+    if psum:
+        dirs = psum.get("directions", {})
+        out["proxy"] = {
+            "cpu_percent": psum.get("cpu_percent"),
+            **{f"{d}_release_error_{q}_us": dirs.get(d, {}).get(f"release_error_{q}_us")
+               for d in ("local_to_remote", "remote_to_local") for q in ("p50", "p99", "max")},
+        }
+    t0 = {side: (lg["meta"]["t0_mono_ns"] / 1e9 if lg else None) for side, lg in logs.items()}
+    for src, dst in (("local", "remote"), ("remote", "local")):
+        name = f"{src}_to_{dst}"
+        ssum, dsum = sums[src] or {}, sums[dst] or {}
+        pd = (psum or {}).get("directions", {}).get(name, {})
+        ch: dict[str, Any] = {
+            "sent": ssum.get("sent"),
+            "delivered": dsum.get("received"),
+            "dropped": pd.get("dropped"),
+            "duplicated": pd.get("duplicated"),
+            "rejected": (dsum.get("rejected") or 0) + (pd.get("rejected") or 0),
+            "proxy_received": pd.get("sent"),
+            "proxy_released": pd.get("delivered"),
+        }
+        if ch["proxy_received"]:
+            ch["loss_rate"] = (ch["dropped"] or 0) / ch["proxy_received"]
+        if gt is not None and t0[src] is not None:
+            rel = gt[f"{name}_release_actual"]
+            ok = ~gt[f"{name}_dropped"] & np.isfinite(rel)
+            owd = rel[ok] - (t0[src] + gt[f"{name}_t_send"][ok])
+            imposed = rel[ok] - gt[f"{name}_arrival"][ok]
+            ch.update(one_way_delay_p50_ms=_pct(owd, 50, 1e3),
+                      one_way_delay_p99_ms=_pct(owd, 99, 1e3),
+                      one_way_delay_mean_ms=float(owd.mean() * 1e3) if owd.size else None,
+                      imposed_delay_mean_ms=float(imposed.mean() * 1e3) if imposed.size else None,
+                      sender_to_proxy_p50_ms=_pct(gt[f"{name}_arrival"][ok]
+                                                  - (t0[src] + gt[f"{name}_t_send"][ok]), 50, 1e3),
+                      release_error_p50_us=_pct(rel[ok] - gt[f"{name}_release_scheduled"][ok],
+                                                50, 1e6),
+                      release_error_p99_us=_pct(rel[ok] - gt[f"{name}_release_scheduled"][ok],
+                                                99, 1e6))
+        rl, t_src, t_dst = logs[dst], t0[src], t0[dst]
+        if rl is not None and t_src is not None and t_dst is not None:
+            e2e = (t_dst + rl["rx_t_recv"]) - (t_src + rl["rx_t_send"])
+            ch["end_to_end_delay_p50_ms"] = _pct(e2e, 50, 1e3)
+            ch["end_to_end_delay_p99_ms"] = _pct(e2e, 99, 1e3)
+            ch["tdot_rms_error"] = _tdot_error(rl, t_dst, t_src,
+                                               specs.get(name) if specs else None)
+        out["channel"][name] = ch
+    out.update(_tracking(logs, t0, has_channel_energy))
+    return out
+
+
+def _tdot_error(rl: dict[str, Any], t0_dst: float, t0_src: float, spec: Any) -> float | None:
+    """RMS of the receiver's Ṫ estimate against the delay model's Ṫ at the receiver time (in
+    the sender's clock, the model's time axis), after the first packet + WARMUP_S."""
+    if spec is None or rl["t"].size == 0:
+        return None
+    got = np.isfinite(rl["peer_t"])
+    if not got.any():
+        return None
+    t_first = rl["t"][np.argmax(got)]
+    idx = np.nonzero(rl["t"] >= t_first + WARMUP_S)[0]
+    if idx.size == 0:
+        return None
+    t_recv_in_sender = t0_dst + rl["t"][idx] - t0_src
+    truth = np.array([spec.delay.tdot_true(float(t)) for t in t_recv_in_sender])
+    return float(np.sqrt(np.mean((rl["tdot"][idx] - truth) ** 2)))
+
+
+def _tracking(logs: dict[str, Any], t0: dict[str, float | None], has_E: bool) -> dict[str, Any]:
+    loc, rem = logs["local"], logs["remote"]
+    res: dict[str, Any] = {"final_position_error": None, "rms_position_error": None,
+                           "channel_energy_min": None, "overlap_s": None}
+    if loc is None or rem is None or loc["t"].size < 2 or rem["t"].size < 2:
+        return res
+    assert t0["local"] is not None and t0["remote"] is not None
+    tl = t0["local"] + loc["t"]
+    tr = t0["remote"] + rem["t"]
+    lo, hi = max(tl[0], tr[0]), min(tl[-1], tr[-1])
+    m = (tl >= lo) & (tl <= hi)
+    if m.sum() < 2:
+        return res
+    ts = tl[m]
+    q_r = np.column_stack([np.interp(ts, tr, rem["q"][:, j]) for j in range(rem["q"].shape[1])])
+    err = np.linalg.norm(loc["q"][m] - q_r, axis=1)
+    last = ts >= ts[-1] - 1.0
+    res.update(final_position_error=_fin(err[last].max()),
+               rms_position_error=_fin(np.sqrt(np.mean(err**2))), overlap_s=float(ts[-1] - ts[0]))
+    if has_E:
+        E_l = loc["E_port"][m]
+        E_r = np.interp(ts, tr, rem["E_port"])
+        E = (E_l - E_l[0]) - (E_r - E_r[0])
+        res["channel_energy_min"] = _fin(E.min())
+    return res
+
+
+# -- command line ---------------------------------------------------------------------------
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``teleop demo`` on the ``teleop`` command's subparsers."""
+    from sites.runner import nonneg_float, positive_float
+
+    d = subparsers.add_parser(
+        "demo", help="run remote, proxy and local on loopback and print a summary",
+        description="Start teleop-remote, teleop-netem and teleop-local on this host over Zenoh "
+                    "(no zenohd), run, stop cleanly and print a summary.")
+    d.add_argument("--scenario", default="push-release",
+                   help="shipped scenario name or .toml path (default: push-release)")
+    d.add_argument("--controller", help="control law (see `teleop controllers`)")
+    d.add_argument("--arm", help="arm for both sides: planar2, sample6 or a .urdf path")
+    d.add_argument("--duration", type=positive_float, metavar="S",
+                   help="seconds to run (default: until Ctrl-C)")
+    d.add_argument("--session", default="demo", help="session name (default: demo)")
+    d.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint the remote listens on, for other peers to join (default: a "
+                        "free port on tcp/127.0.0.1)")
+    d.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="also connect to this Zenoh peer or router (repeatable)")
+    d.add_argument("--zenoh-config", metavar="FILE.json5", help="Zenoh configuration file for all "
+                                                                "three processes")
+    d.add_argument("--delay-ms", type=nonneg_float, help="override the scenario's delay (both "
+                                                         "directions)")
+    d.add_argument("--jitter-ms", type=nonneg_float, help="uniform jitter with --delay-ms")
+    d.add_argument("--loss", type=nonneg_float, metavar="P", help="Bernoulli loss (both "
+                                                                 "directions)")
+    d.add_argument("--seed", type=int, help="impairment seed")
+    d.add_argument("--rate-hz", type=positive_float, help="control rate of both sites")
+    d.add_argument("--sched-fifo", action="store_true", help="sites' loops under SCHED_FIFO")
+    d.add_argument("--log-dir", metavar="DIR", help="keep the logs and ground truth there")
+    d.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    d.set_defaults(func=cmd_demo)
+    return d
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Run the demo from parsed arguments; 0 if every process exited cleanly."""
+    if args.seed is not None and args.seed < 0:
+        raise ConfigError(f"--seed {args.seed}: must be >= 0")
+    o = DemoOptions(scenario=args.scenario, controller=args.controller, arm=args.arm,
+                    duration_s=args.duration, session=args.session, listen=args.listen,
+                    connect=args.connect, zenoh_config=args.zenoh_config,
+                    delay_ms=args.delay_ms, jitter_ms=args.jitter_ms, loss=args.loss,
+                    seed=args.seed, rate_hz=args.rate_hz, sched_fifo=args.sched_fifo,
+                    log_dir=args.log_dir)
+    stop = {"flag": False}
+
+    def on_sigint(signum: int, frame: Any) -> None:
+        stop["flag"] = True
+
+    old = signal.signal(signal.SIGINT, on_sigint)
+    quiet = bool(args.json)
+    from rich.console import Console
+
+    console = Console(stderr=quiet)
+    live_ctx: Any = contextlib.nullcontext()
+    status: Any = None
+    if not quiet and console.is_terminal:
+        status = console.status("starting remote, proxy and local ...")
+        live_ctx = status
+
+    def on_endpoint(ep: str) -> None:
+        if not quiet:
+            console.print(f"teleop demo: remote listening on [bold]{ep}[/] — other peers can "
+                          f"join with --connect {_connectable(ep)} (session {o.session!r})")
+
+    last_print = [0.0]
+
+    def on_tick(el: float, procs: list[Proc]) -> bool:
+        if stop["flag"]:
+            return False
+        left = "" if o.duration_s is None else f" of {o.duration_s:g} s"
+        text = f"running {el:5.1f} s{left} — {', '.join(p.name for p in procs)} (Ctrl-C stops)"
+        if status is not None:
+            status.update(text)
+        elif not quiet and el - last_print[0] >= 5.0:
+            last_print[0] = el
+            print(text, flush=True)
+        return True
+
+    try:
+        with live_ctx:
+            res = run_demo(o, on_tick=on_tick, on_endpoint=on_endpoint)
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if args.json:
+        print(json.dumps(res.summary))
+    else:
+        _print_summary(console, res.summary)
+    bad = {k: v for k, v in res.exit_codes.items() if v != 0}
+    if bad:
+        print(f"teleop demo: warning: not every process exited cleanly: {bad}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _print_summary(console: Any, s: dict[str, Any]) -> None:
+    from rich.table import Table
+
+    def f(v: Any, unit: str = "", nd: int = 4) -> str:
+        if v is None:
+            return "—"
+        if isinstance(v, float):
+            return f"{v:.{nd}g}{unit}"
+        return f"{v}{unit}"
+
+    t = Table(title=f"teleop demo: {s['controller']} on {s['scenario']} (session {s['session']})")
+    t.add_column("site")
+    for col in ("ticks", "late > 1 ms", "skipped", "jitter p50", "p99", "max", "CPU"):
+        t.add_column(col, justify="right")
+    for side, v in s["sites"].items():
+        t.add_row(side, f(v["ticks"]), f(v["late_ticks"]), f(v["skipped_ticks"]),
+                  f(v["period_jitter_p50_us"], " µs"), f(v["period_jitter_p99_us"], " µs"),
+                  f(v["period_jitter_max_us"], " µs"), f(v["cpu_percent"], " %", 3))
+    console.print(t)
+    c = Table(title="channel")
+    c.add_column("direction")
+    for col in ("sent", "delivered", "dropped", "rejected", "delay p50", "p99", "Ṫ RMS err"):
+        c.add_column(col, justify="right")
+    for name, v in s["channel"].items():
+        c.add_row(name.replace("_", " "), f(v["sent"]), f(v["delivered"]), f(v["dropped"]),
+                  f(v["rejected"]), f(v.get("one_way_delay_p50_ms"), " ms"),
+                  f(v.get("one_way_delay_p99_ms"), " ms"), f(v.get("tdot_rms_error"), "", 3))
+    console.print(c)
+    console.print(f"final position error {f(s['final_position_error'], ' rad')}, RMS "
+                  f"{f(s['rms_position_error'], ' rad')}, min channel energy "
+                  f"{f(s['channel_energy_min'], ' J')}; proxy CPU "
+                  f"{f((s.get('proxy') or {}).get('cpu_percent'), ' %', 3)}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m teleopnet.demo``: the demo without the ``teleop`` command."""
+    p = argparse.ArgumentParser(prog="teleop")
+    sub = p.add_subparsers(dest="command", required=True)
+    add_parser(sub)
+    args = p.parse_args(["demo", *(argv if argv is not None else sys.argv[1:])])
+    try:
+        return cmd_demo(args)
+    except TeleopError as e:
+        print(f"teleop demo: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

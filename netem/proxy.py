@@ -98,6 +98,7 @@ class Bridge:
         self.actual = array("d")
         self.actual_dup = array("d")
         self.pub: Any = None
+        self.last_delay_s: float | None = None  # drawn for the newest packet (telemetry)
 
     def summary(self) -> dict[str, Any]:
         st = self.direction.stats
@@ -144,6 +145,9 @@ class Proxy:
         self.thread = threading.Thread(target=self._release_loop, name="netem-release",
                                        daemon=True)
         self.subs: list[Any] = []
+        self.recorder: Any = None  # teleopnet.recorder.McapRecorder with --record
+        self.record_channel = -1
+        self.unix_minus_mono_ns = time.time_ns() - time.monotonic_ns()
 
     # -- receive (Zenoh callback thread) -------------------------------------------------------
     def on_sample(self, bridge: Bridge, sample: Any) -> None:
@@ -166,6 +170,11 @@ class Proxy:
                 item.original = rel[0]
                 rel.sort()
             item.releases = rel
+            bridge.last_delay_s = rel[0] - t_arr if rel else None
+            if self.recorder is not None:  # O(1) hand-off; formatted by the writer thread
+                self.recorder.put(self.record_channel, self.unix_minus_mono_ns
+                                  + round(t_arr * 1e9), (bridge.name, seq, t_send, t_arr,
+                                                         bridge.last_delay_s, len(rel)))
             if bridge.record:
                 bridge.seq.append(seq)
                 bridge.actual.append(math.nan)
@@ -254,6 +263,11 @@ def build_parser() -> OneLineParser:
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="run this many seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary there")
+    p.add_argument("--record", metavar="PATH.mcap",
+                   help="record every packet's ground truth and the telemetry to an MCAP file")
+    p.add_argument("--telemetry-hz", type=nonneg_float, default=20.0, metavar="HZ",
+                   help="telemetry (ground-truth delays) on teleop/<session>/proxy/telemetry "
+                        "(default: 20; 0: off)")
     return p
 
 
@@ -303,6 +317,35 @@ def write_ground_truth(path: str, proxy: Proxy, meta: dict[str, Any]) -> None:
     np.savez(p, meta=np.array(json.dumps(meta)), **arrays)  # type: ignore[arg-type]
 
 
+def _start_telemetry(args: argparse.Namespace, zs: Any, name: str, proxy: Proxy, scenario: str,
+                     seed: int, record_path: Path | None) -> Any:
+    """The proxy's recorder (``--record``) and telemetry thread (``teleopnet.telemetry``)."""
+    from teleopnet import channels
+    from teleopnet.recorder import McapRecorder, json_bytes
+    from teleopnet.telemetry import ProxyTelemetry
+
+    if record_path is not None:
+        rec = McapRecorder(record_path)
+
+        def enc(item: Any) -> bytes:
+            direction, seq, t_send, t_arr, delay, copies = item
+            return json_bytes({"direction": direction, "seq": seq, "t_send_s": t_send,
+                               "arrival_s": t_arr, "delay_s": delay, "dropped": copies == 0,
+                               "duplicated": copies > 1})
+
+        proxy.record_channel = rec.add_channel(channels.topic("proxy", "packet"), "packet", enc)
+        proxy.recorder = rec
+    tel = (ProxyTelemetry(zs, name, proxy, hz=args.telemetry_hz, recorder=proxy.recorder)
+           if args.telemetry_hz > 0 else None)
+    if proxy.recorder is not None:
+        proxy.recorder.start({"side": "proxy", "session": name, "scenario": scenario,
+                              "seed": seed, "unix_minus_mono_ns": proxy.unix_minus_mono_ns,
+                              "specs": {b.name: repr(b.direction) for b in proxy.bridges}})
+    if tel is not None:
+        tel.start()
+    return tel
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     stop = StopFlag()
@@ -328,14 +371,21 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
             raise ConfigError(f"--ground-truth {args.ground_truth!r}: use a .npz or .csv path")
         if not gt.parent.is_dir():
             raise ConfigError(f"--ground-truth {args.ground_truth!r}: no such directory")
+    record_path = None
+    if args.record:
+        from teleopnet.recorder import check_record_path
+
+        record_path = check_record_path(args.record)
     timer_slack = set_timer_slack(1)  # inherited by the threads created below
     proxy = Proxy(name, specs, seed, record=bool(args.ground_truth))
     zs = transport.open_session(cfg)
+    tel: Any = None
     wall0 = time.monotonic()
     ru0 = resource.getrusage(resource.RUSAGE_SELF)
     try:
         for b in proxy.bridges:
             b.pub = zs.declare_publisher(transport.in_key(name, b.dst), **transport.CONTROL_QOS)
+        tel = _start_telemetry(args, zs, name, proxy, scenario, seed, record_path)
         proxy.start()
         for b in proxy.bridges:
             def cb(sample: Any, b: Bridge = b) -> None:
@@ -355,6 +405,8 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
         transport.close_quietly(*proxy.subs)
         proxy.stop()
+        if tel is not None:
+            tel.stop()
         transport.close_quietly(*(b.pub for b in proxy.bridges), zs)
     cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall * 100.0
     summary: dict[str, Any] = {
@@ -370,6 +422,9 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
             print(f"teleop-netem: error: cannot write --ground-truth {args.ground_truth!r}: "
                   f"{e.strerror or e}", file=sys.stderr)
             return 1
+    if proxy.recorder is not None:
+        summary["recorder"] = proxy.recorder.close(dict(summary))
+        summary["record"] = str(record_path)
     line = json.dumps(summary)
     if args.summary_json:
         try:

@@ -125,6 +125,12 @@ def build_parser(side: str) -> OneLineParser:
     p.add_argument("--log-every", type=int, default=10, metavar="TICKS",
                    help="decimation of --log (default: 10, i.e. 100 Hz at 1 kHz)")
     p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary there")
+    p.add_argument("--record", metavar="PATH.mcap",
+                   help="record every tick (and the telemetry) to an MCAP file (teleop report "
+                        "reads it; Foxglove opens it)")
+    p.add_argument("--telemetry-hz", type=nonneg_float, default=40.0, metavar="HZ",
+                   help="decimated telemetry on teleop/<session>/<side>/telemetry for teleop "
+                        "dash (default: 40; 0: off)")
     return p
 
 
@@ -223,6 +229,25 @@ class StopFlag:
         self.signal = signum
 
 
+def _make_tap(side: str, session_name: str, zs: Any, site: Any, law: Any, sc: Any, clock: Any,
+              dec: Any, record_path: Path | None, telemetry_hz: float) -> Any:
+    """The loop's telemetry/recording hook (``teleopnet.telemetry.LoopTap``), or None."""
+    if record_path is None and telemetry_hz <= 0:
+        return None
+    from teleopnet import lockstep
+    from teleopnet.recorder import McapRecorder
+    from teleopnet.telemetry import LoopTap, SiteTelemetry
+
+    # the background threads must not hold the interpreter lock for the default 5 ms when
+    # the loop wakes up: switch every 100 µs
+    sys.setswitchinterval(1e-4)
+    tel = (SiteTelemetry(zs, session_name, side, law, site.gains, lockstep.delay_bounds(sc),
+                         hz=telemetry_hz) if telemetry_hz > 0 else None)
+    rec = McapRecorder(record_path) if record_path is not None else None
+    return LoopTap(site, clock, dec, recorder=rec, telemetry=tel,
+                   telemetry_hz=telemetry_hz or 40.0)
+
+
 def _matched(pub: Any) -> bool:
     ms = pub.matching_status
     return bool(getattr(ms, "matching", ms))
@@ -264,8 +289,14 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                    if logging else 16)
     timer_slack = set_timer_slack(1)
 
+    record_path = None
+    if args.record:
+        from teleopnet.recorder import check_record_path
+
+        record_path = check_record_path(args.record)
     zs = transport.open_session(cfg)
     link: transport.SiteLink | None = None
+    tap: Any = None
     fault: str | None = None
     fifo_note: str | None = None
     wait_note: str | None = None
@@ -286,6 +317,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                 wait_note = (f"no subscriber of {link.pub_key} after {args.wait_peer:g} s; "
                              "starting anyway")
                 print(f"{prog}: warning: {wait_note}", file=sys.stderr)
+        tap = _make_tap(side, session_name, zs, site, law, sc, clock, dec, record_path,
+                        args.telemetry_hz)
         if args.sched_fifo:
             fifo_note = try_sched_fifo(args.fifo_priority)
             if fifo_note:
@@ -305,6 +338,13 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         rx_log = rec.rx_seq
         rx_seq, rx_ts, rx_tr = rec.rx_seq.append, rec.rx_t_send.append, rec.rx_t_recv.append
         clock.start()
+        if tap is not None:
+            tap.start({"side": side, "session": session_name, "controller": law.name,
+                       "scenario": sc.name, "rate_hz": sc.rate_hz, "dt_s": dt, "n": site.n,
+                       "arm": sc.arm_local if side == "local" else sc.arm_remote,
+                       "has_channel_energy": law.has_channel_energy(),
+                       "beta_r": law.beta_r(site.gains), "sends": list(site.sends)})
+        after_tick = tap.after_tick if tap is not None else None
         while not stop.set:
             t = clock.wait()
             arrived.clear()
@@ -322,7 +362,10 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                         rx_ts(pkt.t_send_s)
                         rx_tr(t)
                 s = try_recv()
+            q_prev = site.q
             out = tick(t, arrived)
+            if after_tick is not None:
+                after_tick(t, q_prev)
             put(encode(out, session_name, side))
             sent += 1
             E_port += dt * site.half.port_power
@@ -341,6 +384,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     finally:
         wall = max(time.monotonic() - wall0, 1e-9)
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
+        if tap is not None:
+            tap.stop()
         if link is not None:
             link.close()
         transport.close_quietly(zs)
@@ -384,6 +429,9 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
             print(f"{prog}: error: cannot write --log {args.log!r}: {e.strerror or e}",
                   file=sys.stderr)
             return 1
+    if tap is not None and tap.recorder is not None:
+        summary["recorder"] = tap.finish(dict(summary))
+        summary["record"] = str(record_path)
     line = json.dumps(summary)
     if args.summary_json:
         try:

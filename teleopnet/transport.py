@@ -44,6 +44,7 @@ __all__ = [
     "CONTROL_QOS",
     "SiteLink",
     "TransportError",
+    "alive_key",
     "check_endpoint",
     "check_session_name",
     "close_quietly",
@@ -51,6 +52,7 @@ __all__ = [
     "open_session",
     "out_key",
     "peer_of",
+    "telemetry_key",
     "zenoh_config",
 ]
 
@@ -100,6 +102,16 @@ def out_key(session: str, side: str) -> str:
 def in_key(session: str, side: str) -> str:
     """What ``side`` subscribes to when a proxy sits in between."""
     return f"teleop/{check_session_name(session)}/{side}/in"
+
+
+def telemetry_key(session: str, side: str) -> str:
+    """Where ``side`` (local, remote or proxy) publishes its decimated telemetry."""
+    return f"teleop/{check_session_name(session)}/{side}/telemetry"
+
+
+def alive_key(session: str, side: str) -> str:
+    """The liveliness token of ``side`` (local, remote or proxy) while it runs."""
+    return f"teleop/{check_session_name(session)}/{side}/alive"
 
 
 def check_endpoint(endpoint: str, flag: str = "endpoint") -> str:

@@ -1,0 +1,334 @@
+"""MCAP recording off the control loop: a bounded hand-off queue and a writer thread.
+
+The loop calls :meth:`McapRecorder.put` once per message: an O(1) append of a tuple of references
+(the tick's arrays are new objects each tick, never mutated afterwards) to a ``deque``; when the
+queue holds ``queue_capacity`` items the message is *dropped and counted* (``dropped``), never
+waited for. The writer thread wakes every ``poll_s`` (no per-message wake-up), formats what is
+queued (the per-tick channel with a ``%`` template, :func:`teleopnet.channels.tick_template`),
+and adds it to the ``mcap`` writer, yielding the interpreter lock between small batches so the
+loop is never held up for long.
+
+Crash safety: the file is chunked (``chunk_size``, 64 KiB ≈ 0.15 s of one site at 1 kHz) and
+zstd-compressed per chunk; the stream is flushed to the kernel after every batch, so a process
+killed with SIGKILL leaves a file whose complete chunks are readable (:func:`read_recording`
+reads a file without its summary section, up to its last complete record). A clean
+:meth:`~McapRecorder.close` writes the summary (indexes, statistics) and the ``summary``
+metadata record (the process's exit summary), so ``mcap.reader.make_reader`` and Foxglove open it
+with random access.
+
+Metadata: a ``run`` record written first (side, session, controller, scenario, rate, clock
+origins, ...; values are JSON-encoded strings, as MCAP metadata is ``str → str``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from teleopnet import channels
+from teleopnet.errors import ConfigError
+
+__all__ = ["McapRecorder", "Recording", "read_recording", "tick_encoder"]
+
+CHUNK_SIZE = 64 * 1024
+QUEUE_CAPACITY = 1 << 14  # ~16 s of one site at 1 kHz
+BATCH = 32  # messages formatted between two yields of the interpreter lock
+
+Encoder = Callable[[Any], bytes]
+
+
+def check_record_path(path: str, flag: str = "--record") -> Path:
+    """A writable ``.mcap`` path, or a one-line :class:`ConfigError`."""
+    p = Path(path)
+    if p.suffix != ".mcap":
+        raise ConfigError(f"{flag} {path!r}: use a path ending in .mcap")
+    if not p.parent.is_dir():
+        raise ConfigError(f"{flag} {path!r}: no such directory {str(p.parent)!r}")
+    if p.is_dir():
+        raise ConfigError(f"{flag} {path!r}: is a directory; give a file name ending in .mcap")
+    return p
+
+
+def tick_encoder(n: int) -> Encoder:
+    """Encoder of a ``/<side>/tick`` item: ``(t_s, q, dq, tau, tau_ext, peer_q, peer_t_send_s,
+    tdot, gamma, kinetic_J, E_ext_J, E_port_J, state, lateness_us)``; ``peer_q`` may be None,
+    ``peer_t_send_s`` NaN before the first packet. ``error`` and ``delay_raw_s`` are derived
+    here, off the loop."""
+    tpl = channels.tick_template(n)
+    nan_vec = (math.nan,) * n
+    fix = channels.fix_nonfinite
+
+    def enc(item: Any) -> bytes:
+        (t, q, dq, tau, tau_ext, peer_q, peer_t, tdot, gamma, ke, e_ext, e_port, state,
+         late_us) = item
+        if peer_q is None:
+            pq: Any = nan_vec
+            err: Any = nan_vec
+        else:
+            pq = tuple(peer_q)
+            err = tuple(q - peer_q)
+        vals = (t, *q, *dq, *tau, *tau_ext, *pq, *err, peer_t, t - peer_t, tdot, gamma, ke,
+                e_ext, e_port, state, late_us)
+        return fix(tpl % vals).encode("ascii")
+
+    return enc
+
+
+def _json_default(o: Any) -> Any:
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    return str(o)
+
+
+def json_bytes(obj: Any) -> bytes:
+    """Compact JSON with NaN/inf as null."""
+    return channels.fix_nonfinite(
+        json.dumps(obj, separators=(",", ":"), default=_json_default)).encode("utf-8")
+
+
+@dataclass
+class RecorderStats:
+    queued: int = 0
+    written: int = 0
+    dropped: int = 0
+    max_queue: int = 0
+    bytes: int = 0
+    errors: int = 0
+    error: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"queued": self.queued, "written": self.written, "dropped": self.dropped,
+                "max_queue": self.max_queue, "bytes": self.bytes, "error": self.error}
+
+
+class McapRecorder:
+    """One MCAP file written by a background thread. ``add_channel`` before ``start``."""
+
+    def __init__(self, path: str | Path, *, queue_capacity: int = QUEUE_CAPACITY,
+                 chunk_size: int = CHUNK_SIZE, poll_s: float = 0.02,
+                 compression: str = "zstd") -> None:
+        self.path = Path(path)
+        self.capacity = int(queue_capacity)
+        self.chunk_size = chunk_size
+        self.poll_s = poll_s
+        self.compression = compression
+        self.stats = RecorderStats()
+        self._q: deque[tuple[int, int, Any]] = deque()
+        self._channels: list[tuple[str, str]] = []  # (topic, schema kind)
+        self._encoders: list[Encoder | None] = []
+        self._ids: list[int] = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._writer: Any = None
+        self._fh: Any = None
+        self.closed = False
+
+    def add_channel(self, topic: str, kind: str, encoder: Encoder | None = None) -> int:
+        """Declare a channel (``kind``: a :data:`teleopnet.channels.SCHEMAS` key); returns the
+        index to pass to :meth:`put`. ``encoder`` turns a queued item into the message bytes
+        (None: items are bytes already)."""
+        if kind not in channels.SCHEMAS:
+            raise ValueError(f"unknown channel kind {kind!r}")
+        self._channels.append((topic, kind))
+        self._encoders.append(encoder)
+        return len(self._channels) - 1
+
+    def start(self, run_meta: dict[str, Any]) -> None:
+        """Open the file, write the header, the ``run`` metadata, schemas and channels, and
+        start the writer thread."""
+        from mcap.writer import CompressionType, Writer
+
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}[self.compression]
+        try:
+            self._fh = self.path.open("wb")
+        except OSError as e:
+            raise ConfigError(f"cannot write the recording {str(self.path)!r}: "
+                              f"{e.strerror or e}") from None
+        w = Writer(self._fh, chunk_size=self.chunk_size, compression=comp)
+        w.start(profile="teleopnet", library="teleopnet")
+        w.add_metadata("run", {k: json.dumps(v, default=_json_default)
+                               for k, v in run_meta.items()})
+        schema_ids: dict[str, int] = {}
+        for topic, kind in self._channels:
+            if kind not in schema_ids:
+                name, _ = channels.SCHEMAS[kind]
+                schema_ids[kind] = w.register_schema(name, "jsonschema",
+                                                     channels.schema_json(kind))
+            self._ids.append(w.register_channel(topic, "json", schema_ids[kind]))
+        self._fh.flush()
+        self._writer = w
+        self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
+        self._thread.start()
+
+    # -- the loop side: never blocks --------------------------------------------------------
+    def put(self, channel: int, log_time_ns: int, item: Any) -> bool:
+        """Queue one message (O(1), no lock, no I/O). False (and counted) if the queue is
+        full or the recorder is closed."""
+        q = self._q
+        if len(q) >= self.capacity or self.closed:
+            self.stats.dropped += 1
+            return False
+        q.append((channel, log_time_ns, item))
+        return True
+
+    # -- the writer thread ------------------------------------------------------------------
+    def _drain(self) -> None:
+        q = self._q
+        st = self.stats
+        w = self._writer
+        ids, encs = self._ids, self._encoders
+        n = len(q)
+        if n > st.max_queue:
+            st.max_queue = n
+        k = 0
+        while q:
+            ch, t_ns, item = q.popleft()
+            try:
+                enc = encs[ch]
+                data = enc(item) if enc is not None else item
+                w.add_message(ids[ch], log_time=t_ns, data=data, publish_time=t_ns,
+                              sequence=st.written)
+            except Exception as e:  # a bad item must not kill the recording
+                st.errors += 1
+                if st.error is None:
+                    st.error = f"{type(e).__name__}: {e}"
+                continue
+            st.written += 1
+            st.bytes += len(data)
+            k += 1
+            if k % BATCH == 0:
+                time.sleep(0)  # let the control loop take the interpreter lock
+        self._fh.flush()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.poll_s):
+            try:
+                self._drain()
+            except OSError as e:  # disk full ...: stop writing, keep the loop running
+                self.stats.error = f"writing {self.path}: {e.strerror or e}"
+                self.closed = True
+                return
+        with contextlib.suppress(OSError):
+            self._drain()
+
+    def close(self, summary: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Stop the thread, write what is queued, the ``summary`` metadata and the MCAP
+        summary section. Returns the statistics (``dropped`` counts full-queue drops)."""
+        if self._thread is not None and not self.closed:
+            self._stop.set()
+            self._thread.join()
+        self.closed = True
+        self.stats.queued = self.stats.written + len(self._q)
+        w = self._writer
+        if w is not None:
+            try:
+                if summary is not None:
+                    w.add_metadata("summary", {"json": json.dumps(summary,
+                                                                  default=_json_default)})
+                w.finish()
+                self._fh.close()
+            except (OSError, ValueError) as e:
+                self.stats.error = f"finishing {self.path}: {e}"
+            self._writer = None
+        return self.stats.as_dict()
+
+
+# -- reading --------------------------------------------------------------------------------
+
+@dataclass
+class Recording:
+    """What a (possibly truncated) recording holds."""
+
+    path: Path
+    metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
+    schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)  # id → name, enc
+    channels: dict[int, tuple[str, int, str]] = field(default_factory=dict)  # topic, schema, enc
+    messages: dict[str, list[tuple[int, dict[str, Any]]]] = field(default_factory=dict)
+    complete: bool = False  # the footer was read (closed cleanly)
+    truncated_error: str | None = None
+
+    @property
+    def run(self) -> dict[str, Any]:
+        return self.metadata.get("run", {})
+
+    @property
+    def summary(self) -> dict[str, Any] | None:
+        s = self.metadata.get("summary")
+        return s.get("json") if s else None
+
+    def topic(self, name: str) -> list[dict[str, Any]]:
+        return [m for _, m in self.messages.get(name, [])]
+
+    def sides(self) -> list[str]:
+        return sorted({t.split("/")[1] for t in self.messages if t.count("/") == 2})
+
+
+def iter_records(path: str | Path) -> Iterator[Any]:
+    """The MCAP records of ``path`` in order, stopping quietly at a truncated tail."""
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as f:
+        it = iter(StreamReader(f).records)
+        while True:
+            try:
+                rec = next(it)
+            except StopIteration:
+                return
+            except Exception as e:  # the tail of a file cut by a crash
+                yield e
+                return
+            yield rec
+
+
+def read_recording(path: str | Path, topics: set[str] | None = None) -> Recording:
+    """Read every record of a recording (complete or cut by a crash), decoding JSON messages.
+    Raises :class:`ConfigError` (one line) if it is not an MCAP file at all."""
+    from mcap.records import Channel, Footer, Message, Metadata, Schema
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{str(p)!r}: no such recording (an .mcap file written with --record)")
+    rec = Recording(p)
+    first = True
+    for r in iter_records(p):
+        if isinstance(r, Exception):
+            if first:
+                raise ConfigError(f"{str(p)!r} is not an MCAP recording ({type(r).__name__}: "
+                                  f"{r})") from None
+            rec.truncated_error = f"{type(r).__name__}: {r}"
+            break
+        first = False
+        if isinstance(r, Message):
+            ch = rec.channels.get(r.channel_id)
+            if ch is None or (topics is not None and ch[0] not in topics):
+                continue
+            try:
+                m = json.loads(r.data)
+            except ValueError:
+                continue
+            rec.messages.setdefault(ch[0], []).append((r.log_time, m))
+        elif isinstance(r, Channel):
+            rec.channels[r.id] = (r.topic, r.schema_id, r.message_encoding)
+        elif isinstance(r, Schema):
+            rec.schemas[r.id] = (r.name, r.encoding, r.data)
+        elif isinstance(r, Metadata):
+            rec.metadata[r.name] = {k: _loads(v) for k, v in r.metadata.items()}
+        elif isinstance(r, Footer):
+            rec.complete = True
+    return rec
+
+
+def _loads(v: str) -> Any:
+    try:
+        return json.loads(v)
+    except ValueError:
+        return v

@@ -6,14 +6,34 @@ with the packets that arrived since the last tick. A tick is:
 
 1. *receive*: every arrived packet feeds the Ṫ estimator (Remark 4); the newest by sender time
    wins, older ones (reordered, duplicated) are ignored;
+   every sequence number is used at most once (a duplicate or a packet too late for the window
+   of :data:`SEQ_WINDOW` counts as ignored);
 2. *peer view*: the newest payload; a wave older than ``wave_hold_s`` at the receiver is lost
    and, with ``wave_loss = "zero"`` (the default, passive), replaced by the zero wave; with
-   ``"hold"`` the last wave is repeated (not passive, Remark 5: for comparison only);
-3. *control*: the law half's pure ``step`` → torque τ_i and the payload to send;
+   ``"hold"`` the last wave is repeated (not passive, Remark 5: for comparison only); with
+   ``"energy-bounded"`` the last wave is held, or scaled down, only while the wave energy
+   received so far covers what it would output (below);
+3. *control*: the law half's pure ``step`` → torque τ_i and the payload to send; with
+   ``tdpa = true`` the time-domain passivity controller (``teleopnet.tdpa``) then adds just the
+   damping that keeps the two-port's observed energy ≥ 0;
 4. *actuate*: A2 gravity pre-compensation and the sign of eq. (1): the local arm receives
    ``g_l − τ_l`` (its torque is subtracted), the remote arm ``τ_r + g_r``; plus the human's
    ``τ_h`` (local) or the environment's ``−τ_e`` (remote). The arm integrates one period with the
    torque held (``Arm.step``).
+
+Energy-bounded wave reconstruction. A wave sample ``s`` stands for the energy ``½|s|² dt`` its
+sender put into the channel for one period (power ``½(|s⁺|² − |s⁻|²)``, (13)). The site keeps a
+budget: every newly received wave sample (also a reordered one that is never applied, each once)
+credits ``½|s|² dt``; every tick debits what the wave it applies releases, ``½|s_out|² dt`` (before
+the γ of (24), which only lowers it). When the fresh wave is missing the last one is held while
+the budget covers it, then scaled so that it uses exactly the rest, then zero. So the energy a
+site takes out of the channel never exceeds the energy that reached it, which never exceeds what
+the peer put in: the channel energy (25) stays ≥ 0 under any loss, reordering or duplication.
+
+Peer restarts: :meth:`Site.reset_peer` (the real-time loop calls it when the decoder sees a new
+epoch of the peer, or the peer's liveliness token disappears) forgets the peer's packets, the Ṫ
+estimate, the budget and the TDPA observers, and puts the site in safe hold (with a safety
+layer), from which it resumes through the ramp when the new peer's packets arrive.
 """
 
 from __future__ import annotations
@@ -29,6 +49,8 @@ from teleopnet.errors import ConfigError
 from teleopnet.laws.base import Half, Law, Measurement, PeerView, Side
 from teleopnet.packet import Packet, Vec
 from teleopnet.safety import RUNNING, SAFE_HOLD, SafetyConfig, SafetyMonitor
+from teleopnet.tdpa import FIELD as TDPA_FIELD
+from teleopnet.tdpa import PassivityController
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -37,7 +59,10 @@ if TYPE_CHECKING:
     from teleopnet.environment import Environment
     from teleopnet.human import Human
 
-WaveLoss = Literal["zero", "hold"]
+WaveLoss = Literal["zero", "hold", "energy-bounded"]
+WAVE_LOSSES = ("zero", "hold", "energy-bounded")
+#: sequence numbers a site remembers to use each packet at most once
+SEQ_WINDOW = 256
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,16 +72,22 @@ class ReceivePolicy:
     ``wave_hold_s``: how long after its arrival a wave sample stays valid (s). It covers the
     sender period stretched by a growing delay and the jitter between arrivals; past it the
     sample counts as lost. ``wave_loss``: what a lost wave becomes (``zero``: passive;
-    ``hold``: repeat the last one, not passive).
+    ``hold``: repeat the last one, not passive; ``energy-bounded``: hold or scale it within
+    the received energy, passive). ``tdpa``: run the time-domain passivity controller
+    (``teleopnet.tdpa``; both sites must agree, it adds a payload field).
     """
 
     wave_loss: WaveLoss = "zero"
     wave_hold_s: float = 0.004
     delay_rate: DelayRateConfig = field(default_factory=DelayRateConfig)
+    tdpa: bool = False
 
     def __post_init__(self) -> None:
-        if self.wave_loss not in ("zero", "hold"):
-            raise ConfigError(f"site.wave_loss = {self.wave_loss!r}: choose zero or hold")
+        if self.wave_loss not in WAVE_LOSSES:
+            raise ConfigError(f"site.wave_loss = {self.wave_loss!r}: choose one of "
+                              f"{', '.join(WAVE_LOSSES)}")
+        if not isinstance(self.tdpa, bool):
+            raise ConfigError(f"site.tdpa = {self.tdpa!r}: must be true or false")
         if not (math.isfinite(self.wave_hold_s) and self.wave_hold_s > 0):
             raise ConfigError(f"site.wave_hold_s = {self.wave_hold_s!r}: must be > 0 (seconds)")
 
@@ -92,6 +123,11 @@ class Site:
         self.half: Half = half_cls(gains, arm, dt_s)
         self.sends = law.LOCAL_SENDS if side == "local" else law.REMOTE_SENDS
         self.receives = law.REMOTE_SENDS if side == "local" else law.LOCAL_SENDS
+        self.tdpa: PassivityController | None = None
+        if self.policy.tdpa:
+            self.tdpa = PassivityController(side, self.n, dt_s)
+            self.sends = (*self.sends, TDPA_FIELD)
+            self.receives = (*self.receives, TDPA_FIELD)
         self.waves = tuple(k for k in self.receives if k in law.WAVE_FIELDS)
         self.gravity_compensated = law.GRAVITY_COMPENSATED
         self.human = human
@@ -106,6 +142,12 @@ class Site:
         self.received = 0
         self.ignored_old = 0
         self.waves_lost_ticks = 0
+        self.waves_scaled_ticks = 0  # energy-bounded: the held wave was scaled down
+        self.peer_resets = 0
+        self._max_seq = -1
+        self._seen = 0  # bit i: seq _max_seq − i was received
+        self._budget = 0.0  # energy-bounded: wave energy received and not yet output
+        self._energy_bounded = self.policy.wave_loss == "energy-bounded"
         # last tick's outputs (telemetry, energy bookkeeping)
         self.tau = np.zeros(self.n)  # the tutorial's τ_i
         self._no_ext = np.zeros(self.n)
@@ -128,19 +170,77 @@ class Site:
 
     # -- receive -----------------------------------------------------------------------------
     def receive(self, t_recv_s: float, packet: Packet) -> None:
-        """Feed one arrived packet (any order, duplicates allowed)."""
+        """Feed one arrived packet (any order, duplicates allowed: each is used once)."""
+        seq = packet.seq
+        d = self._max_seq - seq
+        if d < 0:
+            self._seen = ((self._seen << -d) | 1) & ((1 << SEQ_WINDOW) - 1) \
+                if -d < SEQ_WINDOW else 1
+            self._max_seq = seq
+        elif d >= SEQ_WINDOW or (self._seen >> d) & 1:
+            self.ignored_old += 1  # a duplicate, or too late to tell
+            return
+        else:
+            self._seen |= 1 << d
         self.received += 1
         self.estimator.update(t_recv_s, packet.t_send_s)
+        if self._energy_bounded:
+            pl = packet.payload
+            for k in self.waves:
+                w = pl[k]
+                self._budget += 0.5 * self.dt_s * float(np.dot(w, w))
         if self.newest is None or packet.t_send_s > self.newest.t_send_s:
             self.newest = packet
             self.newest_arrival_s = t_recv_s
         else:
             self.ignored_old += 1
 
+    def reset_peer(self, t_s: float, reason: str) -> None:
+        """The peer restarted or is gone: forget its packets and go to safe hold (module doc)."""
+        self.peer_resets += 1
+        if self.safety is not None:
+            self.safety.enter_hold(t_s, reason, self.q, self.newest_arrival_s)
+        self.newest = None
+        self._applied = None
+        self._zeroed = False
+        self._max_seq, self._seen, self._budget = -1, 0, 0.0
+        self.view.values.update(self._defaults)
+        self.view.received = False
+        self.estimator = DelayRateEstimator(self.policy.delay_rate)
+        if self.tdpa is not None:
+            self.tdpa.reset()
+
+    def _bound_waves(self, newest: Packet) -> None:
+        """Energy-bounded reconstruction: the view's waves within the budget (module doc)."""
+        view, pl = self.view, newest.payload
+        e = 0.0
+        for k in self.waves:
+            w = pl[k]
+            e += 0.5 * self.dt_s * float(np.dot(w, w))
+        if e <= self._budget:
+            self._budget -= e
+            for k in self.waves:
+                view.values[k] = pl[k]
+            return
+        c = math.sqrt(self._budget / e) if self._budget > 0.0 else 0.0
+        self._budget = 0.0
+        self.waves_scaled_ticks += 1
+        for k in self.waves:
+            view.values[k] = c * pl[k]
+
     def _peer_view(self, t_s: float) -> PeerView:
         view = self.view
         newest = self.newest
-        if newest is not None:
+        if newest is not None and self._energy_bounded:
+            if newest is not self._applied:
+                view.values.update(newest.payload)
+                view.received = True
+                self._applied = newest
+            elif self.waves and t_s - self.newest_arrival_s > self.policy.wave_hold_s:
+                self.waves_lost_ticks += 1
+            if self.waves:
+                self._bound_waves(newest)
+        elif newest is not None:
             if newest is not self._applied:
                 view.values.update(newest.payload)
                 view.received = True
@@ -174,6 +274,10 @@ class Site:
         tau, payload = self.half.step(meas, view)
         if sm is not None:
             tau, payload = self._supervise(sm, t_s, tau, payload)
+        pc = self.tdpa
+        if pc is not None:
+            tau = pc.step(tau, self.dq, view.values[TDPA_FIELD])
+            payload[TDPA_FIELD] = pc.E_in.copy()
         self.tau = tau
         self.actuate(t_s, tau)
         pkt = Packet(self.seq, t_s, payload)

@@ -6,6 +6,8 @@ key      msgpack type                 meaning
 ``v``    int                          wire version (:data:`WIRE_VERSION`); checked first
 ``ses``  str (≤ 64 chars)             session name: both sites and the proxy use the same
 ``side`` str ``local`` | ``remote``   the sender's side
+``ep``   int ≥ 0                      the sender's *epoch*: its wall clock (ns since 1970) when
+                                      the process started; a new epoch is a restarted peer
 ``seq``  int ≥ 0                      the sender's sequence number (from 0, +1 per tick)
 ``t``    float64                      the sender's clock ``f(t)`` (s, monotonic, since start)
 ``p``    map str → array of float64   the law's payload: exactly the names the sender's half
@@ -20,11 +22,28 @@ dimension, finite values, session and side. Any failure raises :class:`WireError
 :class:`~teleopnet.errors.DecodeError`) whose ``reason`` is one of :data:`REASONS` and whose
 message is one line; no other exception type ever leaves :func:`decode`. A :class:`Decoder`
 binds the expectations of one receiver and counts rejections by reason (:class:`WireStats`).
+
+Stream checks (:class:`Decoder`, stateful): per peer epoch a sliding replay window of
+:data:`REPLAY_WINDOW` sequence numbers accepts every sequence number at most once (a late or
+reordered packet inside the window is accepted once; a repeat is ``replay``, one older than the
+window ``old_seq``); a packet of an older epoch is ``old_epoch`` (a replayed recording or a
+leftover of the peer's previous run); a newer epoch is a restarted peer (``Decoder.restarts``,
+``Decoder.new_epoch``) and resets the window. A packet newer than all so far must not go back in
+sender time (``time_backwards``) and must not claim that more sender time has passed since the
+newest packet than receiver time plus ``max_ahead_s`` (``time_future``).
+
+Signed packets (``teleopnet.auth``, ``--key-file``): ``msgpack map || epoch (8 bytes) || seq (8
+bytes) || HMAC-SHA256 tag (32 bytes)``. With a key the :class:`Decoder` verifies the tag over
+everything before it *before* msgpack sees a byte (``unsigned``/``bad_tag``), runs the replay
+window on the trailer's (epoch, seq), then decodes and requires the header to carry the same
+epoch and sequence number (``auth_mismatch``). :func:`peek_header` reads the header of a signed
+packet without the key (the proxy forwards the bytes untouched).
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -48,7 +67,7 @@ __all__ = [
 ]
 
 #: bump on any incompatible change of the layout above
-WIRE_VERSION = 1
+WIRE_VERSION = 2
 #: a packet larger than this is refused before msgpack sees it
 MAX_PACKET_BYTES = 16384
 #: the longest vector accepted (a decoded array longer than this is refused while parsing)
@@ -58,12 +77,26 @@ MAX_MAP_LEN = 16
 _T_ABS_MAX = 1e10  # as the Ṫ estimator: beyond ±1e10 s a timestamp is garbage
 
 SIDES = ("local", "remote")
-_KEYS = frozenset({"v", "ses", "side", "seq", "t", "p"})
+_KEYS = frozenset({"v", "ses", "side", "ep", "seq", "t", "p"})
+#: sequence numbers remembered per epoch (a late packet up to this many behind is accepted once)
+REPLAY_WINDOW = 256
+#: a packet may claim at most this much more sender time than receiver time passed (s)
+MAX_AHEAD_S = 1.0
+#: the sender's epoch may be at most this far ahead of the receiver's wall clock (ns)
+_EPOCH_AHEAD_NS = 86_400 * 10**9
+#: length of the trailer of a signed packet: epoch, seq, tag
+TRAILER_BYTES = 8 + 8 + 32
+#: this process's epoch (see the table above)
+PROCESS_EPOCH = time.time_ns()
 
 #: every ``WireError.reason``
 REASONS = (
     "not_bytes", "too_large", "not_msgpack", "not_map", "version", "keys", "type", "session",
     "side", "fields", "dimension", "non_finite", "range",
+    # stream checks (Decoder)
+    "replay", "old_seq", "old_epoch", "time_backwards", "time_future",
+    # signed packets (teleopnet.auth)
+    "unsigned", "bad_tag", "auth_mismatch",
 )
 
 
@@ -78,10 +111,11 @@ class WireError(DecodeError):
 class WireStats:
     """Decoded and rejected packet counts, rejections by reason; the last message per reason."""
 
-    __slots__ = ("accepted", "last_message", "rejected", "rejected_by_reason")
+    __slots__ = ("accepted", "last_message", "rejected", "rejected_by_reason", "restarts")
 
     def __init__(self) -> None:
         self.accepted = 0
+        self.restarts = 0
         self.rejected = 0
         self.rejected_by_reason: dict[str, int] = {}
         self.last_message: dict[str, str] = {}
@@ -96,16 +130,17 @@ class WireStats:
 
     def as_dict(self) -> dict[str, Any]:
         return {"accepted": self.accepted, "rejected": self.rejected,
-                "rejected_by_reason": dict(self.rejected_by_reason)}
+                "rejected_by_reason": dict(self.rejected_by_reason),
+                "peer_restarts": self.restarts}
 
 
 # -- encode ---------------------------------------------------------------------------------
 
-def encode(packet: Packet, session: str, side: str) -> bytes:
+def encode(packet: Packet, session: str, side: str, epoch: int = PROCESS_EPOCH) -> bytes:
     """The msgpack bytes of ``packet`` (floats as float64). About 3 µs for two 2-vectors."""
     p = {k: v.tolist() for k, v in packet.payload.items()}
     return msgpack.packb(
-        {"v": WIRE_VERSION, "ses": session, "side": side, "seq": packet.seq,
+        {"v": WIRE_VERSION, "ses": session, "side": side, "ep": epoch, "seq": packet.seq,
          "t": float(packet.t_send_s), "p": p},
         use_bin_type=True,
     )
@@ -113,19 +148,29 @@ def encode(packet: Packet, session: str, side: str) -> bytes:
 
 # -- decode ---------------------------------------------------------------------------------
 
-def _unpack(data: Any) -> dict[Any, Any]:
+def check_bytes(data: Any) -> None:
+    """Type and size of a packet (before anything else reads it)."""
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise WireError("not_bytes", f"packet is a {type(data).__name__}, not bytes")
     size = len(data) if not isinstance(data, memoryview) else data.nbytes
     if size > MAX_PACKET_BYTES:
         raise WireError("too_large", f"packet of {size} bytes exceeds {MAX_PACKET_BYTES} bytes")
+
+
+def _unpack(data: Any, trailer_ok: bool = False) -> dict[Any, Any]:
+    check_bytes(data)
     try:
         obj = msgpack.unpackb(
             data, raw=False, use_list=True, strict_map_key=True,
             max_str_len=MAX_STR_LEN, max_bin_len=0, max_ext_len=0,
             max_array_len=MAX_DOF, max_map_len=MAX_MAP_LEN,
         )
-    except Exception as e:  # msgpack raises ValueError, TypeError, StackError, ExtraData ...
+    except msgpack.ExtraData as e:
+        if not (trailer_ok and len(e.extra) == TRAILER_BYTES):
+            raise WireError("not_msgpack", f"not a valid msgpack packet ({len(e.extra)} bytes "
+                                           "after the map)") from None
+        obj = e.unpacked
+    except Exception as e:  # msgpack raises ValueError, TypeError, StackError ...
         msg = str(e).replace("\n", " ")[:120]
         raise WireError("not_msgpack", f"not a valid msgpack packet ({type(e).__name__}: {msg})"
                         ) from None
@@ -154,8 +199,10 @@ def _short(x: Any) -> str:
 
 
 def peek_header(data: Any) -> tuple[str, str, int, float]:
-    """``(session, side, seq, t)`` of a packet, validating the header only (the proxy's view)."""
-    return _header(_unpack(data))
+    """``(session, side, seq, t)`` of a packet, signed or not, validating the header only (the
+    proxy's view; it cannot check a tag)."""
+    ses, side, _, seq, t = _header(_unpack(data, trailer_ok=True))
+    return ses, side, seq, t
 
 
 def _bad_keys(obj: dict[Any, Any]) -> None:
@@ -172,10 +219,17 @@ def decode(data: Any, *, session: str, expect_side: str, fields: Sequence[str], 
     """Validate ``data`` and build the packet; :class:`WireError` (one line) on any problem.
 
     ``expect_side`` is the side the packet must come from (the peer's), ``fields`` the payload
-    names the peer's half sends, ``n`` the DOF (length of every vector).
+    names the peer's half sends, ``n`` the DOF (length of every vector). Stateless: the stream
+    checks are the :class:`Decoder`'s.
     """
+    return decode_full(data, session=session, expect_side=expect_side, fields=fields, n=n)[1]
+
+
+def decode_full(data: Any, *, session: str, expect_side: str, fields: Sequence[str], n: int
+                ) -> tuple[int, Packet]:
+    """:func:`decode` that also returns the sender's epoch."""
     obj = _unpack(data)
-    ses, side, seq, t = _header(obj)
+    ses, side, ep, seq, t = _header(obj)
     if ses != session:
         raise WireError("session", f"packet of session {_short(ses)}, expected {session!r}")
     if side != expect_side:
@@ -202,20 +256,24 @@ def decode(data: Any, *, session: str, expect_side: str, fields: Sequence[str], 
             if x - x != 0.0:  # inf - inf and nan - nan are nan
                 raise WireError("non_finite", f"payload {name!r} holds {x!r}")
         payload[name] = np.array(vals, dtype=np.float64)
-    return Packet(seq, t, payload)
+    return ep, Packet(seq, t, payload)
 
 
-def _header(obj: dict[Any, Any]) -> tuple[str, str, int, float]:
+def _header(obj: dict[Any, Any]) -> tuple[str, str, int, int, float]:
     _check_version(obj)
     if obj.keys() != _KEYS:
         _bad_keys(obj)
-    ses, side, seq, t = obj["ses"], obj["side"], obj["seq"], obj["t"]
+    ses, side, ep, seq, t = obj["ses"], obj["side"], obj["ep"], obj["seq"], obj["t"]
     if type(ses) is not str:
         raise WireError("type", f"session 'ses' is a {type(ses).__name__}, not a str")
     if type(side) is not str:
         raise WireError("type", f"side is a {type(side).__name__}, not a str")
     if side not in SIDES:
         raise WireError("side", f"side {_short(side)} is neither 'local' nor 'remote'")
+    if type(ep) is not int:
+        raise WireError("type", f"epoch 'ep' is a {type(ep).__name__}, not an int")
+    if not 0 <= ep < 2**63:
+        raise WireError("range", f"epoch {ep} is outside [0, 2**63)")
     if type(seq) is not int:
         raise WireError("type", f"seq is a {type(seq).__name__}, not an int")
     if not 0 <= seq < 2**63:
@@ -226,28 +284,115 @@ def _header(obj: dict[Any, Any]) -> tuple[str, str, int, float]:
         raise WireError("non_finite", f"sender time 't' is {t!r}")
     if not -_T_ABS_MAX <= t <= _T_ABS_MAX:
         raise WireError("range", f"sender time 't' = {t!r} s is beyond ±1e10 s")
-    return ses, side, seq, t
+    return ses, side, ep, seq, t
 
 
 class Decoder:
-    """The decoder of one receiver: its session, the peer's side, fields and DOF, and stats."""
+    """The decoder of one receiver: its session, the peer's side, fields and DOF, the stream
+    checks (replay window, epochs, sender-time jumps), optionally a key (``auth``), and stats.
 
-    __slots__ = ("expect_side", "fields", "n", "session", "stats")
+    ``new_epoch`` is True right after a packet opened a newer epoch than a previous one (the
+    peer restarted: the caller drops what it buffered from the old run and resets its view).
+    """
 
-    def __init__(self, *, session: str, expect_side: str, fields: Sequence[str], n: int) -> None:
+    __slots__ = ("_ep", "_max_seq", "_seen", "_t_recv", "_t_send", "auth", "expect_side",
+                 "fields", "max_ahead_s", "n", "new_epoch", "session", "stats", "window")
+
+    def __init__(self, *, session: str, expect_side: str, fields: Sequence[str], n: int,
+                 auth: Any = None, window: int = REPLAY_WINDOW,
+                 max_ahead_s: float = MAX_AHEAD_S) -> None:
         self.session = session
         self.expect_side = expect_side
         self.fields = tuple(fields)
         self.n = n
+        self.auth = auth  #: a ``teleopnet.auth.Authenticator`` or None
+        self.window = window
+        self.max_ahead_s = max_ahead_s
         self.stats = WireStats()
+        self.new_epoch = False
+        self._ep = -1  # no packet yet
+        self._max_seq = -1
+        self._seen = 0  # bit i: seq _max_seq − i was accepted
+        self._t_send = -math.inf
+        self._t_recv = -math.inf
 
-    def decode(self, data: Any) -> Packet:
-        """Like :func:`decode`; counts the outcome. Raises :class:`WireError`."""
+    def decode(self, data: Any, t_recv_s: float | None = None) -> Packet:
+        """Validate ``data`` (received at ``t_recv_s`` on this site's clock, if known) and
+        count the outcome. Raises :class:`WireError`; nothing else escapes."""
+        self.new_epoch = False
         try:
-            pkt = decode(data, session=self.session, expect_side=self.expect_side,
-                         fields=self.fields, n=self.n)
+            pkt = self._decode(data, t_recv_s)
         except WireError as e:
             self.stats.count(e)
             raise
+        except Exception as e:  # defence in depth: a bug must not stop the loop
+            err = WireError("not_msgpack", f"undecodable packet ({type(e).__name__})")
+            self.stats.count(err)
+            raise err from None
         self.stats.accepted += 1
         return pkt
+
+    def _decode(self, data: Any, t_recv_s: float | None) -> Packet:
+        if self.auth is not None:
+            check_bytes(data)
+            body, t_ep, t_seq = self.auth.verify(bytes(data))  # before msgpack reads a byte
+            self._check_stream(t_ep, t_seq)
+            ep, pkt = decode_full(body, session=self.session, expect_side=self.expect_side,
+                                  fields=self.fields, n=self.n)
+            if ep != t_ep or pkt.seq != t_seq:
+                raise WireError("auth_mismatch", f"header epoch/seq {ep}/{pkt.seq} differ from "
+                                                 f"the signed {t_ep}/{t_seq}")
+        else:
+            ep, pkt = decode_full(data, session=self.session, expect_side=self.expect_side,
+                                  fields=self.fields, n=self.n)
+            self._check_stream(ep, pkt.seq)
+        self._check_time(ep, pkt, t_recv_s)
+        self._commit(ep, pkt, t_recv_s)
+        return pkt
+
+    def _check_stream(self, ep: int, seq: int) -> None:
+        if ep < self._ep:
+            raise WireError("old_epoch", f"packet of the peer's epoch {ep}, older than its "
+                                         f"current {self._ep} (a replay or a previous run)")
+        if ep > time.time_ns() + _EPOCH_AHEAD_NS:
+            raise WireError("range", f"epoch {ep} is more than a day ahead of this clock")
+        if ep > self._ep:
+            return  # a new (or the first) epoch: the window starts over
+        d = self._max_seq - seq
+        if d < 0:
+            return
+        if d >= self.window:
+            raise WireError("old_seq", f"seq {seq} is {d} behind the newest {self._max_seq} "
+                                       f"(window {self.window})")
+        if (self._seen >> d) & 1:
+            raise WireError("replay", f"seq {seq} was already received")
+
+    def _check_time(self, ep: int, pkt: Packet, t_recv_s: float | None) -> None:
+        if ep != self._ep or pkt.seq <= self._max_seq:
+            return
+        t = pkt.t_send_s
+        if t < self._t_send:
+            raise WireError("time_backwards", f"seq {pkt.seq} has sender time {t:.6f} s, before "
+                                              f"the newest packet's {self._t_send:.6f} s")
+        if t_recv_s is not None and (t - self._t_send) - (t_recv_s - self._t_recv) \
+                > self.max_ahead_s:
+            raise WireError("time_future", f"sender time jumped {t - self._t_send:.3f} s ahead "
+                                           f"in {t_recv_s - self._t_recv:.3f} s")
+
+    def _commit(self, ep: int, pkt: Packet, t_recv_s: float | None) -> None:
+        seq = pkt.seq
+        if ep != self._ep:
+            if self._ep >= 0:
+                self.new_epoch = True
+                self.stats.restarts += 1
+            self._ep, self._max_seq, self._seen = ep, seq, 1
+        elif seq > self._max_seq:
+            shift = seq - self._max_seq
+            self._seen = ((self._seen << shift) | 1) & ((1 << self.window) - 1) \
+                if shift < self.window else 1
+            self._max_seq = seq
+        else:
+            self._seen |= 1 << (self._max_seq - seq)
+            return  # a late packet: the newest's times stay
+        self._t_send = pkt.t_send_s
+        self._t_recv = t_recv_s if t_recv_s is not None else -math.inf

@@ -32,7 +32,7 @@ KW: dict[str, Any] = {"session": "pair1", "expect_side": "local", "fields": FIEL
 
 
 def good_map(**changes: Any) -> dict[str, Any]:
-    m: dict[str, Any] = {"v": WIRE_VERSION, "ses": "pair1", "side": "local", "seq": 7,
+    m: dict[str, Any] = {"v": WIRE_VERSION, "ses": "pair1", "side": "local", "ep": 1, "seq": 7,
                          "t": 1.5, "p": {"s_plus": [0.1, -0.2], "q": [0.3, 0.4]}}
     for k, v in changes.items():
         if v is DEL:
@@ -184,14 +184,15 @@ def test_dimension_message_names_both_dofs() -> None:
 def test_decoder_counts_rejections_by_reason() -> None:
     dec = Decoder(**KW)
     good = pack(good_map())
-    for data in (good, b"\xc1", pack(good_map(v=9)), pack(good_map(v=9)), good):
+    nxt = pack(good_map(seq=8, t=1.501))
+    for data in (good, b"\xc1", pack(good_map(v=9)), pack(good_map(v=9)), nxt, good):
         try:
             dec.decode(data)
         except DecodeError:
             pass
     assert dec.stats.accepted == 2
-    assert dec.stats.rejected == 3
-    assert dec.stats.rejected_by_reason == {"not_msgpack": 1, "version": 2}
+    assert dec.stats.rejected == 4
+    assert dec.stats.rejected_by_reason == {"not_msgpack": 1, "version": 2, "replay": 1}
     assert "wire version 9" in dec.stats.last_message["version"]
 
 
@@ -223,8 +224,9 @@ msgpack_values = st.recursive(
     st.none() | st.booleans() | st.integers(-(2**64), 2**64 - 1) | st.floats()
     | st.text(max_size=80) | st.binary(max_size=20),
     lambda kids: st.lists(kids, max_size=8)
-    | st.dictionaries(st.text(max_size=8) | st.sampled_from(["v", "ses", "side", "seq", "t", "p",
-                                                             "q", "s_plus"]), kids, max_size=8),
+    | st.dictionaries(st.text(max_size=8) | st.sampled_from(["v", "ses", "side", "ep", "seq", "t",
+                                                             "p", "q", "s_plus"]), kids,
+                      max_size=8),
     max_leaves=30,
 )
 
@@ -239,7 +241,7 @@ def test_fuzz_random_msgpack_objects(obj: Any) -> None:
     only_decode_error(data)
 
 
-@given(key=st.sampled_from(["v", "ses", "side", "seq", "t", "p"]), value=msgpack_values)
+@given(key=st.sampled_from(["v", "ses", "side", "ep", "seq", "t", "p"]), value=msgpack_values)
 @settings(max_examples=500, deadline=None)
 def test_fuzz_one_field_of_a_good_packet(key: str, value: Any) -> None:
     try:

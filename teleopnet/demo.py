@@ -180,6 +180,7 @@ class DemoOptions:
     rate_hz: float | None = None
     sched_fifo: bool = False
     log_dir: str | None = None
+    record_dir: str | None = None  # --record DIR: local.mcap, remote.mcap, proxy.mcap there
     site_args: list[str] = field(default_factory=list)
 
 
@@ -268,6 +269,12 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
         log_dir = Path(tmp.name)
     py = [sys.executable, "-m"]
     paths = {k: log_dir / f"{k}.npz" for k in ("local", "remote", "ground_truth")}
+    rec_dir = Path(o.record_dir) if o.record_dir else None
+    if rec_dir is not None:
+        rec_dir.mkdir(parents=True, exist_ok=True)
+
+    def rec(side: str) -> list[str]:
+        return ["--record", str(rec_dir / f"{side}.mcap")] if rec_dir is not None else []
     procs: list[Proc] = []
     codes: dict[str, int] = {}
     try:
@@ -278,7 +285,8 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
             flags += [x for e in o.connect for x in ("--connect", e)]
             remote = Proc("teleop-remote",
                           [*py, "sites.remote", *_common_args(o), *flags, *_site_args(o),
-                           "--log", str(paths["remote"])], log_dir / "remote.stderr")
+                           "--log", str(paths["remote"]), *rec("remote")],
+                          log_dir / "remote.stderr")
             try:
                 remote.wait_ready()
             except TeleopError:
@@ -293,12 +301,13 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
         ep = _connectable(endpoint)
         proxy = Proc("teleop-netem",
                      [*py, "netem.proxy", *_common_args(o), "--connect", ep, *proxy_args(o),
-                      "--ground-truth", str(paths["ground_truth"])], log_dir / "proxy.stderr")
+                      "--ground-truth", str(paths["ground_truth"]), *rec("proxy")],
+                     log_dir / "proxy.stderr")
         procs.append(proxy)
         proxy.wait_ready()
         local = Proc("teleop-local",
                      [*py, "sites.local", *_common_args(o), "--connect", ep, *_site_args(o),
-                      "--wait-peer", "15", "--log", str(paths["local"])],
+                      "--wait-peer", "15", "--log", str(paths["local"]), *rec("local")],
                      log_dir / "local.stderr")
         procs.append(local)
         local.wait_ready()
@@ -495,6 +504,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     d.add_argument("--sched-fifo", action="store_true", help="sites' loops under SCHED_FIFO")
     d.add_argument("--log-dir", metavar="DIR", help="keep the logs and ground truth there")
     d.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    d.add_argument("--record", metavar="DIR",
+                   help="record the three processes to DIR/local.mcap, remote.mcap, proxy.mcap "
+                        "(see teleop report)")
+    d.add_argument("--no-dash", action="store_true",
+                   help="no live dashboard (default: teleop dash runs while the demo does, "
+                        "when stdout is a terminal)")
     d.set_defaults(func=cmd_demo)
     return d
 
@@ -508,7 +523,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                     connect=args.connect, zenoh_config=args.zenoh_config,
                     delay_ms=args.delay_ms, jitter_ms=args.jitter_ms, loss=args.loss,
                     seed=args.seed, rate_hz=args.rate_hz, sched_fifo=args.sched_fifo,
-                    log_dir=args.log_dir)
+                    log_dir=args.log_dir, record_dir=args.record)
     stop = {"flag": False}
 
     def on_sigint(signum: int, frame: Any) -> None:
@@ -521,11 +536,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     console = Console(stderr=quiet)
     live_ctx: Any = contextlib.nullcontext()
     status: Any = None
-    if not quiet and console.is_terminal:
+    dash = _DashChild(o.session) if (not quiet and console.is_terminal
+                                      and not args.no_dash) else None
+    if not quiet and console.is_terminal and dash is None:
         status = console.status("starting remote, proxy and local ...")
         live_ctx = status
 
+    endpoint_seen = [""]
+
     def on_endpoint(ep: str) -> None:
+        endpoint_seen[0] = ep
         if not quiet:
             console.print(f"teleop demo: remote listening on [bold]{ep}[/] — other peers can "
                           f"join with --connect {_connectable(ep)} (session {o.session!r})")
@@ -535,6 +555,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     def on_tick(el: float, procs: list[Proc]) -> bool:
         if stop["flag"]:
             return False
+        if dash is not None:
+            if dash.popen is None:
+                dash.start(endpoint_seen[0])
+            elif dash.popen.poll() is not None:  # q in the dashboard: stop the demo
+                return False
+            return True
         left = "" if o.duration_s is None else f" of {o.duration_s:g} s"
         text = f"running {el:5.1f} s{left} — {', '.join(p.name for p in procs)} (Ctrl-C stops)"
         if status is not None:
@@ -548,6 +574,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         with live_ctx:
             res = run_demo(o, on_tick=on_tick, on_endpoint=on_endpoint)
     finally:
+        if dash is not None:
+            dash.stop()
         signal.signal(signal.SIGINT, old)
     if args.json:
         print(json.dumps(res.summary))
@@ -558,6 +586,32 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"teleop demo: warning: not every process exited cleanly: {bad}", file=sys.stderr)
         return 1
     return 0
+
+
+class _DashChild:
+    """``teleop dash`` as a child on the demo's terminal (its own process: the dashboard's
+    rendering never shares an interpreter with anything else)."""
+
+    def __init__(self, session: str) -> None:
+        self.session = session
+        self.popen: subprocess.Popen[bytes] | None = None
+
+    def start(self, endpoint: str) -> None:
+        self.popen = subprocess.Popen(
+            [sys.executable, "-m", "teleopnet.dash", "--session", self.session, "--connect",
+             _connectable(endpoint)], preexec_fn=_die_with_parent)
+
+    def stop(self) -> None:
+        p = self.popen
+        if p is None:
+            return
+        for sig, timeout in ((signal.SIGINT, 5.0), (signal.SIGKILL, 5.0)):
+            if p.poll() is not None:
+                break
+            with contextlib.suppress(ProcessLookupError):
+                p.send_signal(sig)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(timeout)
 
 
 def _print_summary(console: Any, s: dict[str, Any]) -> None:

@@ -131,7 +131,20 @@ def build_parser(side: str) -> OneLineParser:
     p.add_argument("--telemetry-hz", type=nonneg_float, default=40.0, metavar="HZ",
                    help="decimated telemetry on teleop/<session>/<side>/telemetry for teleop "
                         "dash (default: 40; 0: off)")
+    add_safety_arguments(p)
     return p
+
+
+def add_safety_arguments(p: argparse.ArgumentParser) -> None:
+    """--key-file, --tdpa, --wave-loss (see teleopnet.auth, teleopnet.tdpa, teleopnet.site)."""
+    p.add_argument("--key-file", metavar="FILE",
+                   help="pre-shared key: sign every packet with HMAC-SHA256 and drop packets "
+                        "without a valid tag (the same file on both sites; e.g. "
+                        "`openssl rand -hex 32 > teleop.key`)")
+    p.add_argument("--tdpa", action="store_true",
+                   help="time-domain passivity controller on the channel (both sites)")
+    p.add_argument("--wave-loss", choices=("zero", "hold", "energy-bounded"),
+                   help="what a lost wave becomes (default: the scenario's, else zero)")
 
 
 # -- the site -------------------------------------------------------------------------------
@@ -193,14 +206,25 @@ class Recorder:
 
 
 def build_site(side: str, scenario: str, controller: str | None, arm_spec: str | None,
-               rate_hz: float | None) -> tuple[Any, Any, Any]:
-    """(scenario, law, Site) of one side, as ``lockstep.build_sites`` builds them."""
+               rate_hz: float | None, *, tdpa: bool = False, wave_loss: str | None = None
+               ) -> tuple[Any, Any, Any]:
+    """(scenario, law, Site) of one side, as ``lockstep.build_sites`` builds them. The safety
+    layer is always on here (``SafetyConfig()`` defaults when the scenario has no [safety]:
+    watchdog = the delay bound + 100 ms)."""
+    from dataclasses import replace
+
     from teleopnet import lockstep
     from teleopnet.arm import Arm
     from teleopnet.laws import get_law
+    from teleopnet.safety import SafetyConfig
     from teleopnet.scenario import load_scenario
 
     sc = load_scenario(scenario)
+    if sc.safety is None:
+        sc = replace(sc, safety=SafetyConfig())
+    if tdpa or wave_loss:
+        wl: Any = wave_loss or sc.policy.wave_loss  # validated by ReceivePolicy
+        sc = replace(sc, policy=replace(sc.policy, tdpa=tdpa or sc.policy.tdpa, wave_loss=wl))
     if arm_spec:
         sc = sc.with_overrides(**{f"arm_{side}": arm_spec})
     if rate_hz is not None:
@@ -248,6 +272,15 @@ def _make_tap(side: str, session_name: str, zs: Any, site: Any, law: Any, sc: An
                    telemetry_hz=telemetry_hz or 40.0)
 
 
+def safety_summary(site: Any) -> dict[str, Any] | None:
+    sm = site.safety
+    if sm is None:
+        return None
+    return {"state": sm.state, "reason": sm.reason, "holds": sm.holds,
+            "watchdog_timeout_s": sm.timeout_s, "clipped_ticks": sm.clipped_ticks,
+            "nonfinite": sm.nonfinite}
+
+
 def _matched(pub: Any) -> bool:
     ms = pub.matching_status
     return bool(getattr(ms, "matching", ms))
@@ -268,22 +301,28 @@ def run(side: str, argv: Sequence[str] | None = None) -> int:
 
 def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     from teleopnet import transport
+    from teleopnet.auth import Authenticator, key_file_warning
     from teleopnet.rt_clock import RtClock, set_timer_slack, try_sched_fifo
-    from teleopnet.wire import Decoder, WireError, encode
+    from teleopnet.wire import PROCESS_EPOCH, Decoder, WireError, encode
 
     prog = f"teleop-{side}"
     peer = transport.peer_of(side)
     session_name = transport.check_session_name(args.session)
     if args.log_every < 1:
         raise ConfigError(f"--log-every {args.log_every}: must be >= 1")
-    sc, law, site = build_site(side, args.scenario, args.controller, args.arm, args.rate_hz)
+    auth = Authenticator.from_file(args.key_file) if args.key_file else None
+    if args.key_file and (kw := key_file_warning(args.key_file)):
+        print(f"{prog}: warning: {kw}", file=sys.stderr)
+    sc, law, site = build_site(side, args.scenario, args.controller, args.arm, args.rate_hz,
+                               tdpa=args.tdpa, wave_loss=args.wave_loss)
     dt = sc.dt_s
     phase = args.phase_offset_s if args.phase_offset_s is not None else (
         0.0 if side == "local" else dt / 2)
     clock = RtClock(sc.rate_hz, phase_offset_s=phase)
     cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
     n_ticks = round(args.duration * sc.rate_hz) if args.duration else None
-    dec = Decoder(session=session_name, expect_side=peer, fields=site.receives, n=site.n)
+    dec = Decoder(session=session_name, expect_side=peer, fields=site.receives, n=site.n,
+                  auth=auth)
     logging = args.log is not None
     rec = Recorder(site.n, ((n_ticks or 60 * round(sc.rate_hz)) // args.log_every) + 2
                    if logging else 16)
@@ -296,6 +335,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         record_path = check_record_path(args.record)
     zs = transport.open_session(cfg)
     link: transport.SiteLink | None = None
+    alive: transport.Liveliness | None = None
     tap: Any = None
     fault: str | None = None
     fifo_note: str | None = None
@@ -309,6 +349,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         link = transport.SiteLink(zs, session_name, side, direct=args.direct)
         pub, sub = link.pub, link.sub
         assert pub is not None and sub is not None
+        alive = transport.Liveliness(zs, session_name, side, watch=peer)
         if args.wait_peer > 0:
             t_end = time.monotonic() + args.wait_peer
             while not _matched(pub) and time.monotonic() < t_end and not stop.set:
@@ -345,17 +386,25 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                        "has_channel_energy": law.has_channel_energy(),
                        "beta_r": law.beta_r(site.gains), "sends": list(site.sends)})
         after_tick = tap.after_tick if tap is not None else None
+        sign = auth.sign if auth is not None else None
+        peer_gone = alive.poll_gone
         while not stop.set:
             t = clock.wait()
             arrived.clear()
+            if peer_gone():  # the peer's liveliness token went away: its process is gone
+                site.reset_peer(t, f"the {peer} process is gone (its liveliness token was "
+                                   "dropped)")
             s = try_recv()
             while s is not None:
                 try:
-                    pkt = decode(s.payload.to_bytes())
+                    pkt = decode(s.payload.to_bytes(), t)
                 except WireError as e:
                     if dec.stats.rejected_by_reason[e.reason] == 1:
                         print(f"{prog}: rejected a packet ({e.reason}): {e}", file=sys.stderr)
                 else:
+                    if dec.new_epoch:  # the peer restarted: drop its previous run's packets
+                        arrived.clear()
+                        site.reset_peer(t, f"the {peer} restarted")
                     arrived.append(pkt)
                     if logging and len(rx_log) < RX_LOG_MAX:
                         rx_seq(pkt.seq)
@@ -366,7 +415,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
             out = tick(t, arrived)
             if after_tick is not None:
                 after_tick(t, q_prev)
-            put(encode(out, session_name, side))
+            data = encode(out, session_name, side)
+            put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq))
             sent += 1
             E_port += dt * site.half.port_power
             if logging and k % every == 0:
@@ -386,6 +436,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
         if tap is not None:
             tap.stop()
+        if alive is not None:
+            alive.close()
         if link is not None:
             link.close()
         transport.close_quietly(zs)
@@ -409,6 +461,15 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         "rejected_by_reason": dict(dec.stats.rejected_by_reason),
         "ignored_old": site.ignored_old,
         "waves_lost_ticks": site.waves_lost_ticks,
+        "waves_scaled_ticks": site.waves_scaled_ticks,
+        "wave_loss": site.policy.wave_loss,
+        "authenticated": auth is not None,
+        "peer_restarts": dec.stats.restarts,
+        "peer_resets": site.peer_resets,
+        "peer_alive": alive.peer_alive if alive is not None else None,
+        "safety": safety_summary(site),
+        "tdpa": ({"dissipated_J": site.tdpa.dissipated_J, "active_ticks": site.tdpa.active_ticks,
+                  "observed_J": site.tdpa.observed_J()} if site.tdpa is not None else None),
         "final_q": site.q.tolist(),
         "t0_mono_ns": clock.t0_ns,
         "timer_slack_1ns": timer_slack,

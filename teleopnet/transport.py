@@ -42,6 +42,7 @@ from teleopnet.errors import ConfigError, TeleopError
 
 __all__ = [
     "CONTROL_QOS",
+    "Liveliness",
     "SiteLink",
     "TransportError",
     "alive_key",
@@ -205,6 +206,49 @@ def close_quietly(*objs: Any) -> None:
                 o.undeclare()
         except Exception:
             pass
+
+
+class Liveliness:
+    """This process's liveliness token at ``alive_key(session, side)`` and, with ``watch``, a
+    subscriber (with history) to the peer's token. Zenoh drops a token when its session closes
+    or its transport to us fails (a killed process: at once on loopback, else after the lease),
+    so ``poll_gone()`` — cheap, non-blocking, called by the loop — tells when the peer process is
+    gone. ``peer_alive``: True while the token is present, False after it went, None unknown."""
+
+    def __init__(self, session: zenoh.Session, name: str, side: str, *,
+                 watch: str | None = None) -> None:
+        self.key = alive_key(name, side)
+        self.peer_key = alive_key(name, watch) if watch else None
+        self.peer_alive: bool | None = None
+        self.token: Any = None
+        self.sub: Any = None
+        try:
+            self.token = session.liveliness().declare_token(self.key)
+            if self.peer_key is not None:
+                self.sub = session.liveliness().declare_subscriber(
+                    self.peer_key, zenoh.handlers.RingChannel(16), history=True)
+        except zenoh.ZError as e:
+            self.close()
+            raise TransportError(f"cannot declare the liveliness token {self.key}: {_zerr(e)}"
+                                 ) from None
+
+    def poll_gone(self) -> bool:
+        """Drain the peer-token events; True when the token went away since the last call."""
+        sub = self.sub
+        if sub is None:
+            return False
+        gone = False
+        s = sub.try_recv()
+        while s is not None:
+            present = s.kind == zenoh.SampleKind.PUT
+            gone = gone or (not present and self.peer_alive is not False)
+            self.peer_alive = present
+            s = sub.try_recv()
+        return gone and self.peer_alive is False
+
+    def close(self) -> None:
+        close_quietly(self.sub, self.token)
+        self.sub = self.token = None
 
 
 class SiteLink:

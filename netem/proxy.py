@@ -365,6 +365,13 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     name = transport.check_session_name(args.session)
     specs, seed, scenario = direction_specs(args)
     cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
+    # the release thread publishes bursts (every packet due after a stall of the thread, or a
+    # FIFO backlog); Zenoh's default real-time queue of 2 batches drops the rest of a burst
+    # with congestion control DROP (measured: runs of 2-5 consecutive packets lost after
+    # being "released"), so the proxy gets the largest queue Zenoh allows (a --zenoh-config
+    # file decides for itself)
+    if args.zenoh_config is None:
+        cfg.insert_json5("transport/link/tx/queue/size/real_time", "16")
     if args.ground_truth:
         gt = Path(args.ground_truth)
         if gt.suffix not in (".npz", ".csv"):
@@ -380,9 +387,11 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     proxy = Proxy(name, specs, seed, record=bool(args.ground_truth))
     zs = transport.open_session(cfg)
     tel: Any = None
+    alive: transport.Liveliness | None = None
     wall0 = time.monotonic()
     ru0 = resource.getrusage(resource.RUSAGE_SELF)
     try:
+        alive = transport.Liveliness(zs, name, "proxy")  # teleop/<session>/proxy/alive
         for b in proxy.bridges:
             b.pub = zs.declare_publisher(transport.in_key(name, b.dst), **transport.CONTROL_QOS)
         tel = _start_telemetry(args, zs, name, proxy, scenario, seed, record_path)
@@ -404,6 +413,8 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         wall = max(time.monotonic() - wall0, 1e-9)
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
         transport.close_quietly(*proxy.subs)
+        if alive is not None:
+            alive.close()
         proxy.stop()
         if tel is not None:
             tel.stop()

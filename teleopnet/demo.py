@@ -94,6 +94,7 @@ class Proc:
         self.ready = threading.Event()
         self.lines: list[str] = []
         self.summary: dict[str, Any] | None = None
+        self.signals_sent: list[int] = []
         self.popen = subprocess.Popen(
             self.argv, stdout=subprocess.PIPE, stderr=self._stderr, stdin=subprocess.DEVNULL,
             env=env, start_new_session=new_session, preexec_fn=_die_with_parent,
@@ -138,12 +139,14 @@ class Proc:
         if self.alive():
             with contextlib.suppress(ProcessLookupError):
                 self.popen.send_signal(sig)
+                self.signals_sent.append(sig)
 
     def stop(self, int_timeout_s: float = 8.0, term_timeout_s: float = 3.0) -> int:
         """SIGINT, then SIGTERM, then SIGKILL; returns the exit status (negative: a signal)."""
         for sig, timeout in ((signal.SIGINT, int_timeout_s), (signal.SIGTERM, term_timeout_s),
                              (signal.SIGKILL, 5.0)):
-            self.signal(sig)
+            if sig not in self.signals_sent:  # a second SIGINT could land in the child's
+                self.signal(sig)  # interpreter shutdown (default handler: exit status -2)
             try:
                 self.popen.wait(timeout)
                 break
@@ -181,6 +184,9 @@ class DemoOptions:
     sched_fifo: bool = False
     log_dir: str | None = None
     record_dir: str | None = None  # --record DIR: local.mcap, remote.mcap, proxy.mcap there
+    key_file: str | None = None  # both sites sign and verify (the proxy forwards untouched)
+    tdpa: bool = False
+    wave_loss: str | None = None
     site_args: list[str] = field(default_factory=list)
 
 
@@ -217,6 +223,12 @@ def _site_args(o: DemoOptions) -> list[str]:
         a += ["--rate-hz", repr(o.rate_hz)]
     if o.sched_fifo:
         a += ["--sched-fifo"]
+    if o.key_file:
+        a += ["--key-file", o.key_file]
+    if o.tdpa:
+        a += ["--tdpa"]
+    if o.wave_loss:
+        a += ["--wave-loss", o.wave_loss]
     return a + list(o.site_args)
 
 
@@ -240,6 +252,10 @@ def validate(o: DemoOptions) -> tuple[Any, Any, dict[str, Any]]:
     from teleopnet.transport import check_endpoint, check_session_name
 
     check_session_name(o.session)
+    if o.key_file:
+        from teleopnet.auth import load_key
+
+        load_key(o.key_file)  # a missing or empty key: one line before anything starts
     for e in o.listen:
         check_endpoint(e, "--listen")
     for e in o.connect:
@@ -507,6 +523,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     d.add_argument("--record", metavar="DIR",
                    help="record the three processes to DIR/local.mcap, remote.mcap, proxy.mcap "
                         "(see teleop report)")
+    from sites.runner import add_safety_arguments
+
+    add_safety_arguments(d)  # --key-file, --tdpa, --wave-loss: passed to both sites
     d.add_argument("--no-dash", action="store_true",
                    help="no live dashboard (default: teleop dash runs while the demo does, "
                         "when stdout is a terminal)")
@@ -523,7 +542,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
                     connect=args.connect, zenoh_config=args.zenoh_config,
                     delay_ms=args.delay_ms, jitter_ms=args.jitter_ms, loss=args.loss,
                     seed=args.seed, rate_hz=args.rate_hz, sched_fifo=args.sched_fifo,
-                    log_dir=args.log_dir, record_dir=args.record)
+                    log_dir=args.log_dir, record_dir=args.record, key_file=args.key_file,
+                    tdpa=args.tdpa, wave_loss=args.wave_loss)
     stop = {"flag": False}
 
     def on_sigint(signum: int, frame: Any) -> None:

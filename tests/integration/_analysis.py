@@ -1,0 +1,92 @@
+"""Shared analysis of the integration tests: real-time logs against the lockstep simulator and
+against the proxy's per-packet ground truth."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from netem.loss import GilbertElliottLoss
+from teleopnet.scenario import Scenario
+
+
+def rt_scenario(name: str) -> Scenario:
+    """The scenario as a real-time site runs it (``sites.runner.build_site``: e.g. the safety
+    layer it turns on when the scenario has no [safety]), for the lockstep simulator."""
+    from sites.runner import build_site
+
+    return build_site("local", name, None, None, None)[0]  # type: ignore[no-any-return]
+
+
+def ge_rate_sigma(model: GilbertElliottLoss, n: int) -> float:
+    """Standard deviation of the loss *rate* over ``n`` packets of a Gilbert–Elliott chain
+    (loss_good = 0, loss_bad = 1): the loss indicator is the chain's state, whose lag-k
+    correlation is ``λ^k`` with ``λ = 1 − p_gb − p_bg``, so
+    ``Var(Σ) ≈ n·π(1 − π)·(1 + λ)/(1 − λ)``."""
+    pi = model.stationary_bad()
+    lam = 1.0 - model.p_gb - model.p_bg
+    return math.sqrt(pi * (1.0 - pi) * (1.0 + lam) / (1.0 - lam) / n)
+
+
+def runs_of_true(x: np.ndarray) -> np.ndarray:
+    """Lengths of the runs of consecutive True values of a boolean array."""
+    d = np.diff(np.concatenate(([0], x.astype(np.int8), [0])))
+    starts, ends = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]
+    return ends - starts
+
+
+def windowed_slope(x: np.ndarray, y: np.ndarray, xq: np.ndarray, half_s: float
+                   ) -> np.ndarray:
+    """Least-squares slope of ``y(x)`` over ``[xq − half_s, xq + half_s]`` for each query
+    (``x`` sorted); nan where a window holds fewer than 10 points."""
+    x0 = x[0]
+    xs = x - x0
+    c = [np.concatenate(([0.0], np.cumsum(v))) for v in (np.ones_like(xs), xs, y, xs * xs,
+                                                          xs * y)]
+    lo = np.searchsorted(x, xq - half_s)
+    hi = np.searchsorted(x, xq + half_s)
+    n, sx, sy, sxx, sxy = (ci[hi] - ci[lo] for ci in c)
+    den = n * sxx - sx * sx
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = (n * sxy - sx * sy) / den
+    return np.where(n >= 10, s, np.nan)
+
+
+def tdot_vs_ground_truth(rx_log: dict[str, Any], gt: dict[str, Any], direction: str,
+                         t0_src: float, warmup_s: float = 1.0) -> tuple[float, int]:
+    """RMS error of the receiver's online Ṫ estimate (its log, 100 Hz) against the Ṫ of the
+    delays the proxy actually imposed: for each delivered packet ``T = release − send`` (both
+    on CLOCK_MONOTONIC), Ṫ is its least-squares slope against the release time over ±100 ms.
+    Returns (RMS error, number of compared log rows); rows before the first packet +
+    ``warmup_s`` are skipped (the estimator's warm-up)."""
+    rel = gt[f"{direction}_release_actual"]
+    ok = ~gt[f"{direction}_dropped"] & np.isfinite(rel)
+    t_rel = rel[ok]
+    T = t_rel - (t0_src + gt[f"{direction}_t_send"][ok])
+    order = np.argsort(t_rel)
+    t_rel, T = t_rel[order], T[order]
+    t0_dst = rx_log["meta"]["t0_mono_ns"] / 1e9
+    got = np.isfinite(rx_log["peer_t"])
+    t_first = rx_log["t"][np.argmax(got)]
+    rows = np.nonzero(rx_log["t"] >= t_first + warmup_s)[0]
+    tq = t0_dst + rx_log["t"][rows]
+    truth = windowed_slope(t_rel, T, tq, 0.1)
+    m = np.isfinite(truth)
+    err = rx_log["tdot"][rows][m] - truth[m]
+    return float(np.sqrt(np.mean(err**2))), int(m.sum())
+
+
+def aligned_positions(local: dict[str, Any], remote: dict[str, Any]
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, q_l, q_r) on the local's clock (its log rows), the remote's log interpolated to
+    them through CLOCK_MONOTONIC (shared by the processes of one host)."""
+    dt0 = (remote["meta"]["t0_mono_ns"] - local["meta"]["t0_mono_ns"]) / 1e9
+    t = local["t"]
+    tr = remote["t"] + dt0
+    m = (t >= tr[0]) & (t <= tr[-1])
+    t = t[m]
+    q_r = np.column_stack([np.interp(t, tr, remote["q"][:, j])
+                           for j in range(remote["q"].shape[1])])
+    return t, local["q"][m], q_r

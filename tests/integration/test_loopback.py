@@ -1,0 +1,122 @@
+"""Loopback integration: teleop-remote, teleop-netem and teleop-local as real processes over
+real Zenoh (``teleop demo``'s ``run_demo``), with constant delay (push-release) and with
+variable delay plus bursty loss (lossy), for a few seconds each.
+
+Tolerances (and why):
+
+- tracking: the real-time RMS position error over the local's run lies within 20 % of what the
+  lockstep simulator predicts for the same scenario and duration (as the sites run it: with
+  the safety layer they add by default, ``_analysis.rt_scenario``), and the final error (last
+  1 s max) is below ``max(10 × simulated, 1e-3 rad)`` — the runs differ by scheduling jitter,
+  skipped ticks and the network's own sub-millisecond delay (test_sim_vs_rt quantifies it);
+- loss: the proxy's measured loss rate lies within 3 σ of the configured rate (σ of a
+  Gilbert–Elliott chain's rate over the packets seen, see ``_analysis.ge_rate_sigma``);
+- delay: the mean delay the proxy imposed (release − arrival) is the configured mean over the
+  run's send times within 1 ms (release error ~0.1 ms p50, jitter ±1 ms averages out);
+- Ṫ: the receiver's online estimate (Remark 4) against the proxy's ground truth (the slope of
+  the actually imposed delays) has RMS error ≤ 0.03 (the sinusoid's Ṫ peaks at 0.157); the
+  lockstep simulator reaches ~0.007 on the same scenario;
+- every process exits with status 0 on SIGINT, and no process group is left.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from netem.loss import GilbertElliottLoss
+from teleopnet import lockstep
+from teleopnet.scenario import load_scenario
+
+from ._analysis import ge_rate_sigma, rt_scenario, tdot_vs_ground_truth
+from .conftest import group_alive
+
+pytestmark = pytest.mark.integration
+
+DURATION_S = 6.0
+SCENARIOS = ("push-release", "lossy")
+
+
+def _sim(scenario: str, duration_s: float) -> Any:
+    return lockstep.run(rt_scenario(scenario).with_overrides(duration_s=round(duration_s, 3)))
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_processes_exit_cleanly(demo_run: Any, scenario: str) -> None:
+    r = demo_run(scenario, DURATION_S)
+    assert r.result.exit_codes == {"teleop-local": 0, "teleop-netem": 0, "teleop-remote": 0}
+    assert len(r.pids) == 3
+    assert not [pid for pid in r.pids if group_alive(pid)], "a process group is left"
+    for side, s in r.summary["sites"].items():
+        assert s["fault"] is None, side
+        assert s["rejected"] == 0, side
+        assert s["ticks"] >= 0.9 * DURATION_S * 1000, side
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_remote_follows_local_as_simulated(demo_run: Any, scenario: str) -> None:
+    r = demo_run(scenario, DURATION_S)
+    s = r.summary
+    sim = _sim(scenario, s["overlap_s"]).metrics
+    rms_rt, rms_sim = s["rms_position_error"], sim["rms_position_error"]
+    assert abs(rms_rt - rms_sim) <= 0.2 * rms_sim, (rms_rt, rms_sim)
+    assert s["final_position_error"] <= max(10 * sim["final_position_error"], 1e-3), (
+        s["final_position_error"], sim["final_position_error"])
+    if sim["channel_energy_min"] is not None:  # wave laws: the channel stays passive
+        assert s["channel_energy_min"] >= -1e-6
+
+
+def test_constant_delay_matches_configuration(demo_run: Any) -> None:
+    r = demo_run("push-release", DURATION_S)
+    for name, ch in r.summary["channel"].items():
+        assert ch["dropped"] == 0 and ch["loss_rate"] == 0.0, name
+        assert 100.0 <= ch["imposed_delay_mean_ms"] <= 101.0, (name, ch)
+        assert 100.0 <= ch["one_way_delay_p50_ms"] <= 102.0, (name, ch)
+    # Zenoh loopback itself loses (almost) nothing: what the proxy released while the
+    # receiver ran (not before it subscribed, not after it stopped) reached its loop
+    gt = r.load("ground_truth")
+    for src, dst in (("local", "remote"), ("remote", "local")):
+        name = f"{src}_to_{dst}"
+        rx = r.load(dst)
+        t0 = rx["meta"]["t0_mono_ns"] / 1e9
+        rel = gt[f"{name}_release_actual"]
+        live = (rel > t0 + 0.05) & (rel < t0 + rx["t"][-1] - 0.05)
+        released = set(gt[f"{name}_seq"][live].tolist())
+        got = set(rx["rx_seq"].tolist())
+        missing = len(released - got)
+        assert len(released) > 4000, name
+        assert missing <= 0.0005 * len(released), (name, missing, len(released))
+
+
+def test_variable_delay_and_loss_match_configuration(demo_run: Any) -> None:
+    r = demo_run("lossy", DURATION_S)
+    sc = load_scenario("lossy")
+    gt = r.load("ground_truth")
+    for name, spec in (("local_to_remote", sc.local_to_remote),
+                       ("remote_to_local", sc.remote_to_local)):
+        ch = r.summary["channel"][name]
+        loss = spec.loss
+        assert isinstance(loss, GilbertElliottLoss)
+        n = ch["proxy_received"]
+        sigma = ge_rate_sigma(loss, n)
+        assert abs(ch["loss_rate"] - loss.mean_loss_rate()) <= 3 * sigma, (name, ch, sigma)
+        t_send = gt[f"{name}_t_send"]
+        want_ms = spec.delay.mean_over(float(t_send.min()), float(t_send.max())) * 1e3
+        assert abs(ch["imposed_delay_mean_ms"] - want_ms) <= 1.0, (name, ch, want_ms)
+
+
+def test_tdot_estimate_matches_proxy_ground_truth(demo_run: Any) -> None:
+    r = demo_run("lossy", DURATION_S)
+    gt = r.load("ground_truth")
+    logs = {side: r.load(side) for side in ("local", "remote")}
+    for src, dst in (("local", "remote"), ("remote", "local")):
+        name = f"{src}_to_{dst}"
+        t0_src = logs[src]["meta"]["t0_mono_ns"] / 1e9
+        rms, n = tdot_vs_ground_truth(logs[dst], gt, name, t0_src)
+        assert n >= 300, n
+        assert rms <= 0.03, (name, rms)
+        # and against the delay model's own Ṫ (teleop demo's figure)
+        assert r.summary["channel"][name]["tdot_rms_error"] <= 0.03, name
+    assert np.isfinite(rms)

@@ -1,0 +1,464 @@
+"""``teleop report RUN.mcap [...] --out DIR``: figures and metrics from recordings.
+
+Input: the ``.mcap`` files written with ``--record`` (``teleop demo --record DIR`` writes
+``local.mcap``, ``remote.mcap`` and ``proxy.mcap``; a site or the proxy run by hand writes one;
+``teleop sim --record`` writes both sides into one file). Files are grouped into runs by their
+directory and session; several runs are compared in the same figures (one line style per run).
+A file cut by a crash is read up to its last complete chunk.
+
+Output (``--out DIR``), PNG figures rendered headless (matplotlib Agg):
+
+- ``positions.png``: joint positions, local vs remote;
+- ``error.png``: the position error ``|q_l − q_r|`` (both sites' clocks lined up on their
+  recorded origins);
+- ``torques.png``: the law's torques τ_l, τ_r;
+- ``delay.png``: per direction, the receiving site's delay (age of the newest packet) and Ṫ
+  estimate, against the proxy's ground truth (drawn delay per packet; its Ṫ at the receiver);
+- ``energy.png``: V₁, V₂, the channel energy E(t) (25) and V = V₁ + V₂ + E;
+
+and ``metrics.json``: per run the metric names of ``teleop sim --json`` (those a recording
+determines; the others are null) plus per-site tick counts and loop statistics from the
+recorded exit summaries.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from teleopnet.errors import ConfigError
+from teleopnet.recorder import Recording, read_recording
+
+__all__ = ["Run", "add_parser", "cmd_report", "compute_metrics", "load_runs", "write_report"]
+
+WARMUP_S = 1.0
+MAX_PLOT_POINTS = 4000
+FIGURES = ("positions", "error", "torques", "delay", "energy")
+
+
+@dataclass
+class SideData:
+    """One site's per-tick arrays (``t`` on the run's common axis, s)."""
+
+    t: np.ndarray
+    t_site: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    tdot: np.ndarray
+    delay: np.ndarray  # clock-corrected age of the newest peer packet (NaN before the first)
+    kinetic: np.ndarray
+    E_ext: np.ndarray
+    E_port: np.ndarray
+    state: np.ndarray
+    meta: dict[str, Any]
+    summary: dict[str, Any] | None
+    messages: int
+    complete: bool
+
+
+@dataclass
+class Run:
+    name: str
+    files: list[Path] = field(default_factory=list)
+    sides: dict[str, SideData] = field(default_factory=dict)
+    proxy: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # direction → arrays
+    proxy_summary: dict[str, Any] | None = None
+    t0_unix_s: float = 0.0
+
+
+def _arr(msgs: list[dict[str, Any]], key: str, n: int | None = None) -> np.ndarray:
+    if n is None:
+        return np.array([np.nan if m.get(key) is None else m[key] for m in msgs], dtype=float)
+    out = np.full((len(msgs), n), np.nan)
+    for i, m in enumerate(msgs):
+        v = m.get(key)
+        if v is not None:
+            out[i] = [np.nan if x is None else x for x in v]
+    return out
+
+
+def _side(rec: Recording, side: str, t0_unix_ns: int | None) -> SideData | None:
+    msgs = rec.topic(f"/{side}/tick")
+    if not msgs:
+        return None
+    run = rec.run
+    n = int(run.get("n") or len(msgs[0].get("q") or []))
+    t_site = _arr(msgs, "t_s")
+    t0 = int((run.get("t0_unix_ns") if t0_unix_ns is None else t0_unix_ns) or 0)
+    return SideData(
+        t=t_site + t0 / 1e9, t_site=t_site, q=_arr(msgs, "q", n), dq=_arr(msgs, "dq", n),
+        tau=_arr(msgs, "tau", n), tdot=_arr(msgs, "tdot"), delay=_arr(msgs, "delay_raw_s"),
+        kinetic=_arr(msgs, "kinetic_J"), E_ext=_arr(msgs, "E_ext_J"),
+        E_port=_arr(msgs, "E_port_J"), state=_arr(msgs, "state"), meta=dict(run),
+        summary=rec.summary, messages=len(msgs), complete=rec.complete)
+
+
+def load_runs(paths: Sequence[str | Path], progress: Any = None) -> list[Run]:
+    """Read the recordings and group them into runs (directory + session)."""
+    runs: dict[tuple[str, str], Run] = {}
+    for p in paths:
+        rec = read_recording(p)
+        if progress is not None:
+            progress()
+        meta = rec.run
+        if not meta:
+            raise ConfigError(f"{str(p)!r}: no 'run' metadata; is it a teleopnet recording "
+                              "(--record)?")
+        key = (str(Path(p).resolve().parent), str(meta.get("session", "")))
+        run = runs.get(key)
+        if run is None:
+            run = runs[key] = Run(name=f"{Path(p).resolve().parent.name}/"
+                                       f"{meta.get('session', '')}")
+        run.files.append(Path(p))
+        side = meta.get("side")
+        if side == "proxy":
+            run.proxy_summary = rec.summary
+            off = float(meta.get("unix_minus_mono_ns", 0)) / 1e9
+            for direction in ("local_to_remote", "remote_to_local"):
+                pk = [m for m in rec.topic("/proxy/packet") if m.get("direction") == direction]
+                run.proxy[direction] = {
+                    "arrival": _arr(pk, "arrival_s") + off, "delay": _arr(pk, "delay_s"),
+                    "t_send": _arr(pk, "t_send_s"), "seq": _arr(pk, "seq")}
+            continue
+        for s in ("local", "remote"):
+            if f"/{s}/tick" in rec.messages:
+                if s in run.sides:
+                    raise ConfigError(f"{str(p)!r}: run {run.name} already has a {s} recording "
+                                      f"({run.files[0]}); put each run's files in their own "
+                                      "directory")
+                sd = _side(rec, s, 0 if side == "sim" else None)
+                if sd is not None:
+                    run.sides[s] = sd
+    out = list(runs.values())
+    for r in out:
+        if not r.sides:
+            raise ConfigError(f"run {r.name}: no site recording (local.mcap or remote.mcap) "
+                              "among the files given")
+        r.t0_unix_s = min(sd.t[0] for sd in r.sides.values())
+        # clock-corrected delay: delay_raw + (t0_self − t0_peer)
+        if "local" in r.sides and "remote" in r.sides:
+            lo, re = r.sides["local"], r.sides["remote"]
+            off = (lo.t[0] - lo.t_site[0]) - (re.t[0] - re.t_site[0])
+            lo.delay = lo.delay + off
+            re.delay = re.delay - off
+        else:
+            for sd in r.sides.values():
+                sd.delay = np.full_like(sd.delay, np.nan)
+    return out
+
+
+def _fin(x: Any) -> float | None:
+    v = float(x)
+    return v if math.isfinite(v) else None
+
+
+def _aligned(run: Run) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    """Remote arrays interpolated on the local ticks where both ran."""
+    if "local" not in run.sides or "remote" not in run.sides:
+        return None
+    lo, re = run.sides["local"], run.sides["remote"]
+    a, b = max(lo.t[0], re.t[0]), min(lo.t[-1], re.t[-1])
+    m = (lo.t >= a) & (lo.t <= b)
+    if m.sum() < 2:
+        return None
+    ts = lo.t[m]
+
+    def ip(y: np.ndarray) -> np.ndarray:
+        if y.ndim == 1:
+            return np.interp(ts, re.t, y)
+        return np.column_stack([np.interp(ts, re.t, y[:, j]) for j in range(y.shape[1])])
+
+    return ts, {"m": m, "q_r": ip(re.q), "dq_r": ip(re.dq), "ke_r": ip(re.kinetic),
+                "E_ext_r": ip(re.E_ext), "E_port_r": ip(re.E_port)}
+
+
+def _tdot_truth(run: Run, direction: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(receive time, Ṫ) of a direction from the proxy's drawn delays: T as a function of the
+    receiver's time r = arrival + delay, differentiated over ~50 ms."""
+    pk = run.proxy.get(direction)
+    if pk is None:
+        return None
+    ok = np.isfinite(pk["delay"])
+    if ok.sum() < 20:
+        return None
+    r = pk["arrival"][ok] + pk["delay"][ok]
+    T = pk["delay"][ok]
+    order = np.argsort(r)
+    r, T = r[order], T[order]
+    step = max(1, round(0.05 / max(float(np.median(np.diff(r))), 1e-6)))
+    rs, Ts = r[::step], T[::step]
+    if rs.size < 3:
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        td = np.gradient(Ts, rs)
+    return rs, np.nan_to_num(td)
+
+
+def compute_metrics(run: Run) -> dict[str, Any]:
+    """The ``teleop sim --json`` metric names this run determines, plus per-site figures."""
+    lo, re = run.sides.get("local"), run.sides.get("remote")
+    any_side = lo or re
+    assert any_side is not None
+    meta = any_side.meta
+    m: dict[str, Any] = {
+        "controller": meta.get("controller"), "scenario": meta.get("scenario"),
+        "proposition": None, "seed": None,
+        "arms": {s: run.sides[s].meta.get("arm") for s in run.sides},
+        "diverged": None, "final_velocity_norm": None, "final_position_error": None,
+        "rms_position_error": None, "max_abs_torque": None, "channel_energy_min": None,
+        "lyapunov_increase_max": None, "lyapunov_rise_max": None, "gain_conditions": {},
+        "tdot_rms_error": None, "packets": {}, "sim_s": None, "wall_s": None,
+        "realtime_factor": None,
+    }
+    with_law = meta.get("controller")
+    if with_law:
+        try:
+            from teleopnet.laws import get_law
+
+            m["proposition"] = get_law(str(with_law)).proposition
+        except Exception:
+            pass
+    taus = [np.nanmax(np.abs(sd.tau)) for sd in run.sides.values() if sd.tau.size]
+    m["max_abs_torque"] = _fin(max(taus)) if taus else None
+    m["sim_s"] = max(sd.t_site[-1] - sd.t_site[0] + float(sd.meta.get("dt_s") or 0.0)
+                     for sd in run.sides.values())
+    sites: dict[str, Any] = {}
+    for s, sd in run.sides.items():
+        summ = sd.summary or {}
+        sites[s] = {"messages": sd.messages, "complete": sd.complete,
+                    **{k: summ.get(k) for k in ("ticks", "late_ticks", "skipped_ticks",
+                                                 "period_jitter_p99_us", "cpu_percent",
+                                                 "received", "rejected", "fault")},
+                    "recorder": summ.get("recorder")}
+        if summ.get("fault"):
+            m["diverged"] = summ["fault"]
+    m["sites"] = sites
+    al = _aligned(run)
+    if al is not None and lo is not None:
+        ts, r = al
+        mk = r["m"]
+        err = np.linalg.norm(lo.q[mk] - r["q_r"], axis=1)
+        last = ts >= ts[-1] - 1.0
+        m["final_position_error"] = _fin(err[last].max())
+        m["rms_position_error"] = _fin(np.sqrt(np.mean(err**2)))
+        sp = np.maximum(np.linalg.norm(lo.dq[mk], axis=1), np.linalg.norm(r["dq_r"], axis=1))
+        m["final_velocity_norm"] = _fin(sp[last].max())
+        if lo.meta.get("has_channel_energy"):
+            E = (lo.E_port[mk] - lo.E_port[mk][0]) - (r["E_port_r"] - r["E_port_r"][0])
+            m["channel_energy_min"] = _fin(E.min())
+        m["overlap_s"] = float(ts[-1] - ts[0])
+    errs = []
+    for direction, dst in (("remote_to_local", lo), ("local_to_remote", re)):
+        truth = _tdot_truth(run, direction)
+        if truth is None or dst is None:
+            continue
+        rt, td = truth
+        got = np.isfinite(dst.delay)
+        if not got.any():
+            continue
+        t_first = dst.t[np.argmax(got)]
+        sel = np.nonzero(dst.t >= t_first + WARMUP_S)[0][::10]
+        sel = sel[(dst.t[sel] >= rt[0]) & (dst.t[sel] <= rt[-1])]
+        if sel.size:
+            errs.append(dst.tdot[sel] - np.interp(dst.t[sel], rt, td))
+    if errs:
+        e = np.concatenate(errs)
+        m["tdot_rms_error"] = _fin(np.sqrt(np.nanmean(e**2)))
+    if run.proxy_summary:
+        m["packets"] = {k: {x: v.get(x) for x in ("sent", "dropped", "duplicated", "delivered")}
+                        for k, v in (run.proxy_summary.get("directions") or {}).items()}
+    return m
+
+
+# -- figures --------------------------------------------------------------------------------
+
+def _thin(*arrays: np.ndarray) -> list[np.ndarray]:
+    n = arrays[0].shape[0]
+    step = max(1, n // MAX_PLOT_POINTS)
+    return [a[::step] for a in arrays]
+
+
+def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, Path]:
+    """Write the figures and metrics.json into ``out``; returns name → path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    styles = ["-", "--", ":", "-."]
+    multi = len(runs) > 1
+    written: dict[str, Path] = {}
+
+    def label(run: Run, what: str) -> str:
+        return f"{run.name}: {what}" if multi else what
+
+    def save(fig: Any, name: str) -> None:
+        fig.tight_layout()
+        p = out / f"{name}.png"
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        written[name] = p
+        if progress is not None:
+            progress()
+
+    n = max(sd.q.shape[1] for r in runs for sd in r.sides.values())
+    # positions
+    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 + 1.6 * n), sharex=True, squeeze=False)
+    for ri, r in enumerate(runs):
+        for s, sd in r.sides.items():
+            t, q = _thin(sd.t - r.t0_unix_s, sd.q)
+            for j in range(sd.q.shape[1]):
+                axes[j, 0].plot(t, q[:, j], styles[ri % 4], lw=1,
+                                color="C0" if s == "local" else "C1",
+                                label=label(r, f"q_{s[0]}") if j == 0 else None)
+    for j in range(n):
+        axes[j, 0].set_ylabel(f"q[{j}] (rad)")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("time (s)")
+    axes[0, 0].set_title("joint positions: local vs remote")
+    save(fig, "positions")
+    # error
+    fig, ax = plt.subplots(figsize=(8, 3))
+    for ri, r in enumerate(runs):
+        al = _aligned(r)
+        if al is None:
+            continue
+        ts, a = al
+        err = np.linalg.norm(r.sides["local"].q[a["m"]] - a["q_r"], axis=1)
+        t, e = _thin(ts - r.t0_unix_s, err)
+        ax.plot(t, e, styles[ri % 4], lw=1, label=label(r, "|q_l − q_r|"))
+    ax.set_ylabel("rad")
+    ax.set_xlabel("time (s)")
+    ax.set_title("position error")
+    ax.legend(loc="best", fontsize=8)
+    save(fig, "error")
+    # torques
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for ri, r in enumerate(runs):
+        for k, s in enumerate(("local", "remote")):
+            ts_ = r.sides.get(s)
+            if ts_ is None:
+                continue
+            t, tau = _thin(ts_.t - r.t0_unix_s, ts_.tau)
+            for j in range(tau.shape[1]):
+                axes[k].plot(t, tau[:, j], styles[ri % 4], lw=1,
+                             label=label(r, f"τ_{s[0]}[{j}]"))
+    for k, s in enumerate(("local", "remote")):
+        axes[k].set_ylabel(f"τ_{s[0]} (N·m)")
+        axes[k].legend(loc="best", fontsize=7)
+    axes[1].set_xlabel("time (s)")
+    axes[0].set_title("torques of the law")
+    save(fig, "torques")
+    # delay and Ṫ
+    fig, axes = plt.subplots(2, 2, figsize=(10, 5.5), sharex=True)
+    for ri, r in enumerate(runs):
+        for c, (direction, dst) in enumerate((("remote_to_local", "local"),
+                                              ("local_to_remote", "remote"))):
+            rx = r.sides.get(dst)
+            if rx is not None:
+                t, d, td = _thin(rx.t - r.t0_unix_s, rx.delay, rx.tdot)
+                axes[0, c].plot(t, d * 1e3, styles[ri % 4], lw=0.8,
+                                label=label(r, f"{dst}: age of newest packet"))
+                axes[1, c].plot(t, td, styles[ri % 4], lw=0.8,
+                                label=label(r, f"{dst}: Ṫ estimate"))
+            pk = r.proxy.get(direction)
+            if pk is not None and pk["arrival"].size:
+                t, d = _thin(pk["arrival"] - r.t0_unix_s, pk["delay"])
+                axes[0, c].plot(t, d * 1e3, styles[ri % 4], lw=0.8, color="k",
+                                label=label(r, "proxy: drawn delay"))
+            truth = _tdot_truth(r, direction)
+            if truth is not None:
+                axes[1, c].plot(truth[0] - r.t0_unix_s, truth[1], styles[ri % 4], lw=0.8,
+                                color="k", label=label(r, "ground truth"))
+            axes[0, c].set_title(direction.replace("_", " "))
+    for c in range(2):
+        axes[0, c].set_ylabel("delay (ms)")
+        axes[1, c].set_ylabel("Ṫ")
+        axes[1, c].set_xlabel("time (s)")
+        for k in range(2):
+            axes[k, c].legend(loc="best", fontsize=7)
+    save(fig, "delay")
+    # energy
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for ri, r in enumerate(runs):
+        al = _aligned(r)
+        if al is None:
+            continue
+        ts, a = al
+        loc = r.sides["local"]
+        mk = a["m"]
+        beta = float(loc.meta.get("beta_r") or 1.0)
+        V1 = loc.kinetic[mk] + beta * a["ke_r"]
+        V2 = np.nan_to_num(loc.E_ext[mk]) + beta * np.nan_to_num(a["E_ext_r"])
+        has_E = bool(loc.meta.get("has_channel_energy"))
+        E = ((loc.E_port[mk] - loc.E_port[mk][0]) - (a["E_port_r"] - a["E_port_r"][0])
+             if has_E else np.zeros_like(V1))
+        t, v1, v2, e = _thin(ts - r.t0_unix_s, V1, V2, E)
+        ax.plot(t, v1, styles[ri % 4], lw=1, color="C0", label=label(r, "V₁ kinetic"))
+        ax.plot(t, v2, styles[ri % 4], lw=1, color="C1", label=label(r, "V₂ = E_h + β E_e"))
+        if has_E:
+            ax.plot(t, e, styles[ri % 4], lw=1, color="C2", label=label(r, "E(t) channel"))
+        ax.plot(t, v1 + v2 + e, styles[ri % 4], lw=1.2, color="k", label=label(r, "V"))
+    ax.set_ylabel("J")
+    ax.set_xlabel("time (s)")
+    ax.set_title("energy terms (2), (25)")
+    ax.legend(loc="best", fontsize=7)
+    save(fig, "energy")
+    metrics = {r.name: compute_metrics(r) for r in runs}
+    mpath = out / "metrics.json"
+    doc: Any = next(iter(metrics.values())) if len(metrics) == 1 else {"runs": metrics}
+    mpath.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    written["metrics"] = mpath
+    return written
+
+
+# -- command line ---------------------------------------------------------------------------
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``teleop report``."""
+    p = subparsers.add_parser(
+        "report", help="figures (PNG) and metrics.json from --record recordings",
+        description="Read recordings (.mcap: a run's local/remote/proxy files, or several runs "
+                    "to compare) and write positions, error, torques, delay and energy figures "
+                    "and metrics.json into --out.")
+    p.add_argument("recordings", nargs="+", metavar="RUN.mcap")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.set_defaults(func=cmd_report)
+    return p
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import Progress
+
+    paths = [Path(p) for p in args.recordings]
+    for p in paths:
+        if p.suffix != ".mcap":
+            raise ConfigError(f"{str(p)!r}: expected an .mcap recording (written with --record)")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {args.out!r} is a file; give a directory")
+    console = Console(stderr=True)
+    with Progress(console=console, transient=True, disable=not console.is_terminal) as prog:
+        task = prog.add_task("report", total=len(paths) + len(FIGURES))
+        runs = load_runs(paths, progress=lambda: prog.advance(task))
+        written = write_report(runs, out, progress=lambda: prog.advance(task))
+    for r in runs:
+        for sd in r.sides.values():
+            if not sd.complete:
+                print(f"teleop report: note: {r.name}: a recording was cut short (crash?); "
+                      "read up to its last complete chunk", file=sys.stderr)
+                break
+    for name, p in written.items():
+        print(f"{name}: {p}")
+    return 0

@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=_positive_float, help="simulated seconds")
     s.add_argument("--seed", type=_seed, help="random seed of the channel impairments")
     s.add_argument("--json", action="store_true", help="print the run's metrics as one JSON object")
+    s.add_argument("--record", metavar="FILE.mcap",
+                   help="record both sites' per-tick channels (as the real-time sites do; see "
+                        "teleop report)")
 
     import importlib
 
@@ -132,7 +135,15 @@ def cmd_sim(args: argparse.Namespace) -> int:
         sc = sc.with_overrides(arm_local=args.arm, arm_remote=args.arm)
     sc = sc.with_overrides(duration_s=args.duration, seed=args.seed)
     law = get_law(args.controller or sc.controller)
+    if args.record:
+        from teleopnet.recorder import check_record_path
+
+        check_record_path(args.record)
     res = lockstep.run(sc, law.name)
+    if args.record:
+        from teleopnet.recorder import record_trace
+
+        record_trace(args.record, res, sc)
     for c in res.conditions:
         if not c.holds:
             fix = (f"; the smallest equal damping B_l = B_r that satisfies it is "

@@ -213,7 +213,7 @@ def _site_panel(d: Dashboard, side: str, now: float, width: int) -> Any:
         truth = ((pm.get("directions") or {}).get(f"{peer}_to_{side}") or {}).get("delay_s")
     t.add_row(f"{peer[0]}→{side[0]}", f"delay {_ms(ch.get('delay_s'))} · proxy "
                                       f"{'—' if truth is None else f'{truth * 1e3:.1f}'}")
-    t.add_row("Ṫ̂ γ", f"{_f(ch.get('tdot'), '+.3f')}  γ {_f(ch.get('gamma'), '.3f')}")
+    t.add_row("Ṫ est", f"{_f(ch.get('tdot'), '+.3f')}  γ {_f(ch.get('gamma'), '.3f')}")
     t.add_row("rx", f"{ch.get('received', '—')} loss {_f(ch.get('loss'), '.1%')} "
                     f"rej {ch.get('rejected', '—')}")
     title = f"[b]{side}[/b] {m.get('controller', '')}"
@@ -230,9 +230,9 @@ def render(d: Dashboard, now: float, width: int = 80, height: int = 24) -> Any:
 
     width = max(40, width)
     half = width // 2
-    top = Table.grid()
-    top.add_column(width=half)
-    top.add_column(width=width - half)
+    top = Table.grid(padding=0, collapse_padding=True)
+    top.add_column()
+    top.add_column()
     top.add_row(_site_panel(d, "local", now, half), _site_panel(d, "remote", now, width - half))
     e = d.energy(now)
     en = Table.grid(padding=(0, 1))

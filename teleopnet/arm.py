@@ -374,3 +374,12 @@ class Arm:
         if with_gravity:
             Y += reg(model, data, qq, self._zero, self._zero)
         return Y
+
+    def gravity_regressor(self, q: npt.ArrayLike) -> Vec:
+        """``G(q)`` (shape ``(nq, 10 * nq)``) with ``G @ θ == g(q)``: one regressor call."""
+        return np.array(
+            pin.computeJointTorqueRegressor(
+                self.model, self.data, self._vec(q, "q"), self._zero, self._zero
+            ),
+            dtype=np.float64,
+        )

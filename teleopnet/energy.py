@@ -43,6 +43,9 @@ class EnergyMonitor:
         self.V1 = 0.0
         self.V2 = 0.0
         self.V3: float | None = None
+        #: the law gives its own free-motion V (``Law.lyapunov``, §6)
+        self.own_v = any("lyapunov" in c.__dict__ for c in law.__mro__ if c.__name__ != "Law")
+        self.ext_seen = False  # the hand or the wall acted since the last evaluation
 
     def after_tick(
         self, k: int, q_l_prev: Any, q_r_prev: Any, dq_l_prev: Any, dq_r_prev: Any
@@ -52,8 +55,10 @@ class EnergyMonitor:
         loc, rem, dt = self.local, self.remote, self.dt
         if loc.ext_active:
             self.E_h -= float(np.dot(loc.tau_ext, loc.q - q_l_prev))
+            self.ext_seen = True
         if rem.ext_active:
             self.E_e += float(np.dot(rem.tau_ext, rem.q - q_r_prev))
+            self.ext_seen = True
         if self.has_E:
             self.E += dt * (loc.half.port_power - rem.half.port_power)
         s_l = float(np.dot(dq_l_prev, dq_l_prev))
@@ -65,6 +70,13 @@ class EnergyMonitor:
     def evaluate(self, k: int) -> float:
         """V(t) − V(0) after tick k (costs two kinetic energies: call it decimated)."""
         loc, rem = self.local, self.remote
+        if self.own_v:  # §6: V of the proposition, free motion: restarted while forces act
+            V = self.law.lyapunov(self.gains, self.coupling_state(k)) or 0.0
+            if self.ext_seen or self.V0 is None:
+                self.ext_seen = False
+                self.V0 = V
+            self.V = V
+            return V - self.V0
         self.V1 = loc.arm.kinetic_energy(loc.q, loc.dq) + self.beta_r * rem.arm.kinetic_energy(
             rem.q, rem.dq)
         self.V2 = self.E_h + self.beta_r * self.E_e

@@ -247,7 +247,8 @@ def _counts(d: Direction[Packet]) -> dict[str, int]:
 
 
 def _defines_v3(law: type[Law]) -> bool:
-    return any("v3" in c.__dict__ for c in law.__mro__ if c is not Law)
+    return any("v3" in c.__dict__ or "lyapunov" in c.__dict__
+               for c in law.__mro__ if c is not Law)
 
 
 def _f(x: Any) -> float | None:

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from teleopnet.errors import ConfigError
+from teleopnet.laws.adaptive import Adaptive
+from teleopnet.laws.adaptive_r_sync import AdaptiveRSync
+from teleopnet.laws.adaptive_scattering import AdaptiveScattering
 from teleopnet.laws.base import Law
 from teleopnet.laws.output_sync import OutputSync
 from teleopnet.laws.p_d import Pd
 from teleopnet.laws.pd_d import PDd
+from teleopnet.laws.r_sync import RSync
 from teleopnet.laws.scattering import Scattering
 from teleopnet.laws.scattering_matched import ScatteringMatched
 from teleopnet.laws.scattering_symmetric_tracking import ScatteringSymmetricTracking
@@ -26,6 +30,10 @@ REGISTRY: dict[str, type[Law]] = {
         PDd,
         Pd,
         OutputSync,
+        RSync,
+        Adaptive,
+        AdaptiveRSync,
+        AdaptiveScattering,
     )
 }
 

@@ -239,6 +239,13 @@ class Law:
         return None
 
     @classmethod
+    def lyapunov(cls, gains: Any, s: CouplingState) -> float | None:
+        """The proposition's whole V where it is not (2)'s ``V₁ + V₂ + V₃`` (§6: V₁ in the
+        reference velocities, V₂ the parameter storage), for free motion: the energy monitor
+        restarts it after every tick on which the hand or the wall acted. None: use (2)."""
+        return None
+
+    @classmethod
     def beta_r(cls, gains: Any) -> float:
         """Weight β_r of the remote side's energy in V (β_l = 1), from the proposition's proof."""
         return 1.0

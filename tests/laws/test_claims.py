@@ -9,7 +9,7 @@ import pytest
 
 from teleopnet.laws import REGISTRY
 
-from ._claims import CLAIMS, LYAP_TOL, POS_TOL, VEL_TOL
+from ._claims import CLAIMS, LYAP_TOL, NO_V, POS_TOL, SCENARIO, VEL_TOL
 
 
 def test_every_registered_law_has_a_claim() -> None:
@@ -18,28 +18,28 @@ def test_every_registered_law_has_a_claim() -> None:
 
 @pytest.mark.parametrize("name", list(CLAIMS))
 def test_velocities_converge(sim: Callable[..., Any], name: str) -> None:
-    m = sim(name).metrics
+    m = sim(name, SCENARIO.get(name, "push-release")).metrics
     assert m["diverged"] is None
     assert m["final_velocity_norm"] < VEL_TOL, m
 
 
 @pytest.mark.parametrize("name", [n for n, (tracks, _) in CLAIMS.items() if tracks])
 def test_position_tracking(sim: Callable[..., Any], name: str) -> None:
-    m = sim(name).metrics
+    m = sim(name, SCENARIO.get(name, "push-release")).metrics
     assert m["final_position_error"] < POS_TOL, m
 
 
-@pytest.mark.parametrize("name", list(CLAIMS))
+@pytest.mark.parametrize("name", [n for n in CLAIMS if n not in NO_V])
 def test_lyapunov_never_above_start(sim: Callable[..., Any], name: str) -> None:
     """V(t) − V(0) ≤ tolerance: the integrated inequality every proof ends with."""
-    m = sim(name).metrics
+    m = sim(name, SCENARIO.get(name, "push-release")).metrics
     assert m["lyapunov_increase_max"] is not None
     assert m["lyapunov_increase_max"] <= LYAP_TOL
 
 
 @pytest.mark.parametrize("name", [n for n, (_, mono) in CLAIMS.items() if mono])
 def test_lyapunov_non_increasing_where_vdot_le_0(sim: Callable[..., Any], name: str) -> None:
-    m = sim(name).metrics
+    m = sim(name, SCENARIO.get(name, "push-release")).metrics
     assert m["lyapunov_rise_max"] <= LYAP_TOL
 
 

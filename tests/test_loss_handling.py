@@ -37,11 +37,16 @@ loss = {{ model = "gilbert-elliott", rate = 0.2, mean_burst = 4.0 }}
 order = "{order}"
 duplicate_p = {dup}
 [channel.remote_to_local]
-delay = {{ model = "sinusoid", mean_s = 0.1, amplitude_s = 0.05, freq_hz = 0.5,
-          phase_rad = 1.5707963, jitter_s = 0.002 }}
 loss = {{ model = "gilbert-elliott", rate = 0.2, mean_burst = 4.0 }}
 order = "{order}"
 duplicate_p = {dup}
+[channel.remote_to_local.delay]
+model = "sinusoid"
+mean_s = 0.1
+amplitude_s = 0.05
+freq_hz = 0.5
+phase_rad = 1.5707963
+jitter_s = 0.002
 [site]
 wave_loss = "{wave_loss}"
 """

@@ -281,6 +281,11 @@ def compute_metrics(run: Run) -> dict[str, Any]:
 
 # -- figures --------------------------------------------------------------------------------
 
+def _legend(ax: Any, fontsize: int) -> None:
+    if ax.get_legend_handles_labels()[1]:
+        ax.legend(loc="best", fontsize=fontsize)
+
+
 def _thin(*arrays: np.ndarray) -> list[np.ndarray]:
     n = arrays[0].shape[0]
     step = max(1, n // MAX_PLOT_POINTS)
@@ -323,7 +328,7 @@ def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, 
                                 label=label(r, f"q_{s[0]}") if j == 0 else None)
     for j in range(n):
         axes[j, 0].set_ylabel(f"q[{j}] (rad)")
-    axes[0, 0].legend(loc="best", fontsize=8)
+    _legend(axes[0, 0], 8)
     axes[-1, 0].set_xlabel("time (s)")
     axes[0, 0].set_title("joint positions: local vs remote")
     save(fig, "positions")
@@ -340,7 +345,7 @@ def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, 
     ax.set_ylabel("rad")
     ax.set_xlabel("time (s)")
     ax.set_title("position error")
-    ax.legend(loc="best", fontsize=8)
+    _legend(ax, 8)
     save(fig, "error")
     # torques
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -355,7 +360,7 @@ def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, 
                              label=label(r, f"τ_{s[0]}[{j}]"))
     for k, s in enumerate(("local", "remote")):
         axes[k].set_ylabel(f"τ_{s[0]} (N·m)")
-        axes[k].legend(loc="best", fontsize=7)
+        _legend(axes[k], 7)
     axes[1].set_xlabel("time (s)")
     axes[0].set_title("torques of the law")
     save(fig, "torques")
@@ -386,7 +391,7 @@ def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, 
         axes[1, c].set_ylabel("Ṫ")
         axes[1, c].set_xlabel("time (s)")
         for k in range(2):
-            axes[k, c].legend(loc="best", fontsize=7)
+            _legend(axes[k, c], 7)
     save(fig, "delay")
     # energy
     fig, ax = plt.subplots(figsize=(8, 3.5))
@@ -412,7 +417,7 @@ def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, 
     ax.set_ylabel("J")
     ax.set_xlabel("time (s)")
     ax.set_title("energy terms (2), (25)")
-    ax.legend(loc="best", fontsize=7)
+    _legend(ax, 7)
     save(fig, "energy")
     metrics = {r.name: compute_metrics(r) for r in runs}
     mpath = out / "metrics.json"

@@ -1,0 +1,147 @@
+"""``teleop check``: a law's sufficient gain condition for a scenario's gains and delay bound.
+
+For each law: its proposition's condition(s) as stated in the tutorial (``Law.conditions``,
+the table in READING-NOTES), whether it holds for the gains and the delay bound, by what margin
+(``lhs − rhs``), and the smallest equal damping ``B_l = B_r`` that would satisfy it (where a
+damping enters the condition). The delay bound is the scenario's ``T̄`` per direction plus one
+control period (a sampled loop adds up to one, see ``lockstep``). Laws whose proposition holds for
+any positive gains say so.
+
+Exit status: 0 when every condition checked holds, 1 when one does not, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from teleopnet.errors import ConfigError
+from teleopnet.laws.base import Condition, DelayBounds, Law
+
+
+def parse_gain(text: str) -> tuple[str, Any]:
+    """``NAME=VALUE`` (a number, or true/false) → (name, value); one-line errors."""
+    name, sep, value = text.partition("=")
+    name, value = name.strip(), value.strip()
+    if not sep or not name or not value:
+        raise argparse.ArgumentTypeError(f"{text!r}: write --gain NAME=VALUE, e.g. --gain B_l=3")
+    if value.lower() in ("true", "false"):
+        return name, value.lower() == "true"
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: {value!r} is not a number (or true/false)") from None
+
+
+def check_law(law: type[Law], gains: Any, bounds: DelayBounds) -> dict[str, Any]:
+    conds = law.conditions(gains, bounds)
+    return {
+        "controller": law.name,
+        "proposition": law.proposition,
+        "gains": gains.as_dict(),
+        "conditions": [_cond(c) for c in conds],
+        "holds": all(c.holds for c in conds),
+    }
+
+
+def _cond(c: Condition) -> dict[str, Any]:
+    return {"name": c.name, "text": c.text, "holds": c.holds, "lhs": c.lhs, "rhs": c.rhs,
+            "margin": c.margin, "min_damping": c.min_damping}
+
+
+def run_check(controllers: list[str], scenario: str,
+              overrides: list[tuple[str, Any]]) -> dict[str, Any]:
+    from teleopnet import lockstep
+    from teleopnet.laws import get_law
+    from teleopnet.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    bounds = lockstep.delay_bounds(sc)
+    laws = []
+    for name in controllers:
+        law = get_law(name)
+        if overrides:
+            table = dict(sc.gains)
+            table[law.name] = {**table.get(law.name, {}), **dict(overrides)}
+            gains = law.GainsT.from_mapping(table[law.name], where=f"--gain for {law.name}")
+        else:
+            gains = lockstep.make_gains(law, sc)
+        laws.append(check_law(law, gains, bounds))
+    return {
+        "scenario": sc.name,
+        "delay_bounds": {"T_l": bounds.T_l, "T_r": bounds.T_r, "variable": bounds.variable},
+        "laws": laws,
+        "holds": all(x["holds"] for x in laws),
+    }
+
+
+def format_report(rep: dict[str, Any]) -> str:
+    b = rep["delay_bounds"]
+    kind = "variable" if b["variable"] else "constant"
+    lines = [f"scenario {rep['scenario']}: delay bounds T̄_l = {b['T_l']:.4g} s, "
+             f"T̄_r = {b['T_r']:.4g} s ({kind}; one 1 kHz period included)"]
+    for law in rep["laws"]:
+        lines.append(f"{law['controller']} ({law['proposition']})")
+        if not law["conditions"]:
+            lines.append("  any positive gains: holds (no condition in the proposition)")
+        for c in law["conditions"]:
+            verdict = "holds" if c["holds"] else "VIOLATED"
+            if c["name"] == "constant-delay":  # qualitative: no margin to speak of
+                why = ("" if c["holds"] else ": the scenario's delay varies; use a law for "
+                       "variable delays (e.g. adaptive-scattering, pd+d)")
+                lines.append(f"  {c['text']}: {verdict}{why}")
+                continue
+            fix = ""
+            if c["min_damping"] is not None:
+                fix = f"; smallest B_l = B_r satisfying it: {c['min_damping']:.4g} N·m·s/rad"
+            lines.append(f"  {c['text']}: {verdict} (margin {c['margin']:.4g}: "
+                         f"{c['lhs']:.4g} vs {c['rhs']:.4g}){fix}")
+    return "\n".join(lines)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from teleopnet.laws import REGISTRY
+    from teleopnet.scenario import load_scenario
+
+    if args.all and args.controller:
+        raise ConfigError("give --controller NAME or --all, not both")
+    if args.all and args.gain:
+        raise ConfigError("--gain applies to one law: use it with --controller NAME, not --all")
+    if args.all:
+        names = list(REGISTRY)
+    elif args.controller:
+        names = [args.controller]
+    else:
+        names = [load_scenario(args.scenario).controller]
+    rep = run_check(names, args.scenario, args.gain or [])
+    if args.json:
+        print(json.dumps(rep))
+    else:
+        print(format_report(rep))
+    if not rep["holds"]:
+        if not args.json:
+            print("teleop check: a sufficient condition does not hold (it is not a necessary "
+                  "one: the run may still be stable; see the margins above)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``teleop check`` on the ``teleop`` command's subparsers."""
+    p = subparsers.add_parser(
+        "check", help="check a law's sufficient gain condition for a scenario's delay bound",
+        description="Print each proposition's sufficient gain condition, whether it holds for "
+                    "the scenario's gains and delay bound, the margin and the smallest damping "
+                    "that satisfies it. Exit status 1 when a condition does not hold.")
+    p.add_argument("--controller", help="control law (default: the scenario's)")
+    p.add_argument("--all", action="store_true", help="check every registered law")
+    p.add_argument("--scenario", default="push-release",
+                   help="shipped scenario name or .toml path (default: push-release)")
+    p.add_argument("--gain", action="append", type=parse_gain, metavar="NAME=VALUE",
+                   help="override one gain of --controller (repeatable)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_check)
+    return p

@@ -1,0 +1,94 @@
+"""Restarts (issue 6, item 3): during a loopback run with signed packets, SIGKILL the remote, the
+proxy or the local. The surviving site(s) reach safe hold within the watchdog timeout (the delay
+bound + 100 ms; the peer's liveliness token makes it faster when a site dies), and when the
+process is started again the coupling resumes on its own (new epoch → reset → ramp), with no
+manual step. Every recording — also the killed process's, cut mid-write — stays readable."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from teleopnet.recorder import read_recording
+
+from ._faults import Hub, key_file, site_args, summary_of
+
+pytestmark = pytest.mark.integration
+
+WATCHDOG_S = 0.1 + 0.001 + 0.1  # push-release: 100 ms each way, + one period, + 100 ms
+SLACK_S = 0.3  # telemetry period (20 ms) and scheduling on a loaded 2-core machine
+SITES = ("local", "remote")
+
+
+def start(procs: Any, name: str, session: str, hub: Hub, key: str, tmp: Path, run: int) -> Any:
+    rec = str(tmp / f"{name}-{run}.mcap")
+    if name == "proxy":
+        return procs.start(f"proxy-{run}", "netem.proxy",
+                           site_args(session, hub, "--record", rec, "--telemetry-hz", "0"))
+    args = site_args(session, hub, "--key-file", key, "--telemetry-hz", "50", "--record", rec)
+    if name == "local":
+        args += ["--wait-peer", "15"]
+    return procs.start(f"{name}-{run}", f"sites.{name}", args)
+
+
+@pytest.mark.parametrize("victim", ["remote", "proxy", "local"])
+def test_kill_9_then_restart(victim: str, procs: Any, tmp_path: Path) -> None:
+    session = f"restart-{victim}-{os.getpid()}"
+    hub = Hub(session)
+    try:
+        hub.watch_telemetry()
+        key = key_file(tmp_path)
+        ps = {name: start(procs, name, session, hub, key, tmp_path, 0)
+              for name in ("remote", "proxy", "local")}
+        t0 = time.time()
+        for side in SITES:
+            assert hub.wait_state(side, "running", t0 - 60, 30) is not None, side
+        time.sleep(1.0)  # the run under test: coupled for a second
+        for side in SITES:  # still coupled right before the kill
+            assert hub.states(side, time.time() - 0.2)[-1][1] == "running", side
+
+        t_kill = time.time()
+        os.killpg(ps[victim].popen.pid, signal.SIGKILL)
+        ps[victim].popen.wait(10)
+        survivors = [s for s in SITES if s != victim]
+        for side in survivors:
+            got = hub.wait_state(side, "safe-hold", t_kill, 5.0)
+            assert got is not None, f"{side} never reached safe hold after {victim} was killed"
+            latency = got[0] - t_kill
+            print(f"{victim} killed: {side} in safe hold after {latency * 1e3:.0f} ms "
+                  f"({got[1]})")
+            assert latency <= WATCHDOG_S + SLACK_S, (side, latency, got[1])
+
+        t_restart = time.time()
+        ps[victim] = start(procs, victim, session, hub, key, tmp_path, 1)
+        for side in SITES:  # survivors resume by themselves; a restarted site couples
+            got = hub.wait_state(side, "running", t_restart, 30.0)
+            assert got is not None, f"{side} did not resume after {victim} restarted"
+            print(f"{victim} restarted: {side} running again after "
+                  f"{(got[0] - t_restart) * 1e3:.0f} ms")
+        time.sleep(1.0)
+        for side in SITES:
+            last = hub.states(side, time.time() - 0.2)
+            assert last and last[-1][1] == "running", (side, last[-1:])
+    finally:
+        codes = procs.stop()
+        hub.close()
+    for name, code in codes.items():
+        if name != f"{victim}-0":
+            assert code == 0, (name, code)
+    # the survivors counted the restart: a new epoch (sites) or a reset through liveliness
+    for side in survivors:
+        s = summary_of(next(p for p in procs.procs if p.name == f"{side}-0"))
+        assert s["safety"]["holds"] >= 1 and s["peer_resets"] + s["safety"]["holds"] >= 1
+        if victim != "proxy":
+            assert s["peer_restarts"] == 1, s
+        assert s["authenticated"] and s["rejected_by_reason"].get("bad_tag", 0) == 0
+    # every recording is readable, the killed process's too (up to its last complete chunk)
+    for p in sorted(tmp_path.glob("*.mcap")):
+        rec = read_recording(p)
+        assert rec.sides(), p.name

@@ -113,3 +113,48 @@ def test_with_parameters_rejects_bad_theta() -> None:
     bad[6] = -1.0  # I_yy of body 1 about its origin
     with pytest.raises(ArmError, match="not positive semi-definite"):
         arm.with_parameters(bad)
+
+
+@st.composite
+def random_body(draw: st.DrawFn) -> pin.Inertia:
+    """A physically valid rigid body: mass, centre of mass and an SPD rotational inertia (about
+    the centre of mass) all drawn at random."""
+    mass = draw(st.floats(0.05, 5.0))
+    lever = np.array(draw(st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3)))
+    A = np.array(draw(st.lists(st.floats(-0.2, 0.2), min_size=9, max_size=9))).reshape(3, 3)
+    return pin.Inertia(mass, lever, A @ A.T + 1e-4 * np.eye(3))
+
+
+@st.composite
+def random_model_case(draw: st.DrawFn) -> tuple[Arm, Arm, list[np.ndarray]]:
+    arm = ARMS[draw(st.sampled_from(sorted(ARMS)))]
+    n = arm.nq
+    theta = np.concatenate([draw(random_body()).toDynamicParameters() for _ in range(n)])
+    other = arm.with_parameters(theta)
+    q = draw(vec(n, math.pi))
+    dq, y, a = draw(vec(n, 5.0)), draw(vec(n, 5.0)), draw(vec(n, 10.0))
+    return arm, other, [q, dq, y, a]
+
+
+@FAST
+@given(random_model_case())
+def test_adaptive_regressor_is_M_a_plus_C_y_minus_g(c: tuple[Arm, Arm, list[np.ndarray]]) -> None:
+    """The regressor of (35) the adaptive laws use: ``Y θ = M(q) λa + C(q, q̇) λy − g(q)`` for
+    random configurations and random (valid) dynamic parameters, on planar2 and sample6;
+    without gravity (A2 schemes) ``Y θ = M λa + C λy``."""
+    from teleopnet.laws._adaptive import ParameterEstimate
+
+    arm, other, (q, dq, y, a) = c
+    theta = other.dynamic_parameters()
+    lam = 1.7
+    Ma = other.mass_matrix(q) @ (lam * a)
+    Cy = other.coriolis_matrix(q, dq) @ (lam * y)
+    g = other.gravity(q)
+    scale = 1.0 + float(np.abs(Ma).max() + np.abs(Cy).max() + np.abs(g).max())
+    with_g = ParameterEstimate(arm, 1.0, 1.0, lam, 1e-3, with_gravity=True)
+    np.testing.assert_allclose(with_g.regressor(q, dq, y, a) @ theta, Ma + Cy - g,
+                               rtol=0, atol=1e-10 * scale)
+    no_g = ParameterEstimate(arm, 1.0, 1.0, lam, 1e-3, with_gravity=False)
+    np.testing.assert_allclose(no_g.regressor(q, dq, y, a) @ theta, Ma + Cy,
+                               rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(arm.gravity_regressor(q) @ theta, g, rtol=0, atol=1e-10 * scale)

@@ -183,7 +183,9 @@ def _aligned(run: Run) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
 
 def _tdot_truth(run: Run, direction: str) -> tuple[np.ndarray, np.ndarray] | None:
     """(receive time, Ṫ) of a direction from the proxy's drawn delays: T as a function of the
-    receiver's time r = arrival + delay, differentiated over ~50 ms."""
+    receiver's time r = arrival + delay (what arrives at r was sent T(r) earlier), resampled on
+    a 10 ms grid, averaged over 100 ms (the jitter of single packets averages out) and
+    differentiated across ±50 ms."""
     pk = run.proxy.get(direction)
     if pk is None:
         return None
@@ -194,13 +196,14 @@ def _tdot_truth(run: Run, direction: str) -> tuple[np.ndarray, np.ndarray] | Non
     T = pk["delay"][ok]
     order = np.argsort(r)
     r, T = r[order], T[order]
-    step = max(1, round(0.05 / max(float(np.median(np.diff(r))), 1e-6)))
-    rs, Ts = r[::step], T[::step]
-    if rs.size < 3:
+    grid = np.arange(r[0], r[-1], 0.01)
+    if grid.size < 30:
         return None
-    with np.errstate(divide="ignore", invalid="ignore"):
-        td = np.gradient(Ts, rs)
-    return rs, np.nan_to_num(td)
+    Tg = np.convolve(np.interp(grid, r, T), np.ones(10) / 10, mode="same")
+    td = np.full(grid.size, np.nan)
+    td[5:-5] = (Tg[10:] - Tg[:-10]) / 0.1
+    keep = slice(10, grid.size - 10)  # the moving average's edges are biased
+    return grid[keep], td[keep]
 
 
 def compute_metrics(run: Run) -> dict[str, Any]:

@@ -6,6 +6,7 @@ numbers that update, the peer-lost state once the remote is stopped, and a clean
 from __future__ import annotations
 
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -48,12 +49,14 @@ class Tmux:
 
 
 @pytest.fixture
-def tmux_dash() -> Iterator[Callable[[list[str]], Tmux]]:
+def tmux_run() -> Iterator[Callable[[list[str]], Tmux]]:
+    """``tmux_run(argv)``: run argv in a new detached 80×24 tmux session; ``DASH-EXIT <status>``
+    is printed when it ends. Every session is killed at the end (its processes get SIGHUP)."""
     names: list[str] = []
 
-    def start(args: list[str]) -> Tmux:
-        name = unique_session("dash")
-        cmd = " ".join([sys.executable, "-m", "teleopnet.dash", *args])
+    def start(argv: list[str]) -> Tmux:
+        name = unique_session("tmux")
+        cmd = " ".join(shlex.quote(a) for a in argv)
         subprocess.run(["tmux", "new-session", "-d", "-s", name, "-x", "80", "-y", "24",
                         f"{cmd}; echo DASH-EXIT $?; sleep 60"], check=True)
         names.append(name)
@@ -64,6 +67,12 @@ def tmux_dash() -> Iterator[Callable[[list[str]], Tmux]]:
     finally:
         for n in names:
             subprocess.run(["tmux", "kill-session", "-t", n], capture_output=True, check=False)
+
+
+@pytest.fixture
+def tmux_dash(tmux_run: Any) -> Callable[[list[str]], Tmux]:
+    """``tmux_dash(args)``: ``teleop-dash args`` in an 80×24 tmux session."""
+    return lambda args: tmux_run([sys.executable, "-m", "teleopnet.dash", *args])
 
 
 def _t_of(screen: str, side_col: int) -> float | None:
@@ -105,3 +114,15 @@ def test_dashboard_shows_both_sites_updates_and_marks_peer_lost(procs: Any,
     tm.keys("q")
     s4 = tm.wait_for(lambda s: "DASH-EXIT" in s, timeout_s=15)
     assert "DASH-EXIT 0" in s4 and "Traceback" not in s4
+
+
+def test_teleop_demo_in_a_terminal_shows_the_dashboard_then_the_summary(tmux_run: Any,
+                                                                          tmp_path: Any) -> None:
+    tm = tmux_run([sys.executable, "-m", "teleopnet.demo", "--duration", "6", "--session",
+                   unique_session("demo-dash"), "--record", str(tmp_path / "rec")])
+    s = tm.wait_for(lambda s: s.count("state running") == 2 and "proxy live" in s, 40)
+    assert "teleop dash" in s and "PASSIVE" in s
+    end = tm.wait_for(lambda s: "DASH-EXIT" in s, 60)
+    assert "DASH-EXIT 0" in end and "final position error" in end and "Traceback" not in end
+    assert sorted(p.name for p in (tmp_path / "rec").iterdir()) == [
+        "local.mcap", "proxy.mcap", "remote.mcap"]

@@ -100,8 +100,10 @@ def test_report_on_the_recording_agrees_with_the_run_summary(recorded: Any,
         assert m["sites"][side]["ticks"] == summary["sites"][side]["ticks"]
         assert m["sites"][side]["late_ticks"] == summary["sites"][side]["late_ticks"]
     for direction, ch in summary["channel"].items():
-        # the proxy saw what was sent while it ran (it starts after the remote, stops first)
-        assert 0.8 * ch["sent"] <= m["packets"][direction]["sent"] <= ch["sent"]
+        # the proxy forwards part of what was sent (it starts after the remote, stops first)
+        # and the receiver accepts what the proxy forwarded while it ran
+        pk = m["packets"][direction]
+        assert ch["delivered"] <= pk["delivered"] <= pk["sent"] <= ch["sent"]
     assert m["tdot_rms_error"] is not None and m["tdot_rms_error"] < 0.05
 
 

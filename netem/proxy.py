@@ -53,7 +53,7 @@ from sites.runner import (
     positive_float,
 )
 from teleopnet.errors import ConfigError, TeleopError
-from teleopnet.rt_clock import Histogram, set_timer_slack
+from teleopnet.rt_clock import Histogram, set_timer_slack, try_sched_fifo
 from teleopnet.wire import WireError, peek_header
 
 DIRECTIONS = (("local", "remote"), ("remote", "local"))
@@ -145,6 +145,10 @@ class Proxy:
         self.thread = threading.Thread(target=self._release_loop, name="netem-release",
                                        daemon=True)
         self.subs: list[Any] = []
+        #: run the release thread under SCHED_FIFO at this priority (only that thread: Zenoh's
+        #: threads under FIFO spin in their yields and cost more CPU, measured)
+        self.fifo_priority: int | None = None
+        self.fifo_note: str | None = None
         self.recorder: Any = None  # teleopnet.recorder.McapRecorder with --record
         self.record_channel = -1
         self.unix_minus_mono_ns = time.time_ns() - time.monotonic_ns()
@@ -207,6 +211,10 @@ class Proxy:
                     b.actual_dup[item.index] = t_pub
 
     def _release_loop(self) -> None:
+        if self.fifo_priority is not None:
+            self.fifo_note = try_sched_fifo(self.fifo_priority)
+            if self.fifo_note:
+                print(f"teleop-netem: warning: {self.fifo_note}", file=sys.stderr)
         cv = self.cv
         bridges = self.bridges
         with cv:
@@ -263,6 +271,9 @@ def build_parser() -> OneLineParser:
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="run this many seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary there")
+    p.add_argument("--sched-fifo", action="store_true",
+                   help="run the release thread under SCHED_FIFO (needs root or "
+                        "CAP_SYS_NICE)")
     p.add_argument("--record", metavar="PATH.mcap",
                    help="record every packet's ground truth and the telemetry to an MCAP file")
     p.add_argument("--telemetry-hz", type=nonneg_float, default=20.0, metavar="HZ",
@@ -385,6 +396,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         record_path = check_record_path(args.record)
     timer_slack = set_timer_slack(1)  # inherited by the threads created below
     proxy = Proxy(name, specs, seed, record=bool(args.ground_truth))
+    proxy.fifo_priority = 45 if args.sched_fifo else None
     zs = transport.open_session(cfg)
     tel: Any = None
     alive: transport.Liveliness | None = None
@@ -423,6 +435,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     summary: dict[str, Any] = {
         "side": "proxy", "session": name, "scenario": scenario, "seed": seed, "wall_s": wall,
         "cpu_percent": cpu, "timer_slack_1ns": timer_slack, "stop_signal": stop.signal,
+        "sched_fifo": bool(args.sched_fifo) and proxy.fifo_note is None,
         "directions": {b.name: b.summary() for b in proxy.bridges},
     }
     if args.ground_truth:

@@ -302,7 +302,7 @@ def run(side: str, argv: Sequence[str] | None = None) -> int:
 def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     from teleopnet import transport
     from teleopnet.auth import Authenticator, key_file_warning
-    from teleopnet.rt_clock import RtClock, set_timer_slack, try_sched_fifo
+    from teleopnet.rt_clock import Histogram, RtClock, set_timer_slack, try_sched_fifo
     from teleopnet.wire import PROCESS_EPOCH, Decoder, WireError, encode
 
     prog = f"teleop-{side}"
@@ -341,6 +341,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     fifo_note: str | None = None
     wait_note: str | None = None
     k = 0
+    busy = Histogram()  # per tick: wake → packet published (µs)
     E_port = 0.0
     sent = 0
     wall0 = time.monotonic()
@@ -378,6 +379,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         vmax2 = DIVERGED_SPEED_RAD_S**2
         rx_log = rec.rx_seq
         rx_seq, rx_ts, rx_tr = rec.rx_seq.append, rec.rx_t_send.append, rec.rx_t_recv.append
+        busy_add, mono_ns = busy.add, time.monotonic_ns
         clock.start()
         if tap is not None:
             tap.start({"side": side, "session": session_name, "controller": law.name,
@@ -413,11 +415,12 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                 s = try_recv()
             q_prev = site.q
             out = tick(t, arrived)
-            if after_tick is not None:
-                after_tick(t, q_prev)
             data = encode(out, session_name, side)
             put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq))
-            sent += 1
+            busy_add(mono_ns() - clock.wake_ns)  # wake → published: the sender's share of
+            sent += 1  # the one-way latency (so the telemetry tap runs after the put)
+            if after_tick is not None:
+                after_tick(t, q_prev)
             E_port += dt * site.half.port_power
             if logging and k % every == 0:
                 rec.row(t, site, E_port)
@@ -454,6 +457,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         "wall_s": wall,
         "cpu_percent": cpu,
         **clock.summary(),
+        **{f"tick_busy_{k}": v for k, v in busy.summary().items()},
         "sim_s": clock.ticks * dt,
         "sent": sent,
         "received": dec.stats.accepted,

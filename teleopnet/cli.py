@@ -70,9 +70,17 @@ def build_parser() -> argparse.ArgumentParser:
         mod.add_parser(sub)
 
     b = sub.add_parser("bench", help="benchmarks that print figures")
-    b.add_argument("what", choices=["sim"], help="sim: lockstep real-time factor")
-    b.add_argument("--duration", type=_positive_float, default=5.0,
-                   help="simulated seconds per case")
+    b.add_argument("what", choices=["sim", "rt"],
+                   help="sim: lockstep real-time factor; rt: local + proxy + remote in real "
+                        "time (jitter, late ticks, CPU, added latency vs bare Zenoh, proxy "
+                        "release error), normal scheduler and SCHED_FIFO")
+    b.add_argument("--duration", type=_positive_float,
+                   help="sim: simulated seconds per case (default 5); rt: seconds per run "
+                        "(default 30)")
+    b.add_argument("--sched", choices=["both", "normal", "fifo"], default="both",
+                   help="rt: which scheduler(s) to run the sites' loops under (default: both)")
+    b.add_argument("--json", action="store_true", help="rt: print the figures as one JSON "
+                                                       "object")
     return p
 
 
@@ -194,9 +202,18 @@ def _print_summary(m: dict[str, Any]) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from teleopnet.bench import bench_sim
+    from teleopnet.bench import bench_rt, bench_sim
 
-    bench_sim(args.duration)
+    if args.what == "rt":
+        modes = {"both": (False, True), "normal": (False,), "fifo": (True,)}[args.sched]
+        out = bench_rt(args.duration or 30.0, modes, json_out=args.json)
+        bad = [c["exit_codes"] for c in out["cases"] if set(c["exit_codes"].values()) != {0}]
+        if bad:
+            print(f"teleop bench rt: warning: not every process exited cleanly: {bad}",
+                  file=sys.stderr)
+            return 1
+        return 0
+    bench_sim(args.duration or 5.0)
     return 0
 
 

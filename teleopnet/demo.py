@@ -238,6 +238,8 @@ def proxy_args(o: DemoOptions) -> list[str]:
                     ("--loss", o.loss), ("--seed", o.seed)):
         if v is not None:
             a += [flag, repr(v)]
+    if o.sched_fifo:  # the proxy's release thread too
+        a += ["--sched-fifo"]
     return a
 
 
@@ -375,7 +377,8 @@ def _fin(v: Any) -> float | None:
 
 SITE_KEYS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p50_us",
              "period_jitter_p99_us", "period_jitter_p999_us", "period_jitter_max_us",
-             "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "cpu_percent", "sent",
+             "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "tick_busy_p50_us",
+             "tick_busy_p99_us", "cpu_percent", "sent",
              "received", "rejected", "rejected_by_reason", "ignored_old", "waves_lost_ticks",
              "sched_fifo", "fault")
 

@@ -10,8 +10,9 @@ ring-buffered subscriber (:class:`~teleopnet.transport.SiteLink`), prints ``READ
 2. *receive*: drain the ring with ``try_recv`` (never blocks), decode and validate every sample
    (``wire.Decoder``; a rejected packet is counted by reason and dropped, the first of each reason
    is reported once on stderr);
-3. ``site.tick(t, arrived)``: receive → control → actuate → integrate one period;
-4. encode and publish the packet it returns.
+3. ``site.tick(t, arrived, send)``: receive → control → *send*: encode and publish the packet as
+   soon as the law has computed it → actuate → integrate one period (publishing before the
+   integration keeps its ~50 µs out of the one-way latency; the packet is the same).
 
 Nothing else runs in the loop but a few float operations and, every ``log_every`` ticks, one row
 of the decimated log. SIGINT/SIGTERM set a flag the loop checks every tick; the process then
@@ -390,6 +391,13 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         after_tick = tap.after_tick if tap is not None else None
         sign = auth.sign if auth is not None else None
         peer_gone = alive.poll_gone
+
+        def send(out: Any) -> None:
+            data = encode(out, session_name, side)
+            put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq))
+            busy_add(mono_ns() - clock.wake_ns)  # wake → published: the sender's share of
+            # the one-way latency
+
         while not stop.set:
             t = clock.wait()
             arrived.clear()
@@ -414,12 +422,9 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                         rx_tr(t)
                 s = try_recv()
             q_prev = site.q
-            out = tick(t, arrived)
-            data = encode(out, session_name, side)
-            put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq))
-            busy_add(mono_ns() - clock.wake_ns)  # wake → published: the sender's share of
-            sent += 1  # the one-way latency (so the telemetry tap runs after the put)
-            if after_tick is not None:
+            tick(t, arrived, send)  # publishes from inside, before integrating the arm
+            sent += 1
+            if after_tick is not None:  # after the put
                 after_tick(t, q_prev)
             E_port += dt * site.half.port_power
             if logging and k % every == 0:

@@ -53,7 +53,7 @@ from teleopnet.tdpa import FIELD as TDPA_FIELD
 from teleopnet.tdpa import PassivityController
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable
+    from collections.abc import Callable, Iterable
 
     from teleopnet.arm import Arm
     from teleopnet.environment import Environment
@@ -259,10 +259,13 @@ class Site:
         return view
 
     # -- one control period -----------------------------------------------------------------
-    def tick(self, t_s: float, arrived: Iterable[Packet] = ()) -> Packet:
+    def tick(self, t_s: float, arrived: Iterable[Packet] = (),
+             send: Callable[[Packet], Any] | None = None) -> Packet:
         """Run one control period at ``t_s`` (this site's clock) with the packets that arrived
         since the last tick (received at ``t_s``: the loop drains its buffer at the tick), and
-        return the packet to send."""
+        return the packet to send. ``send(packet)``, if given, is called with it as soon as it
+        is computed, before the arm is integrated (the real-time loop publishes from there:
+        the integration's ~50 µs stay out of the one-way latency; the packet is the same)."""
         for pkt in arrived:
             self.receive(t_s, pkt)
         sm = self.safety
@@ -279,9 +282,11 @@ class Site:
             tau = pc.step(tau, self.dq, view.values[TDPA_FIELD])
             payload[TDPA_FIELD] = pc.E_in.copy()
         self.tau = tau
-        self.actuate(t_s, tau)
         pkt = Packet(self.seq, t_s, payload)
         self.seq += 1
+        if send is not None:
+            send(pkt)
+        self.actuate(t_s, tau)
         return pkt
 
     def _supervise(self, sm: SafetyMonitor, t_s: float, tau: Vec,

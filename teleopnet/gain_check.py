@@ -49,7 +49,7 @@ def check_law(law: type[Law], gains: Any, bounds: DelayBounds) -> dict[str, Any]
 
 def _cond(c: Condition) -> dict[str, Any]:
     return {"name": c.name, "text": c.text, "holds": c.holds, "lhs": c.lhs, "rhs": c.rhs,
-            "margin": c.margin, "min_damping": c.min_damping}
+            "margin": c.margin, "min_damping": c.min_damping, "gain": c.gain}
 
 
 def run_check(controllers: list[str], scenario: str,
@@ -89,7 +89,7 @@ def format_report(rep: dict[str, Any]) -> str:
             lines.append("  any positive gains: holds (no condition in the proposition)")
         for c in law["conditions"]:
             verdict = "holds" if c["holds"] else "VIOLATED"
-            if c["name"] == "constant-delay":  # qualitative: no margin to speak of
+            if not c["gain"]:  # an assumption on the channel: no margin to speak of
                 why = ("" if c["holds"] else ": the scenario's delay varies; use a law for "
                        "variable delays (e.g. adaptive-scattering, pd+d)")
                 lines.append(f"  {c['text']}: {verdict}{why}")

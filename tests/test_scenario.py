@@ -35,7 +35,8 @@ def test_every_shipped_scenario_runs_with_its_controller(
 def test_default_gains_satisfy_every_condition(name: str, controller: str) -> None:
     sc = load_scenario(name)
     law = get_law(controller)
-    conds = law.conditions(lockstep.make_gains(law, sc), lockstep.delay_bounds(sc))
+    conds = [c for c in law.conditions(lockstep.make_gains(law, sc), lockstep.delay_bounds(sc))
+             if c.gain]  # not §6's constant-delay assumption: no gain can meet that
     assert all(c.holds for c in conds), [(c.text, c.margin) for c in conds if not c.holds]
 
 

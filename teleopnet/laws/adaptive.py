@@ -94,7 +94,7 @@ def constant_delay_condition(delays: DelayBounds, prop: str) -> Condition:
     """§6's adaptive results hold for constant delays only: the check flags a variable one."""
     const = not delays.variable
     return Condition("constant-delay", f"{prop}: constant delay (Ṫ = 0)", const,
-                     1.0 if const else 0.0, 0.0)
+                     1.0 if const else 0.0, 0.0, gain=False)
 
 
 class Adaptive(Law):

@@ -140,6 +140,8 @@ class Condition:
     lhs: float
     rhs: float
     min_damping: float | None = None
+    #: False for an assumption on the channel that no gain can meet (§6: a constant delay)
+    gain: bool = True
 
     @property
     def margin(self) -> float:

@@ -127,3 +127,24 @@ def test_adaptive_scattering_channel_passive_under_variable_delay(sim: Callable[
         assert m["channel_energy_min"] >= -E_TOL, scenario
         assert m["diverged"] is None
     assert sim("adaptive-scattering", WRONG + "-vtd").metrics["final_position_error"] < 0.02
+
+
+@pytest.mark.parametrize("name", ["r-sync", "adaptive", "adaptive-r-sync", "adaptive-scattering"])
+def test_sim_json_fields(capsys: pytest.CaptureFixture[str], name: str) -> None:
+    """``teleop sim --json`` gives the new laws the usual fields; the adaptive ones add the
+    parameter errors (identifiable part of θ̂ − θ, both sides)."""
+    import json
+
+    from teleopnet.cli import main
+
+    assert main(["sim", "--controller", name, "--scenario", WRONG, "--duration", "1",
+                 "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    for key in ("final_velocity_norm", "final_position_error", "rms_position_error",
+                "max_abs_torque", "channel_energy_min", "lyapunov_increase_max",
+                "gain_conditions", "tdot_rms_error", "sim_s", "wall_s", "realtime_factor"):
+        assert key in m
+    adaptive = name != "r-sync"
+    assert ("parameter_error_initial" in m) is adaptive
+    if adaptive:
+        assert m["parameter_error_initial"] > 0.05 and m["parameter_error_final"] >= 0

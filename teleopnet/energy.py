@@ -4,7 +4,10 @@
 - ``V₂ = E_h + β_r E_e`` with ``E_h = −∫q̇_lᵀτ_h`` and ``E_e = ∫q̇_rᵀτ_e`` (5), the energy taken
   from the human and given to the environment (A1);
 - ``E(t) = ∫(q̇_lsᵀτ_ls − q̇_rsᵀτ_rs)`` the channel energy of (25) for the wave schemes;
-- ``V₃`` the law's coupling storage (``Law.v3``), and ``V = V₁ + V₂ + V₃``.
+- ``V₃`` the law's coupling storage (``Law.v3``), and ``V = V₁ + V₂ + V₃``;
+- or, for the laws of §6 (``Law.lyapunov``), the proposition's own V (``½vᵀMv + ½θ̃ᵀΓ⁻¹θ̃ + V₃``),
+  stated for free motion: its reference ``V(0)`` restarts at every evaluation after a tick on
+  which the hand or the wall acted, so ``V(t) − V(0)`` covers the free motion after a release.
 
 Sampled-data bookkeeping: torques are held over a tick, so the work a held torque does over the
 tick is exactly ``τᵀ(q_{k+1} − q_k)``; that is what ``E_h`` and ``E_e`` integrate. The channel's

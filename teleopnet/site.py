@@ -321,9 +321,14 @@ class Site:
             ext = self.environment.torque(q, dq) if self.environment is not None else None
         if self.gravity_compensated:
             u += self.arm.gravity(q)  # A2
-        if self.safety is not None:
-            u = self.safety.clip(u)  # actuator limits
-        self.u = u
+        sm = self.safety
+        if sm is not None:
+            if not np.isfinite(u).all():  # e.g. gravity of a corrupted state: never applied
+                sm.nonfinite += 1
+                sm.enter_hold(t_s, "non-finite actuator torque: not applied", q,
+                              self.newest_arrival_s)
+                u = np.zeros(self.n)
+            u = sm.clip(u)  # actuator limits
         if ext is None:
             total = u
             self.ext_active = False

@@ -100,3 +100,37 @@ def test_bad_safety_values() -> None:
         SafetyConfig(watchdog_timeout_s=-1.0)
     with pytest.raises(ConfigError, match="2 joints"):
         site(torque_limit_Nm=(1.0,))
+
+
+def test_limits_come_from_the_urdf_through_pinocchio_and_can_be_overridden() -> None:
+    arm = Arm.load("sample6")
+    law = get_law("p+d")
+    s = Site("remote", law, law.GainsT(), arm, 1e-3, np.zeros(arm.nq),
+             safety=SafetyConfig(), delay_bound_s=0.1)
+    assert s.safety is not None
+    want_tau = np.where(arm.model.effortLimit > 0, arm.model.effortLimit, np.inf)
+    want_v = np.where(arm.model.velocityLimit > 0, arm.model.velocityLimit, np.inf)
+    np.testing.assert_array_equal(s.safety.tau_max, want_tau)
+    np.testing.assert_array_equal(s.safety.v_max, want_v)
+    o = Site("remote", law, law.GainsT(), arm, 1e-3, np.zeros(arm.nq),
+             safety=SafetyConfig(torque_limit_Nm=(1.0,) * arm.nq,
+                                 velocity_limit_rad_s=(0.5,) * arm.nq))
+    assert o.safety is not None and (o.safety.tau_max == 1.0).all()
+    assert (o.safety.v_max == 0.5).all()
+
+
+def test_a_joint_over_its_velocity_limit_enters_safe_hold() -> None:
+    s = site(velocity_limit_rad_s=(0.1, 0.1))
+    s.tick(0.0, [Packet(0, 0.0, {"q": np.array([0.3, 0.4])})])
+    s.dq = np.array([0.0, 0.5])
+    s.tick(0.001, [Packet(1, 0.001, {"q": np.array([0.3, 0.4])})])
+    assert s.safety is not None and s.safety.state == SAFE_HOLD
+    assert "joint 1 speed" in s.safety.reason
+
+
+def test_real_time_sites_run_the_watchdog_by_default() -> None:
+    from sites.runner import build_site
+
+    sc, _, s = build_site("remote", "push-release", None, None, None)
+    assert sc.safety is not None and s.safety is not None  # push-release has no [safety]
+    assert s.safety.timeout_s == pytest.approx(0.1 + 1e-3 + 0.1)  # delay bound + 100 ms

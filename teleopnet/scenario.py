@@ -34,7 +34,8 @@ key, the value and what is allowed. Layout::
     delay = { model = "constant", delay_s = 0.1 }
 
     [site]                    # receive policy, see teleopnet.site.ReceivePolicy
-    wave_loss = "zero"
+    wave_loss = "zero"        # zero | hold | energy-bounded (lost scattering waves)
+    tdpa = false              # time-domain passivity controller (teleopnet.tdpa)
 
     [safety]                  # limits, watchdog, safe hold: see teleopnet.safety (optional in
     enabled = true            # the simulator; the real-time sites always run it)

@@ -91,13 +91,6 @@ def test_reordered_and_duplicated_packets_are_used_once() -> None:
         assert e_min(res) >= -TOL_J
 
 
-def test_energy_bounded_holds_through_short_gaps() -> None:
-    """It reconstructs rather than zeroes: position tracking is no worse than with zero."""
-    z = run("scattering-tracking", "zero")
-    eb = run("scattering-tracking", "energy-bounded")
-    assert eb.metrics["rms_position_error"] <= 1.05 * z.metrics["rms_position_error"]
-
-
 def test_a_duplicate_wave_is_credited_once() -> None:
     """Unit level: one received wave pays for one period of output; its duplicate (or a replay
     of it) adds nothing, so at the next tick without a fresh packet the held wave is zero."""

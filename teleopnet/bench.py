@@ -218,17 +218,18 @@ def _rt_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0, direct:
 
 
 def bench_rt(duration_s: float = 30.0, modes: Sequence[bool] = (False, True),
-             bare_s: float = 5.0, release_delay_ms: float = 20.0, json_out: bool = False
-             ) -> dict[str, Any]:
+             bare_s: float = 5.0, release_delay_ms: float = 20.0, json_out: bool = False,
+             short_s: float | None = None) -> dict[str, Any]:
     """``teleop bench rt``: bare zenoh-python latency, then remote + proxy + local for
     ``duration_s`` with zero impairment under each scheduler of ``modes`` (False: normal,
     True: SCHED_FIFO), then a third as long with a constant ``release_delay_ms`` (the proxy's
     timed release path: its release error) under each, and once ``--direct`` (no proxy: one
-    Zenoh hop) under the last; prints tables (or one JSON object)."""
+    Zenoh hop) under the last (those two: ``short_s``, default a third, ≥ 5 s); prints tables
+    (or one JSON object)."""
     out: dict[str, Any] = {
         "date": time.strftime("%Y-%m-%d %H:%M"), "machine": _machine(),
         "scenario": RT_SCENARIO, "bare_zenoh": bare_zenoh_latency(bare_s), "cases": []}
-    short = max(duration_s / 3, 5.0)
+    short = short_s if short_s is not None else max(duration_s / 3, 5.0)
     for fifo in modes:
         out["cases"].append(_rt_case(duration_s, fifo))
     for fifo in modes:  # the proxy's timed release path (at zero delay it publishes at once)

@@ -30,7 +30,8 @@ window ``old_seq``); a packet of an older epoch is ``old_epoch`` (a replayed rec
 leftover of the peer's previous run); a newer epoch is a restarted peer (``Decoder.restarts``,
 ``Decoder.new_epoch``) and resets the window. A packet newer than all so far must not go back in
 sender time (``time_backwards``) and must not claim that more sender time has passed since the
-newest packet than receiver time plus ``max_ahead_s`` (``time_future``).
+newest packet than receiver time plus ``max_ahead_s`` (``time_future``; after
+:data:`FUTURE_RESYNC` such packets in a row the jump is accepted: the delay really dropped).
 
 Signed packets (``teleopnet.auth``, ``--key-file``): ``msgpack map || epoch (8 bytes) || seq (8
 bytes) || HMAC-SHA256 tag (32 bytes)``. With a key the :class:`Decoder` verifies the tag over
@@ -82,6 +83,9 @@ _KEYS = frozenset({"v", "ses", "side", "ep", "seq", "t", "p"})
 REPLAY_WINDOW = 256
 #: a packet may claim at most this much more sender time than receiver time passed (s)
 MAX_AHEAD_S = 1.0
+#: after this many consecutive ``time_future`` packets of one epoch the decoder takes the jump as
+#: real (a delay that dropped by more than ``MAX_AHEAD_S`` at once) instead of locking out
+FUTURE_RESYNC = 200
 #: the sender's epoch may be at most this far ahead of the receiver's wall clock (ns)
 _EPOCH_AHEAD_NS = 86_400 * 10**9
 #: length of the trailer of a signed packet: epoch, seq, tag
@@ -295,7 +299,8 @@ class Decoder:
     peer restarted: the caller drops what it buffered from the old run and resets its view).
     """
 
-    __slots__ = ("_ep", "_max_seq", "_seen", "_t_recv", "_t_send", "auth", "expect_side",
+    __slots__ = ("_ep", "_future_run", "_max_seq", "_seen", "_t_recv", "_t_send", "auth",
+                 "expect_side",
                  "fields", "max_ahead_s", "n", "new_epoch", "session", "stats", "window")
 
     def __init__(self, *, session: str, expect_side: str, fields: Sequence[str], n: int,
@@ -315,6 +320,7 @@ class Decoder:
         self._seen = 0  # bit i: seq _max_seq − i was accepted
         self._t_send = -math.inf
         self._t_recv = -math.inf
+        self._future_run = 0
 
     def decode(self, data: Any, t_recv_s: float | None = None) -> Packet:
         """Validate ``data`` (received at ``t_recv_s`` on this site's clock, if known) and
@@ -376,6 +382,10 @@ class Decoder:
                                               f"the newest packet's {self._t_send:.6f} s")
         if t_recv_s is not None and (t - self._t_send) - (t_recv_s - self._t_recv) \
                 > self.max_ahead_s:
+            self._future_run += 1
+            if self._future_run >= FUTURE_RESYNC:
+                self._future_run = 0
+                return
             raise WireError("time_future", f"sender time jumped {t - self._t_send:.3f} s ahead "
                                            f"in {t_recv_s - self._t_recv:.3f} s")
 
@@ -385,12 +395,13 @@ class Decoder:
             if self._ep >= 0:
                 self.new_epoch = True
                 self.stats.restarts += 1
-            self._ep, self._max_seq, self._seen = ep, seq, 1
+            self._ep, self._max_seq, self._seen, self._future_run = ep, seq, 1, 0
         elif seq > self._max_seq:
             shift = seq - self._max_seq
             self._seen = ((self._seen << shift) | 1) & ((1 << self.window) - 1) \
                 if shift < self.window else 1
             self._max_seq = seq
+            self._future_run = 0
         else:
             self._seen |= 1 << (self._max_seq - seq)
             return  # a late packet: the newest's times stay

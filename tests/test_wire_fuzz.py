@@ -211,6 +211,22 @@ def test_an_old_packet_outside_the_replay_window_is_old_seq() -> None:
         dec.decode(late, 1.003)
 
 
+def test_a_lasting_forward_jump_is_a_real_delay_drop_and_resyncs() -> None:
+    """One packet claiming 2 s more sender time than receiver time passed is refused; when every
+    packet does (the delay really dropped by 2 s), the decoder follows after FUTURE_RESYNC."""
+    from teleopnet.wire import FUTURE_RESYNC
+
+    dec = decoder(None)
+    dec.decode(wire_of(Packet(0, 0.0, Z), None), 2.1)  # 2.1 s of delay
+    for k in range(1, FUTURE_RESYNC):
+        with pytest.raises(WireError) as ei:
+            dec.decode(wire_of(Packet(k, 2.0 + k * 1e-3, Z), None), 2.1 + k * 1e-3)  # 0.1 s now
+        assert ei.value.reason == "time_future"
+    dec.decode(wire_of(Packet(FUTURE_RESYNC, 2.2, Z), None), 2.3)
+    dec.decode(wire_of(Packet(FUTURE_RESYNC + 1, 2.201, Z), None), 2.301)
+    assert dec.stats.accepted == 3
+
+
 def test_a_new_epoch_is_a_restarted_peer_and_an_older_one_is_refused() -> None:
     dec = decoder(None)
     dec.decode(wire_of(Packet(500, 0.5, Z), None, epoch=EPOCH), 0.5)

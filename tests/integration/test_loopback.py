@@ -61,6 +61,8 @@ def test_remote_follows_local_as_simulated(demo_run: Any, scenario: str) -> None
     s = r.summary
     sim = _sim(scenario, s["overlap_s"]).metrics
     rms_rt, rms_sim = s["rms_position_error"], sim["rms_position_error"]
+    print(f"{scenario}: RMS position error real time {rms_rt:.4f} rad, lockstep {rms_sim:.4f} "
+          f"rad; final {s['final_position_error']:.2e} vs {sim['final_position_error']:.2e} rad")
     assert abs(rms_rt - rms_sim) <= 0.2 * rms_sim, (rms_rt, rms_sim)
     assert s["final_position_error"] <= max(10 * sim["final_position_error"], 1e-3), (
         s["final_position_error"], sim["final_position_error"])
@@ -71,6 +73,8 @@ def test_remote_follows_local_as_simulated(demo_run: Any, scenario: str) -> None
 def test_constant_delay_matches_configuration(demo_run: Any) -> None:
     r = demo_run("push-release", DURATION_S)
     for name, ch in r.summary["channel"].items():
+        print(f"push-release {name}: imposed delay mean {ch['imposed_delay_mean_ms']:.3f} ms, "
+              f"sender tick → proxy release p50 {ch['one_way_delay_p50_ms']:.3f} ms")
         assert ch["dropped"] == 0 and ch["loss_rate"] == 0.0, name
         assert 100.0 <= ch["imposed_delay_mean_ms"] <= 101.0, (name, ch)
         assert 100.0 <= ch["one_way_delay_p50_ms"] <= 102.0, (name, ch)
@@ -111,6 +115,9 @@ def test_variable_delay_and_loss_match_configuration(demo_run: Any) -> None:
         t_send = gt[f"{name}_t_send"]
         want_ms = spec.delay.mean_over(float(t_send.min()), float(t_send.max())) * 1e3
         assert abs(ch["imposed_delay_mean_ms"] - want_ms) <= 1.0, (name, ch, want_ms)
+        print(f"lossy {name}: loss {ch['loss_rate']:.4f} (configured "
+              f"{loss.mean_loss_rate():.3f} ± {3 * sigma:.4f} over {n} packets), imposed delay "
+              f"mean {ch['imposed_delay_mean_ms']:.2f} ms (configured {want_ms:.2f} ms)")
 
 
 def test_tdot_estimate_matches_proxy_ground_truth(demo_run: Any) -> None:
@@ -123,6 +130,8 @@ def test_tdot_estimate_matches_proxy_ground_truth(demo_run: Any) -> None:
         rms, n = tdot_vs_ground_truth(logs[dst], gt, name, t0_src)
         assert n >= 300, n
         assert rms <= 0.03, (name, rms)
+        print(f"lossy {name}: Ṫ RMS error {rms:.4f} vs the proxy's ground truth ({n} rows), "
+              f"{r.summary['channel'][name]['tdot_rms_error']:.4f} vs the delay model")
         # and against the delay model's own Ṫ (teleop demo's figure)
         assert r.summary["channel"][name]["tdot_rms_error"] <= 0.03, name
     assert np.isfinite(rms)

@@ -75,10 +75,10 @@ def tick_encoder(n: int) -> Encoder:
             pq: Any = nan_vec
             err: Any = nan_vec
         else:
-            pq = tuple(peer_q)
-            err = tuple(q - peer_q)
-        vals = (t, *q, *dq, *tau, *tau_ext, *pq, *err, peer_t, t - peer_t, tdot, gamma, ke,
-                e_ext, e_port, state, late_us)
+            pq = peer_q.tolist()
+            err = (q - peer_q).tolist()
+        vals = (t, *q.tolist(), *dq.tolist(), *tau.tolist(), *tau_ext.tolist(), *pq, *err,
+                peer_t, t - peer_t, tdot, gamma, ke, e_ext, e_port, state, late_us)
         return fix(tpl % vals).encode("ascii")
 
     return enc

@@ -184,10 +184,18 @@ class SiteTelemetry:
         self.law, self.gains, self.bounds = law, gains, delay_bounds
         self.period_s = 1.0 / hz
         self.key = transport.telemetry_key(session_name, side)
-        self.pub = zsession.declare_publisher(self.key, **TELEMETRY_QOS)
         self.peer_info: dict[str, Any] = {}
-        self.sub = zsession.declare_subscriber(transport.telemetry_key(session_name, self.peer),
-                                               self._on_peer)
+        import zenoh
+
+        self.pub: Any = None
+        try:
+            self.pub = zsession.declare_publisher(self.key, **TELEMETRY_QOS)
+            self.sub = zsession.declare_subscriber(
+                transport.telemetry_key(session_name, self.peer), self._on_peer)
+        except zenoh.ZError as e:
+            transport.close_quietly(self.pub)
+            raise transport.TransportError(f"cannot declare the telemetry keys under "
+                                           f"{self.key}: {e}") from None
         self.record_channel = -1
         self.published = 0
         self._tap: LoopTap | None = None

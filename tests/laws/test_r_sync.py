@@ -53,3 +53,16 @@ def test_r_sync_model_terms_make_r_dynamics() -> None:
     np.testing.assert_allclose(tau_l, coupling + model + g.B_l * dq, atol=1e-12)
     np.testing.assert_allclose(tau_r, -coupling - model - g.B_r * dq, atol=1e-12)
     assert set(sent) == {"q", "dq"}
+
+
+def test_pure_32_without_damping_still_tracks() -> None:
+    """(32) exactly (B_l = B_r = 0): Remark 9's position tracking holds; only the velocities
+    decay more slowly than with the default damping (measured 2e-3 rad/s, |e| 1e-4 rad over the
+    last second of push-release)."""
+    sc = load_scenario("push-release-wrong-model")
+    gains = dict(sc.gains)
+    gains["r-sync"] = {"B_l": 0.0, "B_r": 0.0}
+    m = lockstep.run(sc.with_overrides(gains=gains), "r-sync").metrics
+    assert m["diverged"] is None
+    assert m["final_position_error"] < POS_TOL
+    assert m["final_velocity_norm"] < 5 * VEL_TOL

@@ -360,6 +360,10 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                 wait_note = (f"no subscriber of {link.pub_key} after {args.wait_peer:g} s; "
                              "starting anyway")
                 print(f"{prog}: warning: {wait_note}", file=sys.stderr)
+        if args.sched_fifo:  # the telemetry (and recorder) threads created next inherit
+            # FIFO one below the loop: a normal-priority Python thread preempted by other
+            # processes while it holds the GIL would stall the loop (measured: p99 jitter)
+            try_sched_fifo(max(1, args.fifo_priority - 1))
         tap = _make_tap(side, session_name, zs, site, law, sc, clock, dec, record_path,
                         args.telemetry_hz)
         if args.sched_fifo:

@@ -1,6 +1,7 @@
 """``teleop-dash`` in a real terminal: tmux (80×24) against a live loopback session (teleop-remote
 and teleop-local over Zenoh, ``--direct``). Asserts on the captured screen: both sites' panels,
-numbers that update, the peer-lost state once the remote is stopped, and a clean exit on ``q``.
+numbers that update, the peer-lost state once the remote is stopped, the remote marked restarted
+when it comes back, and a clean exit on ``q``.
 """
 
 from __future__ import annotations
@@ -111,9 +112,13 @@ def test_dashboard_shows_both_sites_updates_and_marks_peer_lost(procs: Any,
     s3 = tm.wait_for(lambda s: ("PEER LOST" in s or "GONE" in s) and "remote: peer lost" in s
                      and ("local: peer lost" in s or "safe-hold" in s))
     assert s3.count("state running") <= 1
+    # the remote comes back (a new process on the same endpoint): live again, marked restarted
+    procs.start("teleop-remote-2", "sites.remote", [*common, "--listen", ep])
+    s4 = tm.wait_for(lambda s: "restarted ×1" in s and s.count("state running") == 2, 40)
+    assert "GONE" not in s4 and "PEER LOST" not in s4
     tm.keys("q")
-    s4 = tm.wait_for(lambda s: "DASH-EXIT" in s, timeout_s=15)
-    assert "DASH-EXIT 0" in s4 and "Traceback" not in s4
+    s5 = tm.wait_for(lambda s: "DASH-EXIT" in s, timeout_s=15)
+    assert "DASH-EXIT 0" in s5 and "Traceback" not in s5
 
 
 def test_teleop_demo_in_a_terminal_shows_the_dashboard_then_the_summary(tmux_run: Any,

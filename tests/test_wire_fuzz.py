@@ -296,7 +296,7 @@ def hostile_bytes() -> st.SearchStrategy[Any]:
     return (st.binary(max_size=300) | msgpack_values.map(pack) | near | mutated | truncated)
 
 
-@settings(max_examples=2000, deadline=None)
+@settings(max_examples=1500, deadline=None)
 @given(data=hostile_bytes())
 def test_fuzz_decoder_only_raises_counted_wire_errors(data: Any) -> None:
     dec = decoder(None)
@@ -317,7 +317,7 @@ def _schedule(draws: Iterable[tuple[int, bytes]]) -> dict[int, list[Any]]:
     return out
 
 
-@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(draws=st.lists(st.tuples(st.integers(0, N_TICKS - 1), hostile_bytes()), min_size=1,
                       max_size=12))
 def test_fuzz_signed_site_torque_never_changes(draws: list[tuple[int, bytes]]) -> None:

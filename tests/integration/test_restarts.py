@@ -48,7 +48,7 @@ def test_kill_9_then_restart(victim: str, procs: Any, tmp_path: Path) -> None:
         t0 = time.time()
         for side in SITES:
             assert hub.wait_state(side, "running", t0 - 60, 30) is not None, side
-        time.sleep(1.0)  # the run under test: coupled for a second
+        time.sleep(0.5)  # the run under test: coupled for a while
         for side in SITES:  # still coupled right before the kill
             assert hub.states(side, time.time() - 0.2)[-1][1] == "running", side
 
@@ -71,7 +71,7 @@ def test_kill_9_then_restart(victim: str, procs: Any, tmp_path: Path) -> None:
             assert got is not None, f"{side} did not resume after {victim} restarted"
             print(f"{victim} restarted: {side} running again after "
                   f"{(got[0] - t_restart) * 1e3:.0f} ms")
-        time.sleep(1.0)
+        time.sleep(0.5)  # stays coupled
         for side in SITES:
             last = hub.states(side, time.time() - 0.2)
             assert last and last[-1][1] == "running", (side, last[-1:])

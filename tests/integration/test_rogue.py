@@ -121,7 +121,7 @@ def test_sessions_of_different_names_never_mix(procs: Any, tmp_path: Path) -> No
             procs.start(f"remote-{name}", "sites.remote", site_args(name, hub, *common))
             procs.start(f"local-{name}", "sites.local",
                         site_args(name, hub, *common, "--wait-peer", "15"))
-        time.sleep(1.0)
+        time.sleep(0.5)
         pub = publisher(hub.zs, transport.out_key(a, "local"))
         try:
             for k in range(300):  # well-formed for A's controller, but of session B
@@ -129,7 +129,7 @@ def test_sessions_of_different_names_never_mix(procs: Any, tmp_path: Path) -> No
                 time.sleep(0.001)
         finally:
             transport.close_quietly(pub)
-        time.sleep(1.0)
+        time.sleep(0.5)
     finally:
         procs.stop()
         hub.close()

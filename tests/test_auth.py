@@ -101,3 +101,11 @@ def test_site_cli_rejects_a_bad_key_file_with_one_line(tmp_path: Path) -> None:
         assert r.returncode == 2
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and "--key-file" in lines[0] and "Traceback" not in r.stderr
+
+
+def test_demo_checks_the_key_file_before_starting_anything(tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, "-m", "teleopnet.cli", "demo", "--duration", "1",
+                        "--key-file", str(tmp_path / "missing.key")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "no such file" in r.stderr

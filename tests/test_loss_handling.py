@@ -112,3 +112,12 @@ def test_a_duplicate_wave_is_credited_once() -> None:
     np.testing.assert_array_equal(s.view.values["s_plus"], [1.0, -1.0])
     s.tick(0.004)
     np.testing.assert_array_equal(s.view.values["s_plus"], [0.0, 0.0])
+
+
+def test_a_bad_wave_loss_value_is_one_line() -> None:
+    from teleopnet.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"site\.wave_loss = 'repeat': choose one of zero, "
+                                            r"hold, energy-bounded") as ei:
+        parse_scenario('[site]\nwave_loss = "repeat"\n')
+    assert "\n" not in str(ei.value)

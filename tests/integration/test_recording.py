@@ -4,7 +4,10 @@ readable up to its last flush, and ``teleop report`` on the run agrees with its 
 
 Tolerances: the report's position errors come from the per-tick recording, the demo's from its
 100 Hz decimated logs; both line the two sites up on their clock origins, so the RMS agrees
-within 5 % (+1e-4 rad) and the final error within 1e-3 rad + 20 %.
+within 5 % (+1e-4 rad) and the final error within 1e-3 rad + 20 %. The Ṫ estimate's RMS error
+(both directions) agrees with the demo's per-direction figures within 25 % (+0.005): the report
+takes the truth from the proxy's recorded delays, the demo from the delay model, and both are
+dominated by the same stalls on a loaded machine.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
@@ -104,7 +108,11 @@ def test_report_on_the_recording_agrees_with_the_run_summary(recorded: Any,
         # and the receiver accepts what the proxy forwarded while it ran
         pk = m["packets"][direction]
         assert ch["delivered"] <= pk["delivered"] <= pk["sent"] <= ch["sent"]
-    assert m["tdot_rms_error"] is not None and m["tdot_rms_error"] < 0.05
+    # Ṫ: the report scores both directions against the proxy's recorded delays, the demo each
+    # direction against the delay model; both sample the estimate after the first packet + 1 s
+    demo = [ch["tdot_rms_error"] for ch in summary["channel"].values()]
+    want = float(np.sqrt(np.mean(np.square(demo))))
+    assert m["tdot_rms_error"] == pytest.approx(want, rel=0.25, abs=0.005)
 
 
 def test_sigkill_leaves_a_file_readable_up_to_its_last_flush(procs: Any,

@@ -126,6 +126,8 @@ _TELEMETRY_SITE: dict[str, Any] = {
                     "tdot, gamma, received, rejected, loss (fraction of peer seqs missing)"},
         "energy": {"type": "object", "description": "kinetic_J, E_ext_J, E_port_J, beta_r, "
                                                     "has_channel_energy"},
+        "gain_conditions": {"type": "object", "description": "the law's sufficient conditions "
+                            "(name → holds) for the measured delay bound, both directions"},
         "state": {"type": "string", "enum": list(STATES)},
         "state_reason": {"type": "string"},
         "alerts": {"type": "array", "items": {"type": "string"}},

@@ -213,7 +213,8 @@ def _rt_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0, direct:
         ch = s["channel"][f"{src}_to_{dst}"]
         row["latency"][f"{src}_to_{dst}"] = {
             "samples": int(lat.size), **{f"{k}_us": v for k, v in _pcts(lat, 1e-3).items()},
-            "sender_to_proxy_p50_us": (ch.get("sender_to_proxy_p50_ms") or math.nan) * 1e3}
+            "sender_to_proxy_p50_us": None if direct else (
+                (ch.get("sender_to_proxy_p50_ms") or math.nan) * 1e3)}
     return row
 
 

@@ -70,6 +70,10 @@ class NetnsPair:
             r = _ip(*s)
             if r.returncode != 0:
                 raise RuntimeError(f"ip {' '.join(s)}: {r.stderr.strip()}")
+        for ns in self.ns:  # a process can be started inside (mount namespaces allowed)
+            r = _ip("netns", "exec", ns, "true")
+            if r.returncode != 0:
+                raise RuntimeError(f"ip netns exec {ns} true: {r.stderr.strip()}")
 
     def delete(self) -> None:
         for ns in self.ns:

@@ -136,6 +136,7 @@ class Proxy:
     def __init__(self, session_name: str, specs: dict[str, DirectionSpec], seed: int,
                  record: bool) -> None:
         self.session_name = session_name
+        self.auth: Any = None  # teleopnet.auth.Authenticator with --key-file
         seeds = np.random.SeedSequence(seed).generate_state(2)
         self.bridges = [Bridge(src, dst, specs[f"{src}_to_{dst}"], int(s), record)
                         for (src, dst), s in zip(DIRECTIONS, seeds, strict=True)]
@@ -158,6 +159,8 @@ class Proxy:
         t_arr = _ns() / 1e9
         try:
             data = sample.payload.to_bytes()
+            if self.auth is not None:
+                self.auth.verify(data)  # WireError if unsigned or forged; data stays as is
             ses, side, seq, t_send = peek_header(data)
             if ses != self.session_name or side != bridge.src:
                 raise WireError("session" if ses != self.session_name else "side",
@@ -279,6 +282,10 @@ def build_parser() -> OneLineParser:
     p.add_argument("--telemetry-hz", type=nonneg_float, default=20.0, metavar="HZ",
                    help="telemetry (ground-truth delays) on teleop/<session>/proxy/telemetry "
                         "(default: 20; 0: off)")
+    p.add_argument("--key-file", metavar="FILE",
+                   help="the sites' pre-shared key: drop packets without a valid HMAC tag here "
+                        "already (counted as rejected, bad_tag); valid ones are forwarded "
+                        "untouched")
     return p
 
 
@@ -396,6 +403,10 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         record_path = check_record_path(args.record)
     timer_slack = set_timer_slack(1)  # inherited by the threads created below
     proxy = Proxy(name, specs, seed, record=bool(args.ground_truth))
+    if args.key_file:
+        from teleopnet.auth import Authenticator
+
+        proxy.auth = Authenticator.from_file(args.key_file)
     proxy.fifo_priority = 45 if args.sched_fifo else None
     zs = transport.open_session(cfg)
     tel: Any = None
@@ -406,6 +417,10 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         alive = transport.Liveliness(zs, name, "proxy")  # teleop/<session>/proxy/alive
         for b in proxy.bridges:
             b.pub = zs.declare_publisher(transport.in_key(name, b.dst), **transport.CONTROL_QOS)
+        if proxy.fifo_priority is not None:  # the main thread and the telemetry thread it
+            # starts run FIFO one below the release thread: a normal-priority Python thread
+            # preempted while it holds the GIL would delay the releases (as in the sites)
+            try_sched_fifo(max(1, proxy.fifo_priority - 1))
         tel = _start_telemetry(args, zs, name, proxy, scenario, seed, record_path)
         proxy.start()
         for b in proxy.bridges:

@@ -233,7 +233,7 @@ def _site_args(o: DemoOptions) -> list[str]:
 
 
 def proxy_args(o: DemoOptions) -> list[str]:
-    a: list[str] = []
+    a: list[str] = ["--key-file", o.key_file] if o.key_file else []
     for flag, v in (("--delay-ms", o.delay_ms), ("--jitter-ms", o.jitter_ms),
                     ("--loss", o.loss), ("--seed", o.seed)):
         if v is not None:

@@ -109,3 +109,28 @@ def test_demo_checks_the_key_file_before_starting_anything(tmp_path: Path) -> No
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.strip().count("\n") == 0 and "no such file" in r.stderr
+
+
+def test_the_proxy_with_the_key_drops_forgeries_and_forwards_signed_bytes_untouched() -> None:
+    from types import SimpleNamespace
+
+    from netem.proxy import Proxy
+    from teleopnet.scenario import load_scenario
+
+    sc = load_scenario("push-release")
+    proxy = Proxy("s", {"local_to_remote": sc.local_to_remote,
+                        "remote_to_local": sc.remote_to_local}, 1, record=False)
+    proxy.auth = Authenticator(KEY)
+    bridge = proxy.bridges[0]
+    assert bridge.src == "local"
+
+    def sample(data: bytes) -> SimpleNamespace:
+        return SimpleNamespace(payload=SimpleNamespace(to_bytes=lambda: data))
+
+    body = encode(pkt(1), "s", "local", 5)
+    signed = Authenticator(KEY).sign(body, 5, 1)
+    for data in (body, Authenticator(KEY[::-1]).sign(body, 5, 1), signed):
+        proxy.on_sample(bridge, sample(data))
+    assert bridge.rejected == 2 and bridge.rejected_by_reason == {"bad_tag": 2}
+    queued = bridge.direction.pop_due(1e9)  # the scenario's 100 ms delay: all due by now
+    assert [item.data for item in queued] == [signed]

@@ -417,10 +417,6 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         alive = transport.Liveliness(zs, name, "proxy")  # teleop/<session>/proxy/alive
         for b in proxy.bridges:
             b.pub = zs.declare_publisher(transport.in_key(name, b.dst), **transport.CONTROL_QOS)
-        if proxy.fifo_priority is not None:  # the main thread and the telemetry thread it
-            # starts run FIFO one below the release thread: a normal-priority Python thread
-            # preempted while it holds the GIL would delay the releases (as in the sites)
-            try_sched_fifo(max(1, proxy.fifo_priority - 1))
         tel = _start_telemetry(args, zs, name, proxy, scenario, seed, record_path)
         proxy.start()
         for b in proxy.bridges:

@@ -39,44 +39,62 @@ FIELD = "tdpa_E"
 
 
 class PassivityController:
-    """PO + PC of one site (explicit state; ``step`` is the whole per-tick work)."""
+    """PO + PC of one site (explicit state; ``step`` is the whole per-tick work). Per joint in
+    plain floats: a handful of operations per joint and no temporary arrays on the 1 kHz path."""
 
-    __slots__ = ("E_in", "E_out", "active_ticks", "dissipated_J", "dt_s", "n", "sign")
+    __slots__ = ("_ein", "_eout", "active_ticks", "dissipated_J", "dt_s", "n", "sign")
 
     def __init__(self, side: str, n: int, dt_s: float) -> None:
         self.n = n
         self.dt_s = dt_s
         self.sign = 1.0 if side == "local" else -1.0  # power into the two-port = sign·τ·q̇
-        self.E_in = np.zeros(n)
-        self.E_out = np.zeros(n)
+        self._ein = [0.0] * n
+        self._eout = [0.0] * n
         self.dissipated_J = 0.0
         self.active_ticks = 0
 
+    @property
+    def E_in(self) -> Vec:
+        """Energy that entered the two-port at this port, per joint (J)."""
+        return np.array(self._ein)
+
+    @property
+    def E_out(self) -> Vec:
+        """Energy that left the two-port at this port, per joint (J)."""
+        return np.array(self._eout)
+
     def reset(self) -> None:
         """A new peer (it restarted): both observers start over."""
-        self.E_in = np.zeros(self.n)
-        self.E_out = np.zeros(self.n)
+        self._ein = [0.0] * self.n
+        self._eout = [0.0] * self.n
 
     def step(self, tau: Vec, dq: Vec, E_in_peer: Vec) -> Vec:
         """The torque to apply instead of ``tau`` (the same array when the PC is idle)."""
         dt, sg = self.dt_s, self.sign
-        P = sg * tau * dq
-        out = np.maximum(-P, 0.0) * dt  # energy this tick would release at this port
-        excess = self.E_out + out - E_in_peer
-        if (excess > 0.0).any():
-            red = np.minimum(np.maximum(excess, 0.0), out)
-            d2 = dq * dq * dt
-            ok = d2 > 0.0
-            alpha = np.zeros(self.n)
-            alpha[ok] = red[ok] / d2[ok]  # ≥ 0: a damping (Hannaford & Ryu's α)
-            tau = tau + sg * alpha * dq
-            P = sg * tau * dq
-            self.dissipated_J += float(red.sum())
-            self.active_ticks += 1
-        self.E_in += np.maximum(P, 0.0) * dt
-        self.E_out += np.maximum(-P, 0.0) * dt
-        return tau
+        t, v, peer = tau.tolist(), dq.tolist(), E_in_peer.tolist()
+        ein, eout = self._ein, self._eout
+        changed = False
+        for j in range(self.n):
+            P = sg * t[j] * v[j]  # power into the two-port at this joint
+            if P < 0.0:
+                out = -P * dt  # what this tick would release
+                excess = eout[j] + out - peer[j]
+                d2 = v[j] * v[j] * dt
+                if excess > 0.0 and d2 > 0.0:
+                    red = excess if excess < out else out
+                    t[j] += sg * (red / d2) * v[j]  # α q̇ with α = W/(q̇² dt) ≥ 0: a damping
+                    P = sg * t[j] * v[j]
+                    self.dissipated_J += red
+                    changed = True
+            if P >= 0.0:
+                ein[j] += P * dt
+            else:
+                eout[j] -= P * dt
+        if not changed:
+            return tau
+        self.active_ticks += 1
+        return np.array(t)
 
     def observed_J(self) -> float:
         """This port's share of the observed energy: ``Σ(E_in − E_out)``."""
-        return float((self.E_in - self.E_out).sum())
+        return float(sum(self._ein) - sum(self._eout))

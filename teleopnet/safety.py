@@ -16,7 +16,15 @@ A site runs a small state machine (``SafetyMonitor``) around its law half:
   to 1), so a large position error accumulated during the hold does not produce a jolt.
 
 Torque limits clip the total actuator torque (law + gravity compensation) per joint to the arm's
-effort limits (URDF ``<limit effort>``) unless overridden; clipped ticks are counted.
+effort limits (URDF ``<limit effort>``, read by Pinocchio into ``model.effortLimit``) unless
+overridden; clipped ticks are counted. The velocity limits are ``model.velocityLimit``. A
+non-finite actuator torque (after gravity compensation) is never applied either.
+
+Where it runs: the real-time sites (``teleop-local``/``teleop-remote``) always run it, with
+``SafetyConfig()`` defaults when the scenario has no ``[safety]`` table (so the watchdog is on,
+at the delay bound + 100 ms); the lockstep simulator runs it when the table is present. Besides
+the watchdog, the hold is entered when the peer restarted (a new epoch on the wire) or its
+process is gone (its Zenoh liveliness token dropped): ``Site.reset_peer``.
 """
 
 from __future__ import annotations

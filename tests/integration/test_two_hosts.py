@@ -4,7 +4,8 @@ runs on the local's "host"). This is the README's two-host recipe::
 
     remote host:  teleop-remote --listen tcp/0.0.0.0:PORT [--direct]
     local host:   teleop-local  --connect tcp/REMOTE:PORT [--direct]
-    (proxy, on either host: teleop-netem --connect tcp/REMOTE:PORT)
+    (proxy, here on the local host: teleop-netem --connect tcp/REMOTE:PORT --listen
+     tcp/LOCAL:PORT2, and the local also --connect tcp/LOCAL:PORT2)
 
 Needs root and ``ip netns`` (skipped otherwise). The namespaces get unique names and are deleted
 afterwards, even on failure (their processes are killed first). CLOCK_MONOTONIC is shared by
@@ -38,7 +39,7 @@ from .conftest import Procs, unique_session
 pytestmark = pytest.mark.integration
 
 SCENARIO = "push-release"
-RUN_S = 4.0
+RUN_S = 6.0
 
 
 def _ip(*args: str) -> subprocess.CompletedProcess[str]:
@@ -123,12 +124,18 @@ def test_two_hosts_track(netns_pair: NetnsPair, procs: Procs, tmp_path: Path,
     procs.start("teleop-remote", "sites.remote",
                 [*site, *direct, "--listen", f"tcp/0.0.0.0:{port}", "--log",
                  str(logs["remote"])], prefix=pair.exec_prefix(0))
+    to_proxy: list[str] = []
     if via_proxy:
+        # the proxy listens too and the local connects to it explicitly: relying on Zenoh's
+        # gossip alone to link the local with the proxy failed once in ~6 runs here (the
+        # local saw no subscriber of its output for 15 s)
+        proxy_ep = f"tcp/{pair.addr[1]}:{free_tcp_port()}"
         procs.start("teleop-netem", "netem.proxy",
-                    [*common, "--connect", remote_ep, "--ground-truth", str(gt)],
-                    prefix=pair.exec_prefix(1))
+                    [*common, "--connect", remote_ep, "--listen", proxy_ep,
+                     "--ground-truth", str(gt)], prefix=pair.exec_prefix(1))
+        to_proxy = ["--connect", proxy_ep]
     local = procs.start("teleop-local", "sites.local",
-                        [*site, *direct, "--connect", remote_ep, "--wait-peer", "15",
+                        [*site, *direct, "--connect", remote_ep, *to_proxy, "--wait-peer", "15",
                          "--duration", str(RUN_S), "--log", str(logs["local"])],
                         prefix=pair.exec_prefix(1))
     assert local.popen.wait(RUN_S + 30) == 0, local.stderr_tail()

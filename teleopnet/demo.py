@@ -317,15 +317,24 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
         if on_endpoint:
             on_endpoint(endpoint)
         ep = _connectable(endpoint)
+        # plain TCP without a --zenoh-config: the proxy also listens, and the local connects
+        # to both (Zenoh's gossip alone once left the local and the proxy unlinked for 15 s,
+        # tests/integration); with a config (TLS, auth) no extra listener is opened
+        to_proxy: list[str] = []
+        if o.zenoh_config is None and ep.startswith("tcp/"):
+            proxy_ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+            to_proxy = ["--connect", proxy_ep]
         proxy = Proc("teleop-netem",
-                     [*py, "netem.proxy", *_common_args(o), "--connect", ep, *proxy_args(o),
+                     [*py, "netem.proxy", *_common_args(o), "--connect", ep,
+                      *(["--listen", to_proxy[1]] if to_proxy else []), *proxy_args(o),
                       "--ground-truth", str(paths["ground_truth"]), *rec("proxy")],
                      log_dir / "proxy.stderr")
         procs.append(proxy)
         proxy.wait_ready()
         local = Proc("teleop-local",
-                     [*py, "sites.local", *_common_args(o), "--connect", ep, *_site_args(o),
-                      "--wait-peer", "15", "--log", str(paths["local"]), *rec("local")],
+                     [*py, "sites.local", *_common_args(o), "--connect", ep, *to_proxy,
+                      *_site_args(o), "--wait-peer", "15", "--log", str(paths["local"]),
+                      *rec("local")],
                      log_dir / "local.stderr")
         procs.append(local)
         local.wait_ready()

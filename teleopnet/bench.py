@@ -253,6 +253,13 @@ def _machine() -> str:
             f"Python {platform.python_version()}")
 
 
+def _sched(c: dict[str, Any]) -> str:
+    if not c["sched_fifo"]:
+        return "normal"
+    ok = all(v.get("sched_fifo") for v in c["sites"].values())
+    return "FIFO" if ok else "FIFO refused (not root?)"
+
+
 def _print_rt(out: dict[str, Any]) -> None:
     def f(v: Any, nd: int = 0) -> str:
         return "—" if v is None else f"{v:.{nd}f}"
@@ -276,7 +283,7 @@ def _print_rt(out: dict[str, Any]) -> None:
         if c["delay_ms"] or c["direct"]:
             continue
         for side, v in c["sites"].items():
-            t.add_row("FIFO" if c["sched_fifo"] else "normal", side, str(v["ticks"]),
+            t.add_row(_sched(c), side, str(v["ticks"]),
                       f(v["period_jitter_p50_us"]), f(v["period_jitter_p99_us"]),
                       f(v["period_jitter_p999_us"]), f(v["period_jitter_max_us"]),
                       f"{v['late_ticks']} ({v['late_percent']:.2f} %)",
@@ -291,7 +298,7 @@ def _print_rt(out: dict[str, Any]) -> None:
     for c in out["cases"]:
         px = {} if c["direct"] else (c.get("proxy") or {})
         for name, v in c["latency"].items():
-            t2.add_row("FIFO" if c["sched_fifo"] else "normal",
+            t2.add_row(_sched(c),
                        "direct" if c["direct"] else f"{c['delay_ms']:g} ms",
                        name.replace("_", " "),
                        f(v["p50_us"]), f(v["p99_us"]), f(v["max_us"]),

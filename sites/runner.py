@@ -405,9 +405,11 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         while not stop.set:
             t = clock.wait()
             arrived.clear()
-            if peer_gone():  # the peer's liveliness token went away: its process is gone
-                site.reset_peer(t, f"the {peer} process is gone (its liveliness token was "
-                                   "dropped)")
+            if peer_gone(t):  # the peer's liveliness token went away: its process is gone
+                gone = f"the {peer} process is gone (its liveliness token was dropped)"
+                site.reset_peer(t, gone)
+                if site.peer_resets <= 5:  # a rare event: one line (the first few)
+                    print(f"{prog}: safe hold at t={t:.3f} s: {gone}", file=sys.stderr)
             s = try_recv()
             while s is not None:
                 try:
@@ -419,6 +421,9 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                     if dec.new_epoch:  # the peer restarted: drop its previous run's packets
                         arrived.clear()
                         site.reset_peer(t, f"the {peer} restarted")
+                        if site.peer_resets <= 5:
+                            print(f"{prog}: the {peer} restarted (t={t:.3f} s): safe hold, "
+                                  "resuming through the ramp", file=sys.stderr)
                     arrived.append(pkt)
                     if logging and len(rx_log) < RX_LOG_MAX:
                         rx_seq(pkt.seq)
@@ -480,6 +485,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         "peer_restarts": dec.stats.restarts,
         "peer_resets": site.peer_resets,
         "peer_alive": alive.peer_alive if alive is not None else None,
+        "peer_token_events": ({"put": alive.puts, "delete": alive.deletes}
+                              if alive is not None else None),
         "safety": safety_summary(site),
         "tdpa": ({"dissipated_J": site.tdpa.dissipated_J, "active_ticks": site.tdpa.active_ticks,
                   "observed_J": site.tdpa.observed_J()} if site.tdpa is not None else None),

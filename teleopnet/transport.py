@@ -212,14 +212,20 @@ class Liveliness:
     """This process's liveliness token at ``alive_key(session, side)`` and, with ``watch``, a
     subscriber (with history) to the peer's token. Zenoh drops a token when its session closes
     or its transport to us fails (a killed process: at once on loopback, else after the lease),
-    so ``poll_gone()`` — cheap, non-blocking, called by the loop — tells when the peer process is
-    gone. ``peer_alive``: True while the token is present, False after it went, None unknown."""
+    so ``poll_gone(t)`` — cheap, non-blocking, called by the loop — tells when the peer process
+    is gone. A drop counts once the token stayed away for ``grace_s`` (Zenoh may withdraw and
+    re-announce a token while the peers re-mesh, e.g. when one of them restarts).
+    ``peer_alive``: True while the token is present, False after it went, None unknown."""
 
     def __init__(self, session: zenoh.Session, name: str, side: str, *,
-                 watch: str | None = None) -> None:
+                 watch: str | None = None, grace_s: float = 0.03) -> None:
         self.key = alive_key(name, side)
         self.peer_key = alive_key(name, watch) if watch else None
+        self.grace_s = grace_s
         self.peer_alive: bool | None = None
+        self.puts = 0
+        self.deletes = 0
+        self._gone_since: float | None = None
         self.token: Any = None
         self.sub: Any = None
         try:
@@ -232,19 +238,29 @@ class Liveliness:
             raise TransportError(f"cannot declare the liveliness token {self.key}: {_zerr(e)}"
                                  ) from None
 
-    def poll_gone(self) -> bool:
-        """Drain the peer-token events; True when the token went away since the last call."""
+    def poll_gone(self, t_s: float) -> bool:
+        """Drain the peer-token events (``t_s``: the caller's clock); True once, when the token
+        has been away for ``grace_s``."""
         sub = self.sub
         if sub is None:
             return False
-        gone = False
         s = sub.try_recv()
         while s is not None:
-            present = s.kind == zenoh.SampleKind.PUT
-            gone = gone or (not present and self.peer_alive is not False)
-            self.peer_alive = present
+            if s.kind == zenoh.SampleKind.PUT:
+                self.puts += 1
+                self.peer_alive = True
+                self._gone_since = None
+            else:
+                self.deletes += 1
+                if self.peer_alive is not False:
+                    self._gone_since = t_s
+                self.peer_alive = False
             s = sub.try_recv()
-        return gone and self.peer_alive is False
+        since = self._gone_since
+        if since is not None and t_s - since >= self.grace_s:
+            self._gone_since = None
+            return True
+        return False
 
     def close(self) -> None:
         close_quietly(self.sub, self.token)

@@ -97,6 +97,10 @@ def test_kill_9_then_restart(victim: str, procs: Any, tmp_path: Path) -> None:
     for name, code in codes.items():
         if name != f"{victim}-0":
             assert code == 0, (name, code)
+    for p in procs.procs:
+        if p.summary is not None and "safety" in p.summary:
+            print(p.name, p.summary["safety"]["holds"], "holds; peer token events",
+                  p.summary.get("peer_token_events"))
     # the survivors counted the restart: a new epoch (sites) or a reset through liveliness
     for side in survivors:
         s = summary_of(next(p for p in procs.procs if p.name == f"{side}-0"))

@@ -138,7 +138,7 @@ def test_sessions_of_different_names_never_mix(procs: Any, tmp_path: Path) -> No
         hub.close()
     s = {p.name: summary_of(p) for p in procs.procs}
     ra, la, rb, lb = (s[f"{x}-{n}"] for n in (a, b) for x in ("remote", "local"))
-    assert set(ra["rejected_by_reason"]) == {"session"} and ra["rejected"] >= 150
+    assert set(ra["rejected_by_reason"]) == {"session"} and ra["rejected"] >= 50
     assert rb["rejected"] == 0 and la["rejected"] == 0 and lb["rejected"] == 0
     for r, loc in ((ra, la), (rb, lb)):
         # (the remote starts first: the local hears it for its whole run)

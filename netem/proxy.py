@@ -390,6 +390,10 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     # file decides for itself)
     if args.zenoh_config is None:
         cfg.insert_json5("transport/link/tx/queue/size/real_time", "16")
+        # and the proxy may wait for room (Zenoh's default 1 ms; the sites do not wait): a
+        # packet it has "released" must reach the wire, or its ground truth would be wrong
+        cfg.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+                         "1000")
     if args.ground_truth:
         gt = Path(args.ground_truth)
         if gt.suffix not in (".npz", ".csv"):

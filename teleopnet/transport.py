@@ -172,6 +172,13 @@ def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = No
         _insert(cfg, "mode", mode or "peer", "zenoh mode")
     if _get(cfg, "scouting/multicast/enabled") is None:
         _insert(cfg, "scouting/multicast/enabled", False, "scouting")
+    if config_file is None:
+        # CongestionControl.DROP waits up to wait_before_drop (default 1 ms) for room in a full
+        # transmit queue, blocking the caller: a control loop must never block on the
+        # network, so drop at once (measured, loaded 2-core VM: loop p99 jitter 237 → 181 µs,
+        # wake→put p99 374 → 301 µs, medians of three 8-s runs under SCHED_FIFO)
+        _insert(cfg, "transport/link/tx/queue/congestion_control/drop/wait_before_drop", 0,
+                "congestion control")
     for key, eps, flag in (("listen/endpoints", listen, "--listen"),
                            ("connect/endpoints", connect, "--connect")):
         if not eps:

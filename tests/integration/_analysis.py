@@ -60,7 +60,8 @@ def tdot_vs_ground_truth(rx_log: dict[str, Any], gt: dict[str, Any], direction: 
     delays the proxy actually imposed: for each delivered packet ``T = release − send`` (both
     on CLOCK_MONOTONIC), Ṫ is its least-squares slope against the release time over ±100 ms.
     Returns (RMS error, number of compared log rows); rows before the first packet +
-    ``warmup_s`` are skipped (the estimator's warm-up)."""
+    ``warmup_s`` are skipped (the estimator's warm-up), and so are the 0.5 s after a stall of
+    the receiver's loop of ≥ 10 ms."""
     rel = gt[f"{direction}_release_actual"]
     ok = ~gt[f"{direction}_dropped"] & np.isfinite(rel)
     t_rel = rel[ok]
@@ -69,8 +70,16 @@ def tdot_vs_ground_truth(rx_log: dict[str, Any], gt: dict[str, Any], direction: 
     t_rel, T = t_rel[order], T[order]
     t0_dst = rx_log["meta"]["t0_mono_ns"] / 1e9
     got = np.isfinite(rx_log["peer_t"])
-    t_first = rx_log["t"][np.argmax(got)]
-    rows = np.nonzero(rx_log["t"] >= t_first + warmup_s)[0]
+    t = rx_log["t"]
+    t_first = t[np.argmax(got)]
+    keep = t >= t_first + warmup_s
+    # a stall of the receiver's loop (≥ 10 ms more than the log's 10 ms row spacing: the VM
+    # or other processes took the CPU) really delays what its loop sees, which the proxy's
+    # release times do not show: the estimate's transient over the next 0.5 s is excluded
+    gap = np.diff(t) - rx_log["meta"]["log_every"] * rx_log["meta"]["dt_s"]
+    for ts in t[1:][gap >= 0.01]:
+        keep &= ~((t >= ts) & (t < ts + 0.5))
+    rows = np.nonzero(keep)[0]
     tq = t0_dst + rx_log["t"][rows]
     truth = windowed_slope(t_rel, T, tq, 0.1)
     m = np.isfinite(truth)

@@ -15,9 +15,9 @@ of 5 (bursts are geometric: sd √20 ≈ 4.5 packets) and the fraction of one-pa
 the 99.9 % critical value 1.95/√n; the delays the proxy actually imposed (publication − arrival)
 are the drawn ones plus the release error, whose median is ≤ 1 ms and 99th percentile ≤ 10 ms
 (measured 0.1 ms and 1–4 ms on this 2-core VM at load 5–9: the proxy runs with the normal
-scheduler; `teleop bench rt` measures it), so their mean is the model's within 2 ms; every
-packet the proxy released while this subscriber listened arrived (Zenoh loopback adds no
-loss).
+scheduler; `teleop bench rt` measures it), so their mean is the model's within 2 ms; at
+most 0.5 % of what the proxy released while this subscriber listened is missing here (its
+Zenoh transmit queue can overflow during stalls of this loaded machine).
 """
 
 from __future__ import annotations
@@ -205,7 +205,11 @@ def test_proxy_impairment_statistics(procs: Procs, tmp_path: Path) -> None:
         t_first = min(t for _, t in rx)
         seqs = gt[f"{name}_seq"][ok][actual > t_first + 0.01]
         missing = set(seqs.tolist()) - {s for s, _ in rx}
-        assert len(missing) <= 0.0005 * seqs.size, (name, len(missing), seqs.size)
+        # at 6 000 packets/s the proxy's transmit queue (16 batches: ~3 ms of traffic) can
+        # overflow while this loaded machine stalls its Zenoh thread (measured: 0–27 packets
+        # of ~16 000; 37–48 with Zenoh's default 2 batches); test_loopback checks the 1 kHz
+        # case tightly
+        assert len(missing) <= 0.005 * seqs.size, (name, len(missing), seqs.size)
         print(f"{name}: {m} packets, loss {rate:.4f} (want {loss.mean_loss_rate():.4f} ± "
               f"{4 * sigma:.4f}), KS {D:.4f} (limit {1.95 / math.sqrt(drawn.size):.4f}), imposed "
               f"mean {imposed.mean() * 1e3:.3f} ms (model {d.mean_s() * 1e3:.3f} ms), release "

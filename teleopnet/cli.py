@@ -61,13 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     import importlib
 
     for module in PLUGINS:
-        try:
-            mod = importlib.import_module(module)
-        except ModuleNotFoundError as e:  # TEMPORARY while plugins are written in parallel
-            if e.name == module:
-                continue
-            raise
-        mod.add_parser(sub)
+        importlib.import_module(module).add_parser(sub)
 
     b = sub.add_parser("bench", help="benchmarks that print figures")
     b.add_argument("what", choices=["sim", "rt"],

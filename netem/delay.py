@@ -160,6 +160,18 @@ def _number(
     return _as_float(spec[key], where, key)
 
 
+#: largest delay, jitter, spread or ramp a model accepts (an hour: anything longer is a typo, and
+#: the models' statistics stay in floating-point range)
+MAX_DELAY_S = 3600.0
+
+
+def _check_seconds(x: float, where: str, key: str, *, ge: float | None = None,
+                   gt: float | None = None) -> float:
+    """A duration: the lower bound given, and at most :data:`MAX_DELAY_S`."""
+    _check_range(x, where, key, ge=ge, gt=gt)
+    return _check_range(x, where, key, le=MAX_DELAY_S, hint="delays are at most an hour")
+
+
 def _check_range(
     x: float,
     where: str,
@@ -321,7 +333,7 @@ class ConstantDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "ConstantDelay"
-        _check_range(self.delay_s, w, "delay_s", ge=0.0)
+        _check_seconds(self.delay_s, w, "delay_s", ge=0.0)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
         return self.delay_s
@@ -351,8 +363,8 @@ class UniformDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "UniformDelay"
-        _check_range(self.delay_s, w, "delay_s", ge=0.0)
-        _check_range(self.jitter_s, w, "jitter_s", ge=0.0)
+        _check_seconds(self.delay_s, w, "delay_s", ge=0.0)
+        _check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
         return _clipped_uniform_sample(self.delay_s, self.jitter_s, rng)
@@ -385,8 +397,8 @@ class NormalDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "NormalDelay"
-        _check_range(self.mean, w, "mean_s", ge=0.0)
-        _check_range(self.std_s, w, "std_s", ge=0.0)
+        _check_seconds(self.mean, w, "mean_s", ge=0.0)
+        _check_seconds(self.std_s, w, "std_s", ge=0.0)
         hi = self.mean + 4.0 * self.std_s
         if not math.isfinite(hi):
             _fail(w, "std_s", self.std_s, "mean_s + 4·std_s must be finite")
@@ -451,9 +463,9 @@ class ParetoDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "ParetoDelay"
-        _check_range(self.delay_s, w, "delay_s", ge=0.0)
+        _check_seconds(self.delay_s, w, "delay_s", ge=0.0)
         _check_range(self.shape, w, "shape", gt=1.0, hint="alpha > 1 keeps the mean finite")
-        _check_range(self.scale_s, w, "scale_s", gt=0.0)
+        _check_seconds(self.scale_s, w, "scale_s", gt=0.0)
         if self.cap_s is None:
             cap = self.delay_s + 20.0 * self.scale_s
             if not math.isfinite(cap):
@@ -513,12 +525,12 @@ class SinusoidDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "SinusoidDelay"
-        _check_range(self.mean, w, "mean_s", ge=0.0)
+        _check_seconds(self.mean, w, "mean_s", ge=0.0)
         _check_range(self.amplitude_s, w, "amplitude_s", ge=0.0, le=self.mean,
                      hint="the delay mean_s ± amplitude_s must stay >= 0")
         _check_range(self.freq_hz, w, "freq_hz", ge=0.0, le=1e6)
         _check_range(self.phase_rad, w, "phase_rad", ge=-1e6, le=1e6)
-        _check_range(self.jitter_s, w, "jitter_s", ge=0.0)
+        _check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
         omega = 2.0 * math.pi * self.freq_hz
         rate = omega * self.amplitude_s
         if not rate < 1.0:
@@ -706,8 +718,8 @@ class StepsDelay(_PiecewiseDelay):
         w = where or "StepsDelay"
         if len(self.steps) == 0:
             _fail(w, "steps", list(self.steps), "needs at least one [t_s, delay_s] pair")
-        _check_range(self.jitter_s, w, "jitter_s", ge=0.0)
-        _check_range(self.ramp_s, w, "ramp_s", ge=0.0)
+        _check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
+        _check_seconds(self.ramp_s, w, "ramp_s", ge=0.0)
         prev_t = -math.inf
         for i, (t, d) in enumerate(self.steps):
             key = f"steps[{i}]"
@@ -717,6 +729,8 @@ class StepsDelay(_PiecewiseDelay):
                 _fail(w, key, [t, d], f"step times must increase (previous t_s = {prev_t:g})")
             if not d >= 0.0:
                 _fail(w, key, [t, d], "delay_s must be >= 0")
+            if d > MAX_DELAY_S:
+                _fail(w, key, [t, d], f"delay_s must be <= {MAX_DELAY_S:g} (an hour)")
             prev_t = t
         ts: list[float] = [0.0]
         ds: list[float] = [self.steps[0][1]]
@@ -758,12 +772,13 @@ class TraceDelay(_PiecewiseDelay):
 
     def __post_init__(self, where: str) -> None:
         w = where or "TraceDelay"
-        _check_range(self.jitter_s, w, "jitter_s", ge=0.0)
+        _check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
         if len(self.times_s) == 0 or len(self.times_s) != len(self.delays_s):
             _fail(w, "file", self.source, "needs at least one row and as many times as delays")
         for k in range(len(self.times_s)):
-            if not self.delays_s[k] >= 0.0:
-                _fail(w, "file", self.source, f"row {k}: delay_s must be >= 0")
+            if not 0.0 <= self.delays_s[k] <= MAX_DELAY_S:
+                _fail(w, "file", self.source,
+                      f"row {k}: delay_s must be in [0, {MAX_DELAY_S:g}]")
             if k and not self.times_s[k] > self.times_s[k - 1]:
                 _fail(w, "file", self.source, f"row {k}: t_s must increase")
             if k:
@@ -837,6 +852,8 @@ def load_trace(path: Path, where: str = "trace", shown_as: str | None = None
             bad(lineno, f"values must be finite: {_fmt(line)}")
         if d < 0.0:
             bad(lineno, f"delay_s = {d:g} must be >= 0")
+        if d > MAX_DELAY_S:
+            bad(lineno, f"delay_s = {d:g} must be <= {MAX_DELAY_S:g} (an hour)")
         if times:
             if not t > times[-1]:
                 bad(lineno, f"t_s = {t:g} must be greater than the previous t_s = {times[-1]:g}")
@@ -906,7 +923,7 @@ def _build_steps(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayMo
 def _build_trace(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
     file = _string(s, w, "file", needs="give file = \"<path to a t_s,delay_s CSV>\"")
     jitter = _number(s, w, "jitter_s", 0.0)
-    _check_range(jitter, w, "jitter_s", ge=0.0)
+    _check_seconds(jitter, w, "jitter_s", ge=0.0)
     path = _resolve_trace_path(file, base_dir, w)
     times, delays = load_trace(path, w, shown_as=file)
     return TraceDelay(times, delays, jitter, source=file, where=w)

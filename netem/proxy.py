@@ -45,13 +45,8 @@ from typing import Any
 import numpy as np
 
 from netem.channel import Direction, DirectionSpec
-from sites.runner import (
-    OneLineParser,
-    StopFlag,
-    add_zenoh_arguments,
-    nonneg_float,
-    positive_float,
-)
+from sites.runner import StopFlag, add_zenoh_arguments
+from teleopnet.argtypes import OneLineParser, nonneg_float, positive_float
 from teleopnet.errors import ConfigError, TeleopError
 from teleopnet.rt_clock import Histogram, set_timer_slack, try_sched_fifo
 from teleopnet.wire import WireError, peek_header

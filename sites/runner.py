@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import resource
 import signal
 import sys
@@ -35,10 +34,11 @@ import time
 from array import array
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 
+from teleopnet.argtypes import OneLineParser, finite_float, nonneg_float, positive_float
 from teleopnet.errors import ConfigError, TeleopError
 
 SIDES = ("local", "remote")
@@ -47,40 +47,6 @@ RX_LOG_MAX = 1 << 21  # accepted packets kept in the log (~35 min at 1 kHz)
 
 
 # -- command line ---------------------------------------------------------------------------
-
-class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line on stderr and exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-def positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return v
-
-
-def finite_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"{text!r} must be finite")
-    return v
-
-
-def nonneg_float(text: str) -> float:
-    v = finite_float(text)
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
-    return v
-
 
 def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--session", default="default",

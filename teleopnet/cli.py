@@ -8,32 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from typing import Any
 
+from teleopnet.argtypes import nonneg_int, positive_float
 from teleopnet.errors import TeleopError
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
-    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,8 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenario", default="push-release",
                    help="shipped scenario name or path to a .toml file (default: push-release)")
     s.add_argument("--arm", help="arm for both sides: planar2, sample6 or a .urdf path")
-    s.add_argument("--duration", type=_positive_float, help="simulated seconds")
-    s.add_argument("--seed", type=_seed, help="random seed of the channel impairments")
+    s.add_argument("--duration", type=positive_float, help="simulated seconds")
+    s.add_argument("--seed", type=nonneg_int, help="random seed of the channel impairments")
     s.add_argument("--json", action="store_true", help="print the run's metrics as one JSON object")
     s.add_argument("--record", metavar="FILE.mcap",
                    help="record both sites' per-tick channels (as the real-time sites do; see "
@@ -68,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sim: lockstep real-time factor; rt: local + proxy + remote in real "
                         "time (jitter, late ticks, CPU, added latency vs bare Zenoh, proxy "
                         "release error), normal scheduler and SCHED_FIFO")
-    b.add_argument("--duration", type=_positive_float,
+    b.add_argument("--duration", type=positive_float,
                    help="sim: simulated seconds per case (default 5); rt: seconds per run "
                         "(default 30)")
     b.add_argument("--sched", choices=["both", "normal", "fifo"], default="both",

@@ -346,7 +346,7 @@ def run_dash(args: argparse.Namespace) -> int:
 
 
 def _positive(text: str) -> float:
-    from sites.runner import positive_float
+    from teleopnet.argtypes import positive_float
 
     return positive_float(text)
 
@@ -380,7 +380,7 @@ def cmd_dash(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``teleop-dash``."""
-    from sites.runner import OneLineParser
+    from teleopnet.argtypes import OneLineParser
 
     p = OneLineParser(prog="teleop-dash", description=(__doc__ or "").split("\n")[0])
     _fill_parser(p)

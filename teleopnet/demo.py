@@ -502,7 +502,7 @@ def _tracking(logs: dict[str, Any], t0: dict[str, float | None], has_E: bool) ->
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``teleop demo`` on the ``teleop`` command's subparsers."""
-    from sites.runner import nonneg_float, positive_float
+    from teleopnet.argtypes import nonneg_float, positive_float
 
     d = subparsers.add_parser(
         "demo", help="run remote, proxy and local on loopback and print a summary",

@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from teleopnet.argtypes import int_at_least
 from teleopnet.errors import ConfigError
 
 CONSTANT = "push-release-wrong-model"
@@ -398,13 +399,7 @@ def plot(table: dict[str, Any], path: Path) -> None:
 
 
 def _jobs(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
-    return v
+    return int_at_least(1, text)
 
 
 def cmd_table1(args: argparse.Namespace) -> int:
@@ -430,7 +425,7 @@ def cmd_table1(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``teleop table1`` on the ``teleop`` command's subparsers."""
-    from teleopnet.cli import _positive_float
+    from teleopnet.argtypes import positive_float
 
     p = subparsers.add_parser(
         "table1", help="run every scheme under constant and variable delay: Table 1 reproduced",
@@ -441,7 +436,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="also write DIR/table1.json and DIR/table1.png")
     p.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1),
                    help="worker processes (default: 2)")
-    p.add_argument("--duration", type=_positive_float, metavar="S",
+    p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated seconds per run (default: the scenarios' 8 s)")
     p.add_argument("--controller", action="append", metavar="NAME",
                    help="only this law (repeatable; default: every registered law)")

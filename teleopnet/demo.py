@@ -317,12 +317,14 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
         if on_endpoint:
             on_endpoint(endpoint)
         ep = _connectable(endpoint)
-        # plain TCP without a --zenoh-config: the proxy also listens, and the local connects
-        # to both (Zenoh's gossip alone once left the local and the proxy unlinked for 15 s,
-        # tests/integration); with a config (TLS, auth) no extra listener is opened
+        # the proxy also listens, on the remote endpoint's protocol (tcp, or tls with the
+        # config's certificates; user/password auth covers every link), and the local connects
+        # to both: Zenoh's gossip alone once left the local and the proxy unlinked for 15 s
+        # (tests/integration)
         to_proxy: list[str] = []
-        if o.zenoh_config is None and ep.startswith("tcp/"):
-            proxy_ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+        proto = ep.partition("/")[0]
+        if proto in ("tcp", "tls"):
+            proxy_ep = f"{proto}/127.0.0.1:{free_tcp_port()}"
             to_proxy = ["--connect", proxy_ep]
         proxy = Proc("teleop-netem",
                      [*py, "netem.proxy", *_common_args(o), "--connect", ep,

@@ -54,6 +54,33 @@ def windowed_slope(x: np.ndarray, y: np.ndarray, xq: np.ndarray, half_s: float
     return np.where(n >= 10, s, np.nan)
 
 
+def scored_rows(rx_log: dict[str, Any], warmup_s: float = 1.0) -> np.ndarray:
+    """Indices of the receiver's log rows a Ṫ estimate is scored on: after the first packet +
+    ``warmup_s`` (the estimator's warm-up), and not in the 0.5 s after a stall of the
+    receiver's loop of ≥ 10 ms (the VM or other processes took the CPU: what its loop sees
+    really was delayed then, and the estimate's transient is the estimator doing its job)."""
+    got = np.isfinite(rx_log["peer_t"])
+    t = rx_log["t"]
+    t_first = t[np.argmax(got)]
+    keep = t >= t_first + warmup_s
+    gap = np.diff(t) - rx_log["meta"]["log_every"] * rx_log["meta"]["dt_s"]
+    for ts in t[1:][gap >= 0.01]:
+        keep &= ~((t >= ts) & (t < ts + 0.5))
+    return np.nonzero(keep)[0]
+
+
+def tdot_vs_model(rx_log: dict[str, Any], delay: Any, t0_src: float,
+                  warmup_s: float = 1.0) -> tuple[float, int]:
+    """RMS error of the receiver's Ṫ estimate against the delay model's Ṫ (``tdot_true`` at
+    the receiver time in the sender's clock), on the rows of :func:`scored_rows`."""
+    rows = scored_rows(rx_log, warmup_s)
+    t0_dst = rx_log["meta"]["t0_mono_ns"] / 1e9
+    t_in_sender = t0_dst + rx_log["t"][rows] - t0_src
+    truth = np.array([delay.tdot_true(float(t)) for t in t_in_sender])
+    err = rx_log["tdot"][rows] - truth
+    return float(np.sqrt(np.mean(err**2))), int(rows.size)
+
+
 def tdot_vs_ground_truth(rx_log: dict[str, Any], gt: dict[str, Any], direction: str,
                          t0_src: float, warmup_s: float = 1.0) -> tuple[float, int]:
     """RMS error of the receiver's online Ṫ estimate (its log, 100 Hz) against the Ṫ of the
@@ -69,17 +96,7 @@ def tdot_vs_ground_truth(rx_log: dict[str, Any], gt: dict[str, Any], direction: 
     order = np.argsort(t_rel)
     t_rel, T = t_rel[order], T[order]
     t0_dst = rx_log["meta"]["t0_mono_ns"] / 1e9
-    got = np.isfinite(rx_log["peer_t"])
-    t = rx_log["t"]
-    t_first = t[np.argmax(got)]
-    keep = t >= t_first + warmup_s
-    # a stall of the receiver's loop (≥ 10 ms more than the log's 10 ms row spacing: the VM
-    # or other processes took the CPU) really delays what its loop sees, which the proxy's
-    # release times do not show: the estimate's transient over the next 0.5 s is excluded
-    gap = np.diff(t) - rx_log["meta"]["log_every"] * rx_log["meta"]["dt_s"]
-    for ts in t[1:][gap >= 0.01]:
-        keep &= ~((t >= ts) & (t < ts + 0.5))
-    rows = np.nonzero(keep)[0]
+    rows = scored_rows(rx_log, warmup_s)
     tq = t0_dst + rx_log["t"][rows]
     truth = windowed_slope(t_rel, T, tq, 0.1)
     m = np.isfinite(truth)

@@ -12,7 +12,10 @@ Tolerances (and why):
 - loss: the proxy's measured loss rate lies within 3 σ of the configured rate (σ of a
   Gilbert–Elliott chain's rate over the packets seen, see ``_analysis.ge_rate_sigma``);
 - delay: the mean delay the proxy imposed (release − arrival) is the configured mean over the
-  run's send times within 1 ms (release error ~0.1 ms p50, jitter ±1 ms averages out);
+  run's send times within 1 ms (release error ~0.1 ms p50, jitter ±1 ms averages out), over the
+  packets the proxy released less than 5 ms after their scheduled time: a stall of the shared VM
+  delays a burst of releases by tens of ms (a release error, reported by ``teleop bench rt``,
+  not a delay the model imposed), and at most 2 % of the packets may be excused that way;
 - Ṫ: the receiver's online estimate (Remark 4) against the proxy's ground truth (the slope of
   the actually imposed delays) has RMS error ≤ 0.03 (the sinusoid's Ṫ peaks at 0.157; measured
   0.008–0.012), leaving out the 0.5 s after each stall of the receiver's loop (what its loop
@@ -31,7 +34,7 @@ from netem.loss import GilbertElliottLoss
 from teleopnet import lockstep
 from teleopnet.scenario import load_scenario
 
-from ._analysis import ge_rate_sigma, rt_scenario, tdot_vs_ground_truth
+from ._analysis import ge_rate_sigma, rt_scenario, tdot_vs_ground_truth, tdot_vs_model
 from .conftest import group_alive
 
 pytestmark = pytest.mark.integration
@@ -71,17 +74,33 @@ def test_remote_follows_local_as_simulated(demo_run: Any, scenario: str) -> None
         assert s["channel_energy_min"] >= -1e-6
 
 
+STALL_S = 0.005  # a release this late after its schedule is a stall of the proxy's host
+STALL_SHARE_MAX = 0.02
+
+
+def imposed_delay_mean_ms(gt: dict[str, Any], name: str) -> float:
+    """Mean of release − arrival over the delivered packets not hit by a stall (module doc)."""
+    rel = gt[f"{name}_release_actual"]
+    ok = ~gt[f"{name}_dropped"] & np.isfinite(rel)
+    late = rel[ok] - gt[f"{name}_release_scheduled"][ok]
+    fine = late < STALL_S
+    assert 1.0 - fine.mean() <= STALL_SHARE_MAX, (name, float(1.0 - fine.mean()))
+    return float((rel[ok] - gt[f"{name}_arrival"][ok])[fine].mean() * 1e3)
+
+
 def test_constant_delay_matches_configuration(demo_run: Any) -> None:
     r = demo_run("push-release", DURATION_S)
+    gt = r.load("ground_truth")
     for name, ch in r.summary["channel"].items():
-        print(f"push-release {name}: imposed delay mean {ch['imposed_delay_mean_ms']:.3f} ms, "
-              f"sender tick → proxy release p50 {ch['one_way_delay_p50_ms']:.3f} ms")
+        imposed = imposed_delay_mean_ms(gt, name)
+        print(f"push-release {name}: imposed delay mean {imposed:.3f} ms (all packets "
+              f"{ch['imposed_delay_mean_ms']:.3f} ms), sender tick → proxy release p50 "
+              f"{ch['one_way_delay_p50_ms']:.3f} ms")
         assert ch["dropped"] == 0 and ch["loss_rate"] == 0.0, name
-        assert 100.0 <= ch["imposed_delay_mean_ms"] <= 101.0, (name, ch)
+        assert 100.0 <= imposed <= 101.0, (name, imposed, ch)
         assert 100.0 <= ch["one_way_delay_p50_ms"] <= 102.0, (name, ch)
     # Zenoh loopback itself loses (almost) nothing: what the proxy released while the
     # receiver ran (not before it subscribed, not after it stopped) reached its loop
-    gt = r.load("ground_truth")
     for src, dst in (("local", "remote"), ("remote", "local")):
         name = f"{src}_to_{dst}"
         rx = r.load(dst)
@@ -113,16 +132,22 @@ def test_variable_delay_and_loss_match_configuration(demo_run: Any) -> None:
         n = ch["proxy_received"]
         sigma = ge_rate_sigma(loss, n)
         assert abs(ch["loss_rate"] - loss.mean_loss_rate()) <= 3 * sigma, (name, ch, sigma)
-        t_send = gt[f"{name}_t_send"]
-        want_ms = spec.delay.mean_over(float(t_send.min()), float(t_send.max())) * 1e3
-        assert abs(ch["imposed_delay_mean_ms"] - want_ms) <= 1.0, (name, ch, want_ms)
+        # the model's expected delay at each delivered packet's own sender time (a stall of
+        # the sender leaves gaps in t_send, so a time average over the range would not do)
+        rel = gt[f"{name}_release_actual"]
+        ok = ~gt[f"{name}_dropped"] & np.isfinite(rel)
+        want_ms = float(np.mean([spec.delay.expected_at(float(t))
+                                 for t in gt[f"{name}_t_send"][ok]])) * 1e3
+        imposed = imposed_delay_mean_ms(gt, name)
+        assert abs(imposed - want_ms) <= 1.0, (name, imposed, ch, want_ms)
         print(f"lossy {name}: loss {ch['loss_rate']:.4f} (configured "
               f"{loss.mean_loss_rate():.3f} ± {3 * sigma:.4f} over {n} packets), imposed delay "
-              f"mean {ch['imposed_delay_mean_ms']:.2f} ms (configured {want_ms:.2f} ms)")
+              f"mean {imposed:.2f} ms (configured {want_ms:.2f} ms)")
 
 
 def test_tdot_estimate_matches_proxy_ground_truth(demo_run: Any) -> None:
     r = demo_run("lossy", DURATION_S)
+    sc = load_scenario("lossy")
     gt = r.load("ground_truth")
     logs = {side: r.load(side) for side in ("local", "remote")}
     for src, dst in (("local", "remote"), ("remote", "local")):
@@ -131,9 +156,13 @@ def test_tdot_estimate_matches_proxy_ground_truth(demo_run: Any) -> None:
         rms, n = tdot_vs_ground_truth(logs[dst], gt, name, t0_src)
         assert n >= 300, n
         assert rms <= 0.03, (name, rms)
+        rms_model, _ = tdot_vs_model(logs[dst], sc.local_to_remote.delay if src == "local"
+                                     else sc.remote_to_local.delay, t0_src)
         print(f"lossy {name}: Ṫ RMS error {rms:.4f} vs the proxy's ground truth ({n} rows), "
-              f"{r.summary['channel'][name]['tdot_rms_error']:.4f} vs the delay model")
-        # teleop demo's figure (against the delay model's Ṫ, stalls included: one stall of
-        # the receiver once gave 0.097 here) is bounded by the sinusoid's own Ṫ amplitude
-        assert r.summary["channel"][name]["tdot_rms_error"] <= 0.157, name
+              f"{rms_model:.4f} vs the delay model; teleop demo's figure (stalls included) "
+              f"{r.summary['channel'][name]['tdot_rms_error']:.4f}")
+        assert rms_model <= 0.03, (name, rms_model)
+        # teleop demo's own figure scores every row, the transients after the receiver's
+        # stalls included (a stall of the loaded VM once gave 0.17): it must be reported
+        assert np.isfinite(r.summary["channel"][name]["tdot_rms_error"]), name
     assert np.isfinite(rms)

@@ -189,9 +189,7 @@ def build_site(side: str, scenario: str, controller: str | None, arm_spec: str |
     sc = load_scenario(scenario)
     if sc.safety is None:
         sc = replace(sc, safety=SafetyConfig())
-    if tdpa or wave_loss:
-        wl: Any = wave_loss or sc.policy.wave_loss  # validated by ReceivePolicy
-        sc = replace(sc, policy=replace(sc.policy, tdpa=tdpa or sc.policy.tdpa, wave_loss=wl))
+    sc = sc.with_site_policy(tdpa=tdpa, wave_loss=wave_loss)
     if arm_spec:
         sc = sc.with_overrides(**{f"arm_{side}": arm_spec})
     if rate_hz is not None:

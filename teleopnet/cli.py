@@ -34,6 +34,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=positive_float, help="simulated seconds")
     s.add_argument("--seed", type=nonneg_int, help="random seed of the channel impairments")
     s.add_argument("--json", action="store_true", help="print the run's metrics as one JSON object")
+    s.add_argument("--wave-loss", choices=("zero", "hold", "energy-bounded"),
+                   help="what a lost scattering wave becomes (default: the scenario's [site])")
+    s.add_argument("--tdpa", action="store_true",
+                   help="time-domain passivity observer and controller on both sites")
     s.add_argument("--record", metavar="FILE.mcap",
                    help="record both sites' per-tick channels (as the real-time sites do; see "
                         "teleop report)")
@@ -116,6 +120,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.arm:
         sc = sc.with_overrides(arm_local=args.arm, arm_remote=args.arm)
     sc = sc.with_overrides(duration_s=args.duration, seed=args.seed)
+    sc = sc.with_site_policy(tdpa=args.tdpa, wave_loss=args.wave_loss)
     law = get_law(args.controller or sc.controller)
     if args.record:
         from teleopnet.recorder import check_record_path

@@ -102,6 +102,17 @@ class Scenario:
         return replace(self, q_local=fit_dof(self.q_local, n), q_remote=fit_dof(self.q_remote, n),
                        human=human)
 
+    def with_site_policy(self, *, tdpa: bool = False, wave_loss: str | None = None) -> Scenario:
+        """A copy with TDPA switched on (``tdpa``) and/or another wave-loss handling (the
+        ``--tdpa`` / ``--wave-loss`` flags); ``ReceivePolicy`` validates the choice."""
+        from dataclasses import replace
+
+        if not (tdpa or wave_loss):
+            return self
+        wl: Any = wave_loss or self.policy.wave_loss
+        return replace(self, policy=replace(self.policy, tdpa=tdpa or self.policy.tdpa,
+                                            wave_loss=wl))
+
     def with_overrides(self, **changes: Any) -> Scenario:
         """A copy with some fields replaced (CLI flags); values are validated again."""
         from dataclasses import replace

@@ -99,3 +99,20 @@ def test_every_readme_example_runs(cmd: str) -> None:
     out = teleop(*argv[1:], timeout=600)
     assert out.returncode in (0, 1), out.stderr  # `teleop check` exits 1 when a condition fails
     assert "Traceback" not in out.stderr
+
+
+def test_sim_wave_loss_and_tdpa_flags_reach_both_sites() -> None:
+    """--wave-loss / --tdpa override the scenario's [site] table (as on teleop-local/-remote):
+    on `lossy`, holding lost waves makes the scattering channel create energy (Remark 5), the
+    energy-bounded reconstruction does not."""
+    def energy_min(*flags: str) -> float:
+        out = teleop("sim", "--controller", "scattering", "--scenario", "lossy", "--duration",
+                     "4", "--json", *flags)
+        assert out.returncode == 0, out.stderr
+        return float(json.loads(out.stdout)["channel_energy_min"])
+
+    assert energy_min("--wave-loss", "hold") < -0.01
+    assert energy_min("--wave-loss", "energy-bounded") >= -1e-9
+    assert energy_min("--wave-loss", "energy-bounded", "--tdpa") >= -1e-9
+    bad = teleop("sim", "--wave-loss", "repeat")
+    assert bad.returncode == 2 and "invalid choice" in bad.stderr and "Traceback" not in bad.stderr

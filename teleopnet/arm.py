@@ -265,37 +265,34 @@ class Arm:
             raise ValueError("shape mismatch")
         h = 0.5 * dt
         a1 = aba(model, data, q, v, tau)  # aba returns a fresh array each call
-        q2 = h * v
-        q2 += q
+        hv = h * v
         v2 = h * a1
         v2 += v
-        a2 = aba(model, data, q2, v2, tau)
-        q3 = h * v2
-        q3 += q
+        a2 = aba(model, data, q + hv, v2, tau)  # stage 2 at (q + h v, v + h a1)
         v3 = h * a2
         v3 += v
-        a3 = aba(model, data, q3, v3, tau)
+        q3 = h * v2
+        q3 += q
+        a3 = aba(model, data, q3, v3, tau)  # stage 3 at (q + h v2, v + h a2)
         q4 = dt * v3
         q4 += q
         v4 = dt * a3
         v4 += v
-        a4 = aba(model, data, q4, v4, tau)
-        s = dt / 6.0
-        # v' = v + dt/6 (a1 + 2 a2 + 2 a3 + a4), built in a2's storage
+        a4 = aba(model, data, q4, v4, tau)  # stage 4 at (q + dt v3, v + dt a3)
+        # v' = v + dt/6 (a1 + 2 a2 + 2 a3 + a4); q' = q + dt/6 (v + 2 v2 + 2 v3 + v4), which
+        # with v2 = v + h a1, v3 = v + h a2, v4 = v + dt a3 is q + dt v + dt²/6 (a1 + a2 + a3)
+        a1 += a2
+        a1 += a3
         a2 += a3
-        a2 *= 2.0
         a2 += a1
         a2 += a4
-        a2 *= s
+        a2 *= dt / 6.0
         a2 += v
-        # q' = q + dt/6 (v + 2 v2 + 2 v3 + v4), built in v2's storage
-        v2 += v3
-        v2 *= 2.0
-        v2 += v
-        v2 += v4
-        v2 *= s
-        v2 += q
-        return v2, a2
+        a1 *= dt * dt / 6.0
+        hv *= 2.0
+        a1 += hv
+        a1 += q
+        return a1, a2
 
     # ------------------------------------------------------------------ energy
     def kinetic_energy(self, q: npt.ArrayLike, v: npt.ArrayLike) -> float:

@@ -26,10 +26,11 @@ at 40 pseudo-random states (fixed seed), by SVD.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from teleopnet.laws.base import Half, Law
 from teleopnet.packet import Vec
 
 if TYPE_CHECKING:
@@ -47,6 +48,7 @@ class ParameterEstimate:
         self.theta0 = theta0_scale * arm.dynamic_parameters()
         self.theta = self.theta0.copy()
         self.last_step = np.zeros_like(self.theta)  # the last update, to score V at its tick
+        self._basis: Vec | None = None
 
     def regressor(self, q: Vec, dq: Vec, y: Vec, a: Vec) -> Vec:
         """``Y`` with ``Y θ = M λa + C(q, q̇) λy − g`` (35) (no ``−g`` without gravity)."""
@@ -70,8 +72,9 @@ class ParameterEstimate:
 
     def identifiable_error(self, theta_hat: Vec) -> float:
         """``‖P (θ̂ − θ)‖`` with P the projector on the regressor's row space (see above)."""
-        P = identifiable_basis(self.arm, self.with_gravity)
-        return float(np.linalg.norm(P @ (theta_hat - self.arm.dynamic_parameters())))
+        if self._basis is None:  # computed once per estimate (an SVD of 40 regressors)
+            self._basis = identifiable_basis(self.arm, self.with_gravity)
+        return float(np.linalg.norm(self._basis @ (theta_hat - self.arm.dynamic_parameters())))
 
 
 def identifiable_basis(arm: Arm, with_gravity: bool, samples: int = 40) -> Vec:
@@ -88,6 +91,29 @@ def identifiable_basis(arm: Arm, with_gravity: bool, samples: int = 40) -> Vec:
     _, s, vt = np.linalg.svd(np.vstack(rows), full_matrices=False)
     rank = int(np.sum(s > 1e-9 * s[0]))
     return np.asarray(vt[:rank])
+
+
+class EstimatingHalf(Half):
+    """A half that owns a :class:`ParameterEstimate` built from the law's gains (``Gamma``,
+    ``theta0_scale``, ``lam``); ``sign`` is −1 on the remote (35), ``WITH_GRAVITY`` whether
+    g is in the regressor (only Prop. 16: no A2)."""
+
+    sign: ClassVar[float] = 1.0
+    WITH_GRAVITY: ClassVar[bool] = False
+
+    def __init__(self, gains: Any, arm: Arm, dt_s: float) -> None:
+        super().__init__(gains, arm, dt_s)
+        self.est = ParameterEstimate(arm, gains.Gamma, gains.theta0_scale, gains.lam, dt_s,
+                                     with_gravity=self.WITH_GRAVITY)
+
+
+class AdaptiveLaw(Law):
+    """The adaptive laws' common metrics: ``parameter_error_initial`` / ``_final``."""
+
+    @classmethod
+    def extra_metrics(cls, local: Half, remote: Half) -> dict[str, Any]:
+        assert isinstance(local, EstimatingHalf) and isinstance(remote, EstimatingHalf)
+        return parameter_metrics(local.est, remote.est)
 
 
 def parameter_metrics(local: ParameterEstimate, remote: ParameterEstimate) -> dict[str, float]:

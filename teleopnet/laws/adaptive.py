@@ -25,14 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from teleopnet.laws._adaptive import ParameterEstimate, parameter_metrics
+from teleopnet.laws._adaptive import AdaptiveLaw, EstimatingHalf
 from teleopnet.laws.base import (
     Condition,
     CouplingState,
     DelayBounds,
     Gains,
-    Half,
-    Law,
     LawInfo,
     Measurement,
     PeerView,
@@ -50,15 +48,13 @@ class AdaptiveGains(Gains):
     theta0_scale: float = 1.0  #: θ̂(0) = theta0_scale·θ (1.3: masses and inertias 30 % high)
 
 
-class AdaptiveHalf(Half):
+class AdaptiveHalf(EstimatingHalf):
     """Both halves: the remote flips the sign of the torque (35)."""
 
-    sign = 1.0
+    WITH_GRAVITY = True  # §6: no A2, g is estimated
 
     def __init__(self, gains: Any, arm: Any, dt_s: float) -> None:
         super().__init__(gains, arm, dt_s)
-        self.est = ParameterEstimate(arm, gains.Gamma, gains.theta0_scale, gains.lam, dt_s,
-                                     with_gravity=True)
         self.q = np.zeros(self.n)
         self.v = np.zeros(self.n)
         self.e = np.zeros(self.n)
@@ -97,7 +93,7 @@ def constant_delay_condition(delays: DelayBounds, prop: str) -> Condition:
                      1.0 if const else 0.0, 0.0, gain=False)
 
 
-class Adaptive(Law):
+class Adaptive(AdaptiveLaw):
     name = "adaptive"
     proposition = "Prop. 16"
     summary = "adaptive regulation: Slotine–Li regressor, gravity estimated, constant delay"
@@ -122,8 +118,3 @@ class Adaptive(Law):
             V += 0.5 * float(h.v @ M @ h.v) + h.est.storage()
             V += 0.5 * gains.lam * gains.B * float(h.e @ h.e)
         return V
-
-    @classmethod
-    def extra_metrics(cls, local: Half, remote: Half) -> dict[str, Any]:
-        assert isinstance(local, AdaptiveHalf) and isinstance(remote, AdaptiveHalf)
-        return parameter_metrics(local.est, remote.est)

@@ -22,14 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from teleopnet.laws._adaptive import ParameterEstimate, parameter_metrics
+from teleopnet.laws._adaptive import AdaptiveLaw, EstimatingHalf
 from teleopnet.laws.adaptive import constant_delay_condition
 from teleopnet.laws.base import (
     Condition,
     DelayBounds,
     Gains,
-    Half,
-    Law,
     LawInfo,
     Measurement,
     PeerView,
@@ -45,13 +43,9 @@ class AdaptiveRSyncGains(Gains):
     theta0_scale: float = 1.0  #: θ̂(0) = theta0_scale·θ (1.3: masses and inertias 30 % high)
 
 
-class AdaptiveRSyncHalf(Half):
-    sign = 1.0
-
+class AdaptiveRSyncHalf(EstimatingHalf):
     def __init__(self, gains: Any, arm: Any, dt_s: float) -> None:
         super().__init__(gains, arm, dt_s)
-        self.est = ParameterEstimate(arm, gains.Gamma, gains.theta0_scale, gains.lam, dt_s,
-                                     with_gravity=False)
         self.r = np.zeros(self.n)
 
     def step(self, meas: Measurement, peer: PeerView) -> tuple[Vec, dict[str, Vec]]:
@@ -79,7 +73,7 @@ class AdaptiveRSyncRemote(AdaptiveRSyncHalf):
     sign = -1.0
 
 
-class AdaptiveRSync(Law):
+class AdaptiveRSync(AdaptiveLaw):
     name = "adaptive-r-sync"
     proposition = "Remark 12"
     summary = "adaptive version of (32): r = q̇ + λq synchronised, M and C estimated (A2 kept)"
@@ -95,8 +89,3 @@ class AdaptiveRSync(Law):
     @classmethod
     def conditions(cls, gains: Any, delays: DelayBounds) -> list[Condition]:
         return [constant_delay_condition(delays, "Remark 12")]
-
-    @classmethod
-    def extra_metrics(cls, local: Half, remote: Half) -> dict[str, Any]:
-        assert isinstance(local, AdaptiveRSyncHalf) and isinstance(remote, AdaptiveRSyncHalf)
-        return parameter_metrics(local.est, remote.est)

@@ -29,13 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from teleopnet.laws._adaptive import ParameterEstimate, parameter_metrics
+from teleopnet.laws._adaptive import AdaptiveLaw, EstimatingHalf
 from teleopnet.laws._ports import LocalPort, RemotePort
 from teleopnet.laws.base import (
     CouplingState,
     Gains,
-    Half,
-    Law,
     LawInfo,
     Measurement,
     PeerView,
@@ -53,13 +51,9 @@ class AdaptiveScatteringGains(Gains):
     use_gamma: bool = True  #: scale the received waves by γ = √(1 − Ṫ) (24), Remark 14
 
 
-class AdaptiveScatteringHalf(Half):
-    sign = 1.0
-
+class AdaptiveScatteringHalf(EstimatingHalf):
     def __init__(self, gains: Any, arm: Any, dt_s: float) -> None:
         super().__init__(gains, arm, dt_s)
-        self.est = ParameterEstimate(arm, gains.Gamma, gains.theta0_scale, gains.lam, dt_s,
-                                     with_gravity=False)
         self.q = np.zeros(self.n)
         self.r = np.zeros(self.n)
         self.port: LocalPort | RemotePort = (
@@ -95,7 +89,7 @@ class AdaptiveScatteringRemote(AdaptiveScatteringHalf):
     sign = -1.0
 
 
-class AdaptiveScattering(Law):
+class AdaptiveScattering(AdaptiveLaw):
     name = "adaptive-scattering"
     proposition = "Remarks 13–14"
     summary = "adaptive control with scattered r = q̇ + λq (38), γ for variable delays"
@@ -119,9 +113,3 @@ class AdaptiveScattering(Law):
             assert isinstance(h, AdaptiveScatteringHalf)
             V += 0.5 * float(h.r @ h.arm.mass_matrix(h.q) @ h.r) + h.est.storage()
         return V
-
-    @classmethod
-    def extra_metrics(cls, local: Half, remote: Half) -> dict[str, Any]:
-        assert isinstance(local, AdaptiveScatteringHalf)
-        assert isinstance(remote, AdaptiveScatteringHalf)
-        return parameter_metrics(local.est, remote.est)

@@ -143,7 +143,7 @@ class Recorder:
             b[: a.shape[0]] = a
             setattr(self, name, b)
 
-    def row(self, t: float, site: Any, E_port: float) -> None:
+    def row(self, t: float, site: Any) -> None:
         if self.i == self.t.shape[0]:
             self._grow()
         i = self.i
@@ -155,7 +155,7 @@ class Recorder:
         est = site.estimator
         self.tdot[i] = est.tdot()
         self.gamma[i] = est.gamma()
-        self.E_port[i] = E_port
+        self.E_port[i] = site.E_port_J
         if site.newest is not None:
             self.peer_t[i] = site.newest.t_send_s
         self.i = i + 1
@@ -307,7 +307,6 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     wait_note: str | None = None
     k = 0
     busy = Histogram()  # per tick: wake → packet published (µs)
-    E_port = 0.0
     sent = 0
     wall0 = time.monotonic()
     ru0 = resource.getrusage(resource.RUSAGE_SELF)
@@ -394,14 +393,12 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                         rx_ts(pkt.t_send_s)
                         rx_tr(t)
                 s = try_recv()
-            q_prev = site.q
             tick(t, arrived, send)  # publishes from inside, before integrating the arm
             sent += 1
             if after_tick is not None:  # after the put
-                after_tick(t, q_prev)
-            E_port += dt * site.half.port_power
+                after_tick(t)
             if logging and k % every == 0:
-                rec.row(t, site, E_port)
+                rec.row(t, site)
             k += 1
             dq = site.dq
             if not float(np.dot(dq, dq)) < vmax2:

@@ -34,8 +34,6 @@ class EnergyMonitor:
         self.local, self.remote = local, remote
         self.dt = local.dt_s
         self.beta_r = law.beta_r(gains)
-        self.E_h = 0.0
-        self.E_e = 0.0
         self.E = 0.0
         self.has_E = law.has_channel_energy()
         # cumulative ∫|q̇|² per side, indexed by tick, for the windows of (28)
@@ -50,17 +48,21 @@ class EnergyMonitor:
         self.own_v = any("lyapunov" in c.__dict__ for c in law.__mro__ if c.__name__ != "Law")
         self.ext_seen = False  # the hand or the wall acted since the last evaluation
 
-    def after_tick(
-        self, k: int, q_l_prev: Any, q_r_prev: Any, dq_l_prev: Any, dq_r_prev: Any
-    ) -> tuple[float, float]:
+    @property
+    def E_h(self) -> float:
+        """Energy taken from the hand so far (5), J."""
+        return self.local.E_ext_J
+
+    @property
+    def E_e(self) -> float:
+        """Energy given to the environment so far (5), J."""
+        return self.remote.E_ext_J
+
+    def after_tick(self, k: int, dq_l_prev: Any, dq_r_prev: Any) -> tuple[float, float]:
         """Account for tick k (the sites hold their state at k+1 and last tick's torques).
         Returns |q̇_l(k)|², |q̇_r(k)|² (the simulator's divergence check reuses them)."""
         loc, rem, dt = self.local, self.remote, self.dt
-        if loc.ext_active:
-            self.E_h -= float(np.dot(loc.tau_ext, loc.q - q_l_prev))
-            self.ext_seen = True
-        if rem.ext_active:
-            self.E_e += float(np.dot(rem.tau_ext, rem.q - q_r_prev))
+        if loc.ext_active or rem.ext_active:  # E_h, E_e: integrated by the sites (Site.E_ext_J)
             self.ext_seen = True
         if self.has_E:
             self.E += dt * (loc.half.port_power - rem.half.port_power)

@@ -162,7 +162,7 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
         l2r.submit(pkt_l, t)
         r2l.submit(pkt_r, t)
         tr.tau_l[k], tr.tau_r[k] = local.tau, remote.tau
-        s_l, s_r = mon.after_tick(k, q_l0, q_r0, dq_l0, dq_r0)
+        s_l, s_r = mon.after_tick(k, dq_l0, dq_r0)
         if sc.safety is not None:
             tr.hold_l[k] = local.safety is not None and local.safety.state == SAFE_HOLD
             tr.hold_r[k] = remote.safety is not None and remote.safety.state == SAFE_HOLD

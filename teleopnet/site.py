@@ -153,6 +153,14 @@ class Site:
         self._no_ext = np.zeros(self.n)
         self.tau_ext = self._no_ext  # τ_h (local) or τ_e (remote) of the last tick
         self.ext_active = False  # the hand or the wall applied a force at the last tick
+        #: energy taken from the hand, E_h = −∫q̇_lᵀτ_h (local), or given to the environment,
+        #: E_e = ∫q̇_rᵀτ_e (remote), so far (5), J: each tick adds the held torque's work
+        #: τᵀ(q_{k+1} − q_k)
+        self.E_ext_J = 0.0
+        self._ext_sign = -1.0 if side == "local" else 1.0
+        #: ∫q̇_sᵀτ_s so far: energy into this side's channel port, J (E(t) of (25) is the
+        #: local's minus the remote's)
+        self.E_port_J = 0.0
         self.u = np.zeros(self.n)  # total actuator torque applied to the arm
         self.dq_prev = np.zeros(self.n)
         self._defaults = {
@@ -338,3 +346,6 @@ class Site:
             self.tau_ext = ext
             total = u + ext if self.side == "local" else u - ext  # +τ_h, or −τ_e (eq. 1)
         self.q, self.dq = self.arm.step(q, dq, total, self.dt_s)
+        if ext is not None:
+            self.E_ext_J += self._ext_sign * float(np.dot(ext, self.q - q))
+        self.E_port_J += self.dt_s * self.half.port_power

@@ -83,8 +83,6 @@ class LoopTap:
         rate = 1.0 / site.dt_s
         self.every = max(1, round(rate / telemetry_hz))
         self.k = 0
-        self.E_ext = 0.0
-        self.E_port = 0.0
         self.jit_max_ns = 0
         self.delay_max = -math.inf
         self.t0_unix_ns = 0
@@ -93,7 +91,6 @@ class LoopTap:
         if recorder is not None:
             self._ch = recorder.add_channel(channels.topic(self.side, "tick"), "tick",
                                             tick_encoder(site.n))
-        self._tel_sign = -1.0 if self.side == "local" else 1.0  # E_h = −∫q̇ᵀτ_h, E_e = +∫q̇ᵀτ_e
 
     def start(self, run_meta: dict[str, Any]) -> None:
         """After ``clock.start()``: the clock origin is known; open the recording."""
@@ -107,12 +104,9 @@ class LoopTap:
         if self.telemetry is not None:
             self.telemetry.begin(self, meta)
 
-    def after_tick(self, t: float, q_prev: Any) -> None:
-        """One tick's bookkeeping (``q_prev``: ``site.q`` before the tick)."""
+    def after_tick(self, t: float) -> None:
+        """One tick's bookkeeping, after ``site.tick`` (the energies are the site's own)."""
         site = self.site
-        if site.ext_active:  # the held torque's work over the tick, τᵀ(q_{k+1} − q_k) (5)
-            self.E_ext += self._tel_sign * float(np.dot(site.tau_ext, site.q - q_prev))
-        self.E_port += self.dt * site.half.port_power
         clk = self.clock
         jit = clk.wake_ns - clk.deadline_ns
         if jit > self.jit_max_ns:
@@ -131,8 +125,8 @@ class LoopTap:
             est = site.estimator
             rec.put(self._ch, self.t0_unix_ns + round(t * 1e9),
                     (t, site.q, site.dq, site.tau, site.tau_ext, peer_q, peer_t, est.tdot(),
-                     est.gamma(t), site.arm.kinetic_energy(site.q, site.dq), self.E_ext,
-                     self.E_port, state, jit / 1e3))
+                     est.gamma(t), site.arm.kinetic_energy(site.q, site.dq), site.E_ext_J,
+                     site.E_port_J, state, jit / 1e3))
         self.k += 1
         if self.telemetry is not None and self.k % self.every == 0:
             self._snapshot(t, peer_t)
@@ -149,7 +143,7 @@ class LoopTap:
         self.latest = (
             t, site.q, site.dq, site.tau, newest.payload.get("q") if newest else None, peer_t,
             newest.seq if newest else -1, est.tdot(), est.gamma(t),
-            site.arm.kinetic_energy(site.q, site.dq), self.E_ext, self.E_port, state, reason,
+            site.arm.kinetic_energy(site.q, site.dq), site.E_ext_J, site.E_port_J, state, reason,
             st.accepted, st.rejected, clk.ticks, clk.late_ticks, clk.skipped_ticks,
             self.jit_max_ns, self.delay_max, site.newest_arrival_s,
             self.recorder.stats.dropped if self.recorder is not None else None,

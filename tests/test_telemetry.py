@@ -84,9 +84,8 @@ def _site_with_tap(zs: Any, session: str, side: str, controller: str = "pd+d"
 
 def _tick(site: Any, tap: LoopTap, clock: RtClock, arrived: list[Packet]) -> float:
     t = clock.wait()
-    q_prev = site.q
     site.tick(t, arrived)
-    tap.after_tick(t, q_prev)
+    tap.after_tick(t)
     return t
 
 

@@ -32,7 +32,6 @@ import contextlib
 import ctypes
 import ctypes.util
 import json
-import math
 import signal
 import socket
 import subprocess
@@ -48,6 +47,7 @@ from typing import IO, Any
 import numpy as np
 
 from teleopnet.errors import ConfigError, TeleopError
+from teleopnet.metrics import align_on_local, tracking_metrics
 
 __all__ = ["DemoOptions", "Proc", "add_parser", "analyze", "cmd_demo", "free_tcp_port",
            "run_demo"]
@@ -379,13 +379,6 @@ def _pct(x: np.ndarray, p: float, scale: float = 1.0) -> float | None:
     return float(np.percentile(x, p) * scale) if x.size else None
 
 
-def _fin(v: Any) -> float | None:
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
 SITE_KEYS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p50_us",
              "period_jitter_p99_us", "period_jitter_p999_us", "period_jitter_max_us",
              "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "tick_busy_p50_us",
@@ -480,23 +473,16 @@ def _tracking(logs: dict[str, Any], t0: dict[str, float | None], has_E: bool) ->
     if loc is None or rem is None or loc["t"].size < 2 or rem["t"].size < 2:
         return res
     assert t0["local"] is not None and t0["remote"] is not None
-    tl = t0["local"] + loc["t"]
-    tr = t0["remote"] + rem["t"]
-    lo, hi = max(tl[0], tr[0]), min(tl[-1], tr[-1])
-    m = (tl >= lo) & (tl <= hi)
-    if m.sum() < 2:
+    al = align_on_local(t0["local"] + loc["t"], t0["remote"] + rem["t"], q=rem["q"],
+                        E_port=rem["E_port"])
+    if al is None:
         return res
-    ts = tl[m]
-    q_r = np.column_stack([np.interp(ts, tr, rem["q"][:, j]) for j in range(rem["q"].shape[1])])
-    err = np.linalg.norm(loc["q"][m] - q_r, axis=1)
-    last = ts >= ts[-1] - 1.0
-    res.update(final_position_error=_fin(err[last].max()),
-               rms_position_error=_fin(np.sqrt(np.mean(err**2))), overlap_s=float(ts[-1] - ts[0]))
+    m, ts, r = al
+    E = None
     if has_E:
-        E_l = loc["E_port"][m]
-        E_r = np.interp(ts, tr, rem["E_port"])
+        E_l, E_r = loc["E_port"][m], r["E_port"]
         E = (E_l - E_l[0]) - (E_r - E_r[0])
-        res["channel_energy_min"] = _fin(E.min())
+    res.update(tracking_metrics(ts, loc["q"][m], r["q"], E=E))
     return res
 
 

@@ -25,6 +25,7 @@ from teleopnet.errors import ArmError, Diverged
 from teleopnet.human import Human
 from teleopnet.laws import get_law
 from teleopnet.laws.base import Condition, DelayBounds, Law
+from teleopnet.metrics import finite_or_none as _f
 from teleopnet.packet import Packet
 from teleopnet.safety import SAFE_HOLD
 from teleopnet.scenario import Scenario
@@ -251,6 +252,3 @@ def _defines_v3(law: type[Law]) -> bool:
                for c in law.__mro__ if c is not Law)
 
 
-def _f(x: Any) -> float | None:
-    v = float(x)
-    return v if math.isfinite(v) else None

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -35,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from teleopnet.errors import ConfigError
+from teleopnet.metrics import align_on_local, finite_or_none, tracking_metrics
 from teleopnet.recorder import Recording, read_recording
 
 __all__ = ["Run", "add_parser", "cmd_report", "compute_metrics", "load_runs", "write_report"]
@@ -156,29 +156,17 @@ def load_runs(paths: Sequence[str | Path], progress: Any = None) -> list[Run]:
     return out
 
 
-def _fin(x: Any) -> float | None:
-    v = float(x)
-    return v if math.isfinite(v) else None
-
-
 def _aligned(run: Run) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
     """Remote arrays interpolated on the local ticks where both ran."""
     if "local" not in run.sides or "remote" not in run.sides:
         return None
     lo, re = run.sides["local"], run.sides["remote"]
-    a, b = max(lo.t[0], re.t[0]), min(lo.t[-1], re.t[-1])
-    m = (lo.t >= a) & (lo.t <= b)
-    if m.sum() < 2:
+    al = align_on_local(lo.t, re.t, q_r=re.q, dq_r=re.dq, ke_r=re.kinetic, E_ext_r=re.E_ext,
+                        E_port_r=re.E_port)
+    if al is None:
         return None
-    ts = lo.t[m]
-
-    def ip(y: np.ndarray) -> np.ndarray:
-        if y.ndim == 1:
-            return np.interp(ts, re.t, y)
-        return np.column_stack([np.interp(ts, re.t, y[:, j]) for j in range(y.shape[1])])
-
-    return ts, {"m": m, "q_r": ip(re.q), "dq_r": ip(re.dq), "ke_r": ip(re.kinetic),
-                "E_ext_r": ip(re.E_ext), "E_port_r": ip(re.E_port)}
+    m, ts, r = al
+    return ts, {"m": m, **r}
 
 
 def _tdot_truth(run: Run, direction: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -231,7 +219,7 @@ def compute_metrics(run: Run) -> dict[str, Any]:
         except Exception:
             pass
     taus = [np.nanmax(np.abs(sd.tau)) for sd in run.sides.values() if sd.tau.size]
-    m["max_abs_torque"] = _fin(max(taus)) if taus else None
+    m["max_abs_torque"] = finite_or_none(max(taus)) if taus else None
     m["sim_s"] = max(sd.t_site[-1] - sd.t_site[0] + float(sd.meta.get("dt_s") or 0.0)
                      for sd in run.sides.values())
     sites: dict[str, Any] = {}
@@ -249,16 +237,10 @@ def compute_metrics(run: Run) -> dict[str, Any]:
     if al is not None and lo is not None:
         ts, r = al
         mk = r["m"]
-        err = np.linalg.norm(lo.q[mk] - r["q_r"], axis=1)
-        last = ts >= ts[-1] - 1.0
-        m["final_position_error"] = _fin(err[last].max())
-        m["rms_position_error"] = _fin(np.sqrt(np.mean(err**2)))
-        sp = np.maximum(np.linalg.norm(lo.dq[mk], axis=1), np.linalg.norm(r["dq_r"], axis=1))
-        m["final_velocity_norm"] = _fin(sp[last].max())
+        E = None
         if lo.meta.get("has_channel_energy"):
             E = (lo.E_port[mk] - lo.E_port[mk][0]) - (r["E_port_r"] - r["E_port_r"][0])
-            m["channel_energy_min"] = _fin(E.min())
-        m["overlap_s"] = float(ts[-1] - ts[0])
+        m.update(tracking_metrics(ts, lo.q[mk], r["q_r"], dq_l=lo.dq[mk], dq_r=r["dq_r"], E=E))
     errs = []
     for direction, dst in (("remote_to_local", lo), ("local_to_remote", re)):
         truth = _tdot_truth(run, direction)
@@ -275,7 +257,7 @@ def compute_metrics(run: Run) -> dict[str, Any]:
             errs.append(dst.tdot[sel] - np.interp(dst.t[sel], rt, td))
     if errs:
         e = np.concatenate(errs)
-        m["tdot_rms_error"] = _fin(np.sqrt(np.nanmean(e**2)))
+        m["tdot_rms_error"] = finite_or_none(np.sqrt(np.nanmean(e**2)))
     if run.proxy_summary:
         m["packets"] = {k: {x: v.get(x) for x in ("sent", "dropped", "duplicated", "delivered")}
                         for k, v in (run.proxy_summary.get("directions") or {}).items()}

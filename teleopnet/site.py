@@ -147,6 +147,7 @@ class Site:
         self._max_seq = -1
         self._seen = 0  # bit i: seq _max_seq − i was received
         self._budget = 0.0  # energy-bounded: wave energy received and not yet output
+        self._newest_wave_energy = 0.0  # energy-bounded: ½ dt Σ|s|² of the newest's waves
         self._energy_bounded = self.policy.wave_loss == "energy-bounded"
         # last tick's outputs (telemetry, energy bookkeeping)
         self.tau = np.zeros(self.n)  # the tutorial's τ_i
@@ -192,14 +193,17 @@ class Site:
             self._seen |= 1 << d
         self.received += 1
         self.estimator.update(t_recv_s, packet.t_send_s)
+        e = 0.0
         if self._energy_bounded:
             pl = packet.payload
             for k in self.waves:
                 w = pl[k]
-                self._budget += 0.5 * self.dt_s * float(np.dot(w, w))
+                e += 0.5 * self.dt_s * float(np.dot(w, w))
+            self._budget += e
         if self.newest is None or packet.t_send_s > self.newest.t_send_s:
             self.newest = packet
             self.newest_arrival_s = t_recv_s
+            self._newest_wave_energy = e
         else:
             self.ignored_old += 1
 
@@ -221,10 +225,7 @@ class Site:
     def _bound_waves(self, newest: Packet) -> None:
         """Energy-bounded reconstruction: the view's waves within the budget (module doc)."""
         view, pl = self.view, newest.payload
-        e = 0.0
-        for k in self.waves:
-            w = pl[k]
-            e += 0.5 * self.dt_s * float(np.dot(w, w))
+        e = self._newest_wave_energy  # ½ dt Σ|s|² of its waves, computed on receive
         if e <= self._budget:
             self._budget -= e
             for k in self.waves:

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from netem.channel import Direction, DirectionSpec
-from sites.runner import StopFlag, add_zenoh_arguments
+from sites.runner import StopFlag, add_zenoh_arguments, emit_summary
 from teleopnet.argtypes import OneLineParser, nonneg_float, positive_float
 from teleopnet.errors import ConfigError, TeleopError
 from teleopnet.rt_clock import Histogram, set_timer_slack, try_sched_fifo
@@ -459,16 +459,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     if proxy.recorder is not None:
         summary["recorder"] = proxy.recorder.close(dict(summary))
         summary["record"] = str(record_path)
-    line = json.dumps(summary)
-    if args.summary_json:
-        try:
-            Path(args.summary_json).write_text(line + "\n", encoding="utf-8")
-        except OSError as e:
-            print(f"teleop-netem: error: cannot write --summary-json {args.summary_json!r}: "
-                  f"{e.strerror or e}", file=sys.stderr)
-            return 1
-    print(line, flush=True)
-    return 0
+    return 0 if emit_summary("teleop-netem", summary, args.summary_json) else 1
 
 
 if __name__ == "__main__":

@@ -202,6 +202,21 @@ def build_site(side: str, scenario: str, controller: str | None, arm_spec: str |
     return sc, law, site
 
 
+def emit_summary(prog: str, summary: dict[str, Any], path: str | None) -> bool:
+    """Write the exit summary to ``--summary-json PATH`` (if given), then print it as one JSON
+    line on stdout; False (with a one-line error) when the file cannot be written."""
+    line = json.dumps(summary)
+    if path:
+        try:
+            Path(path).write_text(line + "\n", encoding="utf-8")
+        except OSError as e:
+            print(f"{prog}: error: cannot write --summary-json {path!r}: {e.strerror or e}",
+                  file=sys.stderr)
+            return False
+    print(line, flush=True)
+    return True
+
+
 class StopFlag:
     """Set by SIGINT/SIGTERM; the loop polls it every tick."""
 
@@ -474,13 +489,6 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     if tap is not None and tap.recorder is not None:
         summary["recorder"] = tap.finish(dict(summary))
         summary["record"] = str(record_path)
-    line = json.dumps(summary)
-    if args.summary_json:
-        try:
-            Path(args.summary_json).write_text(line + "\n", encoding="utf-8")
-        except OSError as e:
-            print(f"{prog}: error: cannot write --summary-json {args.summary_json!r}: "
-                  f"{e.strerror or e}", file=sys.stderr)
-            return 1
-    print(line, flush=True)
+    if not emit_summary(prog, summary, args.summary_json):
+        return 1
     return 1 if fault else 0

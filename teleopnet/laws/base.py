@@ -132,6 +132,12 @@ class Condition:
     when ``margin > 0`` (``≥ 0`` for non-strict). ``min_damping`` is the smallest equal damping
     ``B_l = B_r`` that would satisfy it with the other gains unchanged (None where no damping
     enters the condition).
+
+    ``basis`` says where the condition comes from: ``"printed"`` (as the tutorial prints it, but
+    its proof does not support it), ``"proof"`` (what the proposition's own proof supports,
+    where that differs from the printed statement) or ``"both"`` (printed and supported by the
+    proof). A passivity/stability verdict uses the conditions whose basis is ``"proof"`` or
+    ``"both"`` (:func:`supported`).
     """
 
     name: str
@@ -142,10 +148,19 @@ class Condition:
     min_damping: float | None = None
     #: False for an assumption on the channel that no gain can meet (§6: a constant delay)
     gain: bool = True
+    basis: str = "both"
 
     @property
     def margin(self) -> float:
         return self.lhs - self.rhs
+
+
+CONDITION_BASES = ("printed", "proof", "both")
+
+
+def supported(conditions: list[Condition]) -> list[Condition]:
+    """The conditions a verdict rests on: those the proofs support (basis ``proof`` or ``both``)."""
+    return [c for c in conditions if c.basis != "printed"]
 
 
 def damping_condition(

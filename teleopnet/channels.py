@@ -118,6 +118,8 @@ _TELEMETRY_SITE: dict[str, Any] = {
         "t_s": _num("site clock", "s"),
         "q": _vec("joint positions", "rad"), "dq": _vec("joint velocities", "rad/s"),
         "tau": _vec("law torque", "N·m"),
+        "tau_ext": _vec("τ_h (local: the hand) or τ_e (remote: the environment) applied at the "
+                        "last tick", "N·m"),
         "error_norm": _num("|q − peer_q|", "rad"),
         "loop": {"type": "object", "description": "rate_hz, jitter_max_us (window), late_ticks, "
                                                   "late_ticks_1s, skipped_ticks, cpu_percent"},

@@ -141,7 +141,8 @@ class LoopTap:
         else:
             state, reason = ("running", "") if newest is not None else ("waiting", "")
         self.latest = (
-            t, site.q, site.dq, site.tau, newest.payload.get("q") if newest else None, peer_t,
+            t, site.q, site.dq, site.tau, site.tau_ext,
+            newest.payload.get("q") if newest else None, peer_t,
             newest.seq if newest else -1, est.tdot(), est.gamma(t),
             site.arm.kinetic_energy(site.q, site.dq), site.E_ext_J, site.E_port_J, state, reason,
             st.accepted, st.rejected, clk.ticks, clk.late_ticks, clk.skipped_ticks,
@@ -251,9 +252,9 @@ class SiteTelemetry:
         """The telemetry message of one snapshot (in this thread, never on the loop)."""
         from teleopnet.laws.base import DelayBounds
 
-        (t, q, dq, tau, peer_q, peer_t, peer_seq, tdot, gamma, ke, e_ext, e_port, state,
-         reason, received, rejected, ticks, late, skipped, jit_ns, dmax_raw, last_arrival,
-         rec_dropped) = snap
+        (t, q, dq, tau, tau_ext, peer_q, peer_t, peer_seq, tdot, gamma, ke, e_ext, e_port,
+         state, reason, received, rejected, ticks, late, skipped, jit_ns, dmax_raw,
+         last_arrival, rec_dropped) = snap
         now = time.monotonic()
         tap = self._tap
         t0_self = tap.t0_unix_ns if tap is not None else 0
@@ -309,7 +310,7 @@ class SiteTelemetry:
             "kind": "site", "side": self.side, "session": self.session_name,
             "controller": self.law.name, "scenario": self._meta.get("scenario"),
             "pid": os.getpid(), "t0_unix_ns": t0_self, "wall_unix_s": time.time(), "t_s": t,
-            "q": q, "dq": dq, "tau": tau, "error_norm": err,
+            "q": q, "dq": dq, "tau": tau, "tau_ext": tau_ext, "error_norm": err,
             "loop": {"rate_hz": rate, "ticks": ticks, "jitter_max_us": jit_ns / 1e3,
                      "late_ticks": late, "late_ticks_1s": late_1s, "skipped_ticks": skipped,
                      "cpu_percent": self._cpu_pct},

@@ -27,6 +27,11 @@ Control data is published ``express`` (no batching), at ``Priority.REAL_TIME``, 
 queued behind newer data. A site receives through a ``handlers.RingChannel`` drained with
 ``try_recv`` at the start of each tick: no work runs in a Zenoh thread, and when the ring is full
 the oldest samples go first.
+
+Operator messages (``teleopnet.operator.messages``) use ``teleop/<session>/operator/setpoint``
+(operators → the local site) and ``teleop/<session>/operator/feedback`` (the local site →
+operators), with :data:`OPERATOR_QOS`: express, ``Priority.INTERACTIVE_HIGH``, dropped rather
+than queued, best effort.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from teleopnet.errors import ConfigError, TeleopError
 
 __all__ = [
     "CONTROL_QOS",
+    "OPERATOR_QOS",
     "Liveliness",
     "SiteLink",
     "TransportError",
@@ -49,10 +55,12 @@ __all__ = [
     "check_endpoint",
     "check_session_name",
     "close_quietly",
+    "feedback_key",
     "in_key",
     "open_session",
     "out_key",
     "peer_of",
+    "setpoint_key",
     "telemetry_key",
     "zenoh_config",
 ]
@@ -66,6 +74,15 @@ _MODES = ("peer", "client", "router")
 CONTROL_QOS: dict[str, Any] = {
     "express": True,
     "priority": zenoh.Priority.REAL_TIME,
+    "congestion_control": zenoh.CongestionControl.DROP,
+    "reliability": zenoh.Reliability.BEST_EFFORT,
+}
+
+#: operator set-points and feedback (``teleopnet.operator``): a late one is useless, so never
+#: queued and never blocking either side; just below the control channel's priority
+OPERATOR_QOS: dict[str, Any] = {
+    "express": True,
+    "priority": zenoh.Priority.INTERACTIVE_HIGH,
     "congestion_control": zenoh.CongestionControl.DROP,
     "reliability": zenoh.Reliability.BEST_EFFORT,
 }
@@ -113,6 +130,16 @@ def telemetry_key(session: str, side: str) -> str:
 def alive_key(session: str, side: str) -> str:
     """The liveliness token of ``side`` (local, remote or proxy) while it runs."""
     return f"teleop/{check_session_name(session)}/{side}/alive"
+
+
+def setpoint_key(session: str) -> str:
+    """Where operators publish set-points for the local site (``teleopnet.operator``)."""
+    return f"teleop/{check_session_name(session)}/operator/setpoint"
+
+
+def feedback_key(session: str) -> str:
+    """Where the local site publishes what the operator's hand feels."""
+    return f"teleop/{check_session_name(session)}/operator/feedback"
 
 
 def check_endpoint(endpoint: str, flag: str = "endpoint") -> str:

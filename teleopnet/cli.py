@@ -70,6 +70,7 @@ PLUGINS: list[str] = [
     "teleopnet.table1",      # teleop table1
     "teleopnet.report",      # teleop report
     "teleopnet.dash",        # teleop dash
+    "teleopnet.station.cli", # teleop view
 ]
 
 

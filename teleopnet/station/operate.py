@@ -222,7 +222,7 @@ class OperateControls:
 
     # the station's update thread
     def follow(self, q: Sequence[float] | None, ee: np.ndarray | None) -> None:
-        mode, target, engaged = self.pub.state()
+        mode, _, engaged = self.pub.state()
         if engaged:
             self.mode_text.content = ("**hand**: on the arm, " + (
                 "dragging the handle (Cartesian)" if mode == "cartesian"

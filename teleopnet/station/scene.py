@@ -178,7 +178,7 @@ class ArmView:
         self.q = np.zeros(arm.nq)
         self.show(self.q)
 
-    def show(self, q: Sequence[float]) -> None:
+    def show(self, q: Sequence[float] | np.ndarray) -> None:
         """Place the arm at ``q`` (forward kinematics, then the nodes' poses)."""
         qa = np.asarray(q, dtype=float)
         if qa.shape != (self.arm.nq,) or not np.isfinite(qa).all():
@@ -186,7 +186,7 @@ class ArmView:
         self.q = qa
         self.viz.display(qa)
 
-    def ee_world(self, q: Sequence[float] | None = None) -> np.ndarray:
+    def ee_world(self, q: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
         """The end effector in the scene (the arm's world frame + the root's offset)."""
         return self.arm.ee_position(self.q if q is None else np.asarray(q, float)) + self.offset
 
@@ -216,7 +216,7 @@ class Scene:
         la, ra = Arm.load(arm_local), Arm.load(arm_remote)
         reach = max(arm_reach(la), arm_reach(ra))
         self.reach_m = reach
-        dx = 0.0 if opts.layout == "ghost" else 2.0 * reach + 0.2
+        dx = 0.0 if opts.layout == "ghost" else 1.6 * reach + 0.2
         server.scene.set_up_direction("+z")
         self.local = ArmView(server, "local", la, arm_local)
         self.remote = ArmView(server, "remote", ra, arm_remote, offset=(dx, 0.0, 0.0),
@@ -229,8 +229,8 @@ class Scene:
                                    position=(dx, 0.0, 0.25 * reach + 0.15 + (0.1 if dx == 0
                                                                             else 0.0))),
         ]
-        server.scene.add_grid("/grid", width=2 * dx + 4 * reach, height=4 * reach,
-                              position=(dx / 2, 0.0, -0.121), cell_size=0.1,
+        server.scene.add_grid("/grid", width=dx + 3 * reach, height=3 * reach,
+                              position=(dx / 2, 0.0, -1.05 * reach), cell_size=0.1,
                               section_size=0.5)
         self.environment = environment
         self.wall: Any = None
@@ -247,8 +247,8 @@ class Scene:
                                                shaft_radius=0.008, head_radius=0.02,
                                                head_length=0.04, visible=False)
         mid = dx / 2
-        server.initial_camera.position = (mid, -(2.2 * reach + dx * 0.9 + 0.6), 0.5 * reach)
-        server.initial_camera.look_at = (mid, 0.0, 0.0)
+        server.initial_camera.position = (mid, -(0.9 * (dx + 2 * reach) + 0.3), 0.35 * reach)
+        server.initial_camera.look_at = (mid, 0.0, -0.15 * reach)
         server.initial_camera.up = (0.0, 0.0, 1.0)
 
     # -- the environment --------------------------------------------------------------------
@@ -280,7 +280,7 @@ class Scene:
         self._wall_len = length
         self._wall_dir = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else np.array([1.0, 0, 0])
         self.wall = self.server.scene.add_box(
-            "/remote/wall", dimensions=(length, 0.12, 0.006), color=WALL_RGB, opacity=0.55)
+            "/remote/wall", dimensions=(length, 0.12, 0.02), color=WALL_RGB, opacity=0.6)
         self._place_joint_wall(self.remote.q)
 
     def _axis(self, j: int) -> np.ndarray:

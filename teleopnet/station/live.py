@@ -1,0 +1,340 @@
+"""``teleop view`` on a running session: the live operator station.
+
+It joins the session as one more Zenoh peer (``--session``, ``--connect``, ``--listen``,
+``--zenoh-config``, exactly as ``teleop dash``), so it may run on a third host, and
+
+- subscribes to the sites' and the proxy's telemetry (``teleop/<session>/*/telemetry``), their
+  liveliness tokens and the operator feedback (``teleop/<session>/operator/feedback``), each
+  into a Zenoh ``RingChannel`` (keep the newest, never block the network threads): nothing runs
+  in a Zenoh callback;
+- a background thread polls the rings ``--hz`` times a second (default 50, at least 30), folds
+  the telemetry into the dashboard's model (:class:`teleopnet.dash.Dashboard`: the same
+  running / safe hold / peer lost and PASSIVE / NOT PASSIVE verdicts as ``teleop dash``), and
+  updates the scene: the local arm from the feedback's ``q`` (≥ 100 Hz; its telemetry when no
+  feedback is heard), the remote from its telemetry, the set-point, the felt force (feedback
+  ``force``) and the contact force (the remote's ``tau_ext``); the plots every 100 ms, the status
+  every 250 ms;
+- publishes set-points from the drag handle and the joint sliders (:mod:`.operate`).
+
+The station never touches the control keys: a slow page or network costs the sites nothing but
+the telemetry they publish anyway (DATA_LOW, dropped under congestion).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from teleopnet.errors import ConfigError
+
+__all__ = ["LiveFeed", "LiveStation", "run_live"]
+
+RING = 64  # samples kept per subscription between two polls (telemetry 40 Hz, feedback 100+)
+FEEDBACK_FRESH_S = 0.3  # the local arm is drawn from the feedback while it is this fresh
+PLOT_PERIOD_S = 0.1
+STATUS_PERIOD_S = 0.25
+FOLLOW_PERIOD_S = 0.1
+
+
+def _side_of(key: str) -> str:
+    parts = str(key).split("/")
+    return parts[2] if len(parts) >= 4 else ""
+
+
+class LiveFeed:
+    """The station's subscriptions, each into a ``RingChannel`` that :meth:`poll` drains."""
+
+    def __init__(self, zs: Any, session: str, auth: Any = None) -> None:
+        import zenoh
+
+        from teleopnet import transport
+
+        self.session = session
+        self.auth = auth
+        self._ents: list[Any] = []
+        self.tel = zs.declare_subscriber(f"teleop/{session}/*/telemetry",
+                                         zenoh.handlers.RingChannel(RING))
+        self._ents.append(self.tel)
+        self.fb = zs.declare_subscriber(transport.feedback_key(session),
+                                        zenoh.handlers.RingChannel(RING))
+        self._ents.append(self.fb)
+        self.alive: Any = None
+        try:
+            self.alive = zs.liveliness().declare_subscriber(
+                transport.alive_key(session, "*"), zenoh.handlers.RingChannel(RING),
+                history=True)
+            self._ents.append(self.alive)
+        except zenoh.ZError:
+            pass
+        self.feedback: Any = None
+        self.feedback_rx = -math.inf
+        self.feedback_count = 0
+        self.feedback_rejected = 0
+
+    def poll(self, dash: Any, now: float) -> list[Any]:
+        """Drain the rings into ``dash``; returns the feedback messages received."""
+        import zenoh
+
+        from teleopnet.operator.messages import decode_feedback
+
+        s = self.tel.try_recv()
+        while s is not None:
+            try:
+                msg = json.loads(s.payload.to_bytes())
+            except ValueError:
+                msg = None
+            if isinstance(msg, dict):
+                dash.on_telemetry(_side_of(str(s.key_expr)), msg, now)
+            s = self.tel.try_recv()
+        if self.alive is not None:
+            s = self.alive.try_recv()
+            while s is not None:
+                dash.on_alive(_side_of(str(s.key_expr)), s.kind == zenoh.SampleKind.PUT)
+                s = self.alive.try_recv()
+        fbs = []
+        s = self.fb.try_recv()
+        while s is not None:
+            try:
+                fbs.append(decode_feedback(s.payload.to_bytes(), self.session, self.auth))
+            except Exception:  # malformed or unsigned: counted, never drawn
+                self.feedback_rejected += 1
+            s = self.fb.try_recv()
+        if fbs:
+            self.feedback = fbs[-1]
+            self.feedback_rx = now
+            self.feedback_count += len(fbs)
+        return fbs
+
+    def close(self) -> None:
+        from teleopnet import transport
+
+        transport.close_quietly(*self._ents)
+
+
+class LiveStation:
+    """The update thread: rings → dashboard model → scene, plots, status."""
+
+    def __init__(self, server: Any, scene: Any, feed: LiveFeed, dash: Any,
+                 controls: Any = None, hz: float = 50.0) -> None:
+        from teleopnet.station.plots import Plots
+
+        self.server = server
+        self.scene = scene
+        self.feed = feed
+        self.dash = dash
+        self.controls = controls
+        self.period_s = 1.0 / hz
+        with server.gui.add_folder("Status", order=0):
+            self.status = server.gui.add_html("<i>waiting for the session</i>")
+        self.plots = Plots(server, window=round(15.0 / PLOT_PERIOD_S))
+        self.frames = 0
+        self.frame_hz = 0.0
+        self.felt_N = 0.0
+        self.contact_N = 0.0
+        self._t0 = time.monotonic()
+        self._next_plot = self._next_status = self._next_follow = 0.0
+        self._fps_mark = (time.monotonic(), 0)
+        self._last_q: dict[str, tuple[float, ...]] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="station", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+
+    def _run(self) -> None:
+        nxt = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.update(time.monotonic())
+            except Exception as e:  # never let one bad message end the station
+                print(f"teleop view: warning: update failed: {type(e).__name__}: {e}",
+                      file=sys.stderr)
+            nxt += self.period_s
+            delay = nxt - time.monotonic()
+            if delay < 0:
+                nxt = time.monotonic()
+            elif self._stop.wait(delay):
+                break
+
+    def _changed(self, side: str, q: Any) -> bool:
+        key = tuple(round(float(x), 5) for x in q)
+        if self._last_q.get(side) == key:
+            return False
+        self._last_q[side] = key
+        return True
+
+    def update(self, now: float) -> None:
+        """One frame (also called directly by the tests)."""
+        d, sc = self.dash, self.scene
+        self.feed.poll(d, now)
+        with d.lock:
+            ml = d.views["local"].msg if d.status("local", now) == "live" else None
+            mr = d.views["remote"].msg if d.status("remote", now) == "live" else None
+        fb = self.feed.feedback
+        fresh = fb is not None and now - self.feed.feedback_rx < FEEDBACK_FRESH_S
+        q_l = fb.q if fresh else (ml or {}).get("q")
+        if q_l is not None and self._changed("local", q_l):
+            sc.show_local(q_l)
+        q_r = (mr or {}).get("q")
+        if q_r is not None and self._changed("remote", q_r):
+            sc.show_remote(q_r)
+        mode, target, engaged = (self.controls.pub.state() if self.controls is not None
+                                 else ("", (), False))
+        if engaged:
+            sc.show_setpoint(mode, target)
+        elif fresh and fb.engaged:
+            sc.show_setpoint(fb.mode, fb.target)
+        else:
+            sc.show_setpoint(None, None)
+        self.felt_N = sc.show_felt_force(fb.force if fresh and fb.engaged else None)
+        self.contact_N = sc.show_contact_force((mr or {}).get("tau_ext"))
+        self.frames += 1
+        t0, f0 = self._fps_mark
+        if now - t0 >= 1.0:
+            self.frame_hz = (self.frames - f0) / (now - t0)
+            self._fps_mark = (now, self.frames)
+        if self.controls is not None and now >= self._next_follow:
+            self._next_follow = now + FOLLOW_PERIOD_S
+            self.controls.follow(q_l, sc.local.ee_world() - sc.local.offset
+                                 if q_l is not None else None)
+        if now >= self._next_plot:
+            self._next_plot = now + PLOT_PERIOD_S
+            self._plot(now, ml, mr)
+        if now >= self._next_status:
+            self._next_status = now + STATUS_PERIOD_S
+            fb_age = now - self.feed.feedback_rx
+            extra = [f"session {self.feed.session} · view {self.frame_hz:.0f} Hz · feedback "
+                     + (f"{fb_age * 1e3:.0f} ms old" if math.isfinite(fb_age) else "none")
+                     + f" · felt {self.felt_N:.1f} N · contact {self.contact_N:.1f} N"]
+            with d.lock:
+                self.status.content = _status(d, now, extra)
+
+    def _plot(self, now: float, ml: Any, mr: Any) -> None:
+        d = self.dash
+        with d.lock:
+            pm = d.views["proxy"].msg if d.status("proxy", now) == "live" else None
+            e = d.energy(now)
+        dirs = (pm or {}).get("directions") or {}
+
+        def truth(direction: str) -> float | None:
+            v = (dirs.get(direction) or {}).get("delay_s")
+            return None if v is None else 1e3 * float(v)
+
+        def est(m: Any) -> float | None:
+            v = ((m or {}).get("channel") or {}).get("delay_s")
+            return None if v is None else 1e3 * float(v)
+
+        self.plots.append(now - self._t0, {
+            "error": (ml or {}).get("error_norm"),
+            "delay_rl": est(ml), "delay_rl_proxy": truth("remote_to_local"),
+            "delay_lr": est(mr), "delay_lr_proxy": truth("local_to_remote"),
+            "tdot_l": ((ml or {}).get("channel") or {}).get("tdot"),
+            "tdot_r": ((mr or {}).get("channel") or {}).get("tdot"),
+            "E": e["E"] if e else None, "V": e["V"] if e else None,
+            "felt": self.felt_N, "contact": self.contact_N})
+        self.plots.flush()
+
+
+def _status(d: Any, now: float, extra: list[str]) -> str:
+    from teleopnet.station.plots import status_html
+
+    return status_html(d, now, extra)
+
+
+def open_server(host: str, port: int) -> Any:
+    """A viser server on ``host:port`` (0: a free port; a port in use: the next free one)."""
+    import viser
+
+    try:
+        return viser.ViserServer(host=host, port=port, verbose=False)
+    except OSError as e:
+        raise ConfigError(f"--host {host} --port {port}: cannot serve the station there "
+                          f"({e.strerror or e}); pick another --port (0: any free port)"
+                          ) from None
+
+
+def url_of(server: Any, host: str) -> str:
+    shown = "127.0.0.1" if host in ("0.0.0.0", "") else ("[::1]" if host == "::" else host)
+    return f"http://{shown}:{server.get_port()}/"
+
+
+class _Stop:
+    def __init__(self) -> None:
+        self.event = threading.Event()
+
+    def install(self) -> None:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, lambda *_: self.event.set())
+
+
+def run_live(args: argparse.Namespace) -> int:
+    from teleopnet import transport
+    from teleopnet.arm import Arm
+    from teleopnet.auth import Authenticator
+    from teleopnet.dash import Dashboard
+    from teleopnet.operator.messages import encode_setpoint
+    from teleopnet.scenario import load_scenario
+    from teleopnet.station.operate import OperateControls, SetpointPublisher, check_rate
+    from teleopnet.station.scene import Scene, SceneOptions, joint_ranges
+
+    name = transport.check_session_name(args.session)
+    check_rate(args.setpoint_hz)
+    if not 30.0 <= args.hz <= 240.0:
+        raise ConfigError(f"--hz {args.hz:g}: give a view rate between 30 and 240 Hz")
+    sc = load_scenario(args.scenario)
+    arm_l = args.arm or sc.arm_local
+    arm_r = args.arm or sc.arm_remote
+    n = Arm.load(arm_l).nq
+    auth = Authenticator.from_file(args.key_file) if args.key_file else None
+    cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
+    stop = _Stop()
+    stop.install()
+    server = open_server(args.host, args.port)
+    zs: Any = None
+    feed: LiveFeed | None = None
+    station: LiveStation | None = None
+    sp: SetpointPublisher | None = None
+    pub: Any = None
+    try:
+        server.gui.configure_theme(control_width="large", dark_mode=False,
+                                   show_share_button=False)
+        scene = Scene(server, arm_l, arm_r, sc.environment, SceneOptions(layout=args.layout))
+        zs = transport.open_session(cfg)
+        feed = LiveFeed(zs, name, auth)
+        controls = None
+        if not args.watch_only:
+            pub = zs.declare_publisher(transport.setpoint_key(name), **transport.OPERATOR_QOS)
+            sp = SetpointPublisher(pub.put, lambda s: encode_setpoint(s, name, auth), n,
+                                   args.setpoint_hz)
+            controls = OperateControls(server, sp, joint_ranges(scene.local.arm),
+                                       handle_scale=max(0.15, 0.35 * scene.reach_m))
+            sp.start()
+        station = LiveStation(server, scene, feed, Dashboard(name, args.lost_after), controls,
+                              hz=args.hz)
+        station.start()
+        url = url_of(server, args.host)
+        print(f"teleop view: serving the operator station of session {name} on {url}",
+              flush=True)
+        print(f"READY view {name} {url}", flush=True)
+        stop.event.wait(args.duration)
+    finally:
+        if sp is not None:
+            sp.stop()  # let go before leaving
+        if station is not None:
+            station.stop()
+        if feed is not None:
+            feed.close()
+        transport.close_quietly(pub, zs)
+        server.stop()
+    return 0

@@ -252,6 +252,20 @@ def _make_tap(side: str, session_name: str, zs: Any, site: Any, law: Any, sc: An
                    telemetry_hz=telemetry_hz or 40.0)
 
 
+def _make_operator_link(prog: str, session_name: str, zs: Any, site: Any, auth: Any) -> Any:
+    """The set-point subscriber and feedback thread (``teleopnet.operator.link``) when the
+    local site's hand is the operator (``[human] profile = "operator"``), else None."""
+    from teleopnet.operator.hand import OperatorHand
+    from teleopnet.operator.link import OperatorLink
+
+    if not isinstance(site.human, OperatorHand):
+        return None
+    sys.setswitchinterval(1e-4)  # as for the telemetry thread
+    link = OperatorLink(zs, session_name, site, site.human, auth=auth, prog=prog)
+    link.start()
+    return link
+
+
 def safety_summary(site: Any) -> dict[str, Any] | None:
     sm = site.safety
     if sm is None:
@@ -317,6 +331,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     link: transport.SiteLink | None = None
     alive: transport.Liveliness | None = None
     tap: Any = None
+    oplink: Any = None  # the operator's set-points and feedback (local site, operator hand)
     fault: str | None = None
     fifo_note: str | None = None
     wait_note: str | None = None
@@ -344,6 +359,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
             try_sched_fifo(max(1, args.fifo_priority - 1))
         tap = _make_tap(side, session_name, zs, site, law, sc, clock, dec, record_path,
                         args.telemetry_hz)
+        oplink = _make_operator_link(prog, session_name, zs, site, auth)
         if args.sched_fifo:
             fifo_note = try_sched_fifo(args.fifo_priority)
             if fifo_note:
@@ -371,6 +387,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                        "has_channel_energy": law.has_channel_energy(),
                        "beta_r": law.beta_r(site.gains), "sends": list(site.sends)})
         after_tick = tap.after_tick if tap is not None else None
+        op_poll = oplink.poll if oplink is not None else None
+        op_after = oplink.after_tick if oplink is not None else None
         sign = auth.sign if auth is not None else None
         peer_gone = alive.poll_gone
 
@@ -408,10 +426,14 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                         rx_ts(pkt.t_send_s)
                         rx_tr(t)
                 s = try_recv()
+            if op_poll is not None:  # the operator's newest set-point, for the hand
+                op_poll(t)
             tick(t, arrived, send)  # publishes from inside, before integrating the arm
             sent += 1
             if after_tick is not None:  # after the put
                 after_tick(t)
+            if op_after is not None:  # the feedback thread's snapshot
+                op_after(t)
             if logging and k % every == 0:
                 rec.row(t, site)
             k += 1
@@ -429,6 +451,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
         if tap is not None:
             tap.stop()
+        if oplink is not None:
+            oplink.close()
         if alive is not None:
             alive.close()
         if link is not None:
@@ -473,6 +497,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         "stop_signal": stop.signal,
         "fault": fault,
     }
+    if oplink is not None:
+        summary["operator"] = oplink.summary()
     if wait_note:
         summary["warning"] = wait_note
     if args.log is not None:

@@ -6,24 +6,39 @@ the set-point ``q*``, relative to the arm's initial position ``q₀``:
 - ``none``: no hand, ``τ_h = 0``;
 - ``step``: ``q* = q₀ + offset`` from ``start_s`` until ``release_s`` (default: never);
 - ``hold-release``: the same, with ``release_s`` the moment the hand lets go (``push-release``);
-- ``sine``: ``q* = q₀ + amplitude·sin(2π f (t − start_s))`` between ``start_s`` and ``release_s``.
+- ``sine``: ``q* = q₀ + amplitude·sin(2π f (t − start_s))`` between ``start_s`` and ``release_s``;
+- ``operator``: a person or a device drives the arm: set-points arrive from an operator process
+  and :class:`teleopnet.operator.hand.OperatorHand` couples the arm to them (its own
+  ``[operator]`` table, :class:`~teleopnet.operator.hand.OperatorSpec`; the fields above are
+  unused). :func:`make_hand` builds the right one.
 
-The hand supplies finite energy (it lets go or its set-point is bounded), so A1 holds.
+The hand supplies finite energy (it lets go or its set-point is bounded; the operator hand's force
+and target speed are capped), so A1 holds.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
 from teleopnet.errors import ConfigError
 from teleopnet.packet import Vec
 
-Profile = Literal["none", "step", "hold-release", "sine"]
-PROFILES: tuple[str, ...] = ("none", "step", "hold-release", "sine")
+if TYPE_CHECKING:
+    from teleopnet.arm import Arm
+    from teleopnet.operator.hand import OperatorSpec
+
+Profile = Literal["none", "step", "hold-release", "sine", "operator"]
+PROFILES: tuple[str, ...] = ("none", "step", "hold-release", "sine", "operator")
+
+
+class Hand(Protocol):
+    """What ``Site.actuate`` calls once per tick: ``τ_h``, or None while off the arm."""
+
+    def torque(self, t_s: float, q: Vec, dq: Vec) -> Vec | None: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,7 +81,7 @@ class Human:
 
     def engaged(self, t_s: float) -> bool:
         s = self.spec
-        return s.profile != "none" and s.start_s <= t_s < s.release_s
+        return s.profile not in ("none", "operator") and s.start_s <= t_s < s.release_s
 
     def setpoint(self, t_s: float) -> Vec:
         s = self.spec
@@ -77,10 +92,20 @@ class Human:
     def torque(self, t_s: float, q: Vec, dq: Vec) -> Vec | None:
         """``τ_h`` at ``t_s``, or None while the hand is off the arm (no force)."""
         s = self.spec
-        if s.profile == "none" or not s.start_s <= t_s < s.release_s:
+        if s.profile in ("none", "operator") or not s.start_s <= t_s < s.release_s:
             return None
         sp = self._fixed if s.profile != "sine" else self.setpoint(t_s)
         return s.stiffness_Nm_rad * (sp - q) - s.damping_Nms_rad * dq
+
+
+def make_hand(spec: HumanSpec, operator: OperatorSpec, arm: Arm, q0: Vec) -> Hand:
+    """The local site's hand: an :class:`~teleopnet.operator.hand.OperatorHand` for the
+    ``operator`` profile, else the scripted :class:`Human`."""
+    if spec.profile == "operator":
+        from teleopnet.operator.hand import OperatorHand
+
+        return OperatorHand(operator, arm, q0)
+    return Human(spec, q0)
 
 
 def _vector(values: tuple[float, ...], n: int, where: str) -> Vec:

@@ -22,7 +22,7 @@ from teleopnet.arm import Arm
 from teleopnet.energy import EnergyMonitor
 from teleopnet.environment import Environment
 from teleopnet.errors import ArmError, Diverged
-from teleopnet.human import Human
+from teleopnet.human import make_hand
 from teleopnet.laws import get_law
 from teleopnet.laws.base import Condition, DelayBounds, Law
 from teleopnet.metrics import finite_or_none as _f
@@ -107,8 +107,9 @@ def build_site(sc: Scenario, law: type[Law], gains: Any, side: str, arm: Arm) ->
     q_l, q_r = initial_positions(sc, arm.nq)
     b = delay_bounds(sc)
     if side == "local":
-        return Site("local", law, gains, arm, sc.dt_s, q_l, human=Human(sc.human, q_l),
-                    policy=sc.policy, safety=sc.safety, delay_bound_s=b.T_r)
+        hand = make_hand(sc.human, sc.operator, arm, q_l)
+        return Site("local", law, gains, arm, sc.dt_s, q_l, human=hand, policy=sc.policy,
+                    safety=sc.safety, delay_bound_s=b.T_r)
     return Site("remote", law, gains, arm, sc.dt_s, q_r,
                 environment=Environment(sc.environment, arm), policy=sc.policy,
                 safety=sc.safety, delay_bound_s=b.T_l)

@@ -27,6 +27,9 @@ key, the value and what is allowed. Layout::
     offset_rad = [0.6, -0.4]
     release_s = 2.0
 
+    [operator]                # only with [human] profile = "operator": the hand's coupling to
+    stiffness_N_m = 100.0     # an operator's set-points, see teleopnet.operator.hand
+
     [environment]             # see teleopnet.environment
     kind = "free"
 
@@ -55,12 +58,13 @@ from teleopnet.delay_rate import DelayRateConfig
 from teleopnet.environment import EnvironmentSpec
 from teleopnet.errors import ConfigError, ScenarioError
 from teleopnet.human import HumanSpec
+from teleopnet.operator.hand import OperatorSpec
 from teleopnet.safety import SafetyConfig
 from teleopnet.site import ReceivePolicy
 
 TOP_KEYS = {
     "name", "description", "duration_s", "seed", "rate_hz", "controller", "arms", "initial",
-    "gains", "human", "environment", "channel", "site", "safety",
+    "gains", "human", "operator", "environment", "channel", "site", "safety",
 }
 
 
@@ -85,6 +89,8 @@ class Scenario:
     #: the ``[safety]`` table; None when absent (the simulator then runs the bare laws, the
     #: real-time sites use ``SafetyConfig()`` defaults)
     safety: SafetyConfig | None = None
+    #: the ``[operator]`` table: the operator hand's coupling (``human.profile = "operator"``)
+    operator: OperatorSpec = field(default_factory=OperatorSpec)
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
@@ -198,6 +204,10 @@ def _build(doc: dict[str, Any], source: str, base_dir: Path | None) -> Scenario:
         if not isinstance(v, dict):
             raise ConfigError(f"gains.{k} must be a table of gain = value")
     human = _dataclass_from(HumanSpec, _table(doc, "human"), "human")
+    operator = _dataclass_from(OperatorSpec, _table(doc, "operator"), "operator")
+    if "operator" in doc and human.profile != "operator":
+        raise ConfigError(f"[operator] is only used with [human] profile = \"operator\" (the "
+                          f"profile is {human.profile!r}): remove the table or set the profile")
     env = _dataclass_from(EnvironmentSpec, _table(doc, "environment"), "environment")
     ch = _table(doc, "channel")
     _only(ch, {"local_to_remote", "remote_to_local"}, "channel")
@@ -228,6 +238,7 @@ def _build(doc: dict[str, Any], source: str, base_dir: Path | None) -> Scenario:
         remote_to_local=r2l,
         policy=policy,
         safety=safety,
+        operator=operator,
         source=source,
         raw=doc,
     )

@@ -57,7 +57,7 @@ if TYPE_CHECKING:
 
     from teleopnet.arm import Arm
     from teleopnet.environment import Environment
-    from teleopnet.human import Human
+    from teleopnet.human import Hand
 
 WaveLoss = Literal["zero", "hold", "energy-bounded"]
 WAVE_LOSSES = ("zero", "hold", "energy-bounded")
@@ -104,7 +104,7 @@ class Site:
         dt_s: float,
         q0: Vec,
         *,
-        human: Human | None = None,
+        human: Hand | None = None,
         environment: Environment | None = None,
         policy: ReceivePolicy | None = None,
         safety: SafetyConfig | None = None,

@@ -496,8 +496,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "demo", help="run remote, proxy and local on loopback and print a summary",
         description="Start teleop-remote, teleop-netem and teleop-local on this host over Zenoh "
                     "(no zenohd), run, stop cleanly and print a summary.")
-    d.add_argument("--scenario", default="push-release",
-                   help="shipped scenario name or .toml path (default: push-release)")
+    d.add_argument("--scenario",
+                   help="shipped scenario name or .toml path (default: push-release; with "
+                        "--view: operate)")
     d.add_argument("--controller", help="control law (see `teleop controllers`)")
     d.add_argument("--arm", help="arm for both sides: planar2, sample6 or a .urdf path")
     d.add_argument("--duration", type=positive_float, metavar="S",
@@ -529,6 +530,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     d.add_argument("--no-dash", action="store_true",
                    help="no live dashboard (default: teleop dash runs while the demo does, "
                         "when stdout is a terminal)")
+    d.add_argument("--view", action="store_true",
+                   help="also start the operator station (teleop view) and print its URL; "
+                        "runs until Ctrl-C unless --duration is given")
+    d.add_argument("--view-port", type=int, default=8080, metavar="PORT",
+                   help="port of the station's page with --view (default: 8080 or the next "
+                        "free one)")
     d.set_defaults(func=cmd_demo)
     return d
 
@@ -537,6 +544,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """Run the demo from parsed arguments; 0 if every process exited cleanly."""
     if args.seed is not None and args.seed < 0:
         raise ConfigError(f"--seed {args.seed}: must be >= 0")
+    if args.scenario is None:  # the station's scenario is one whose hand is the operator
+        args.scenario = "operate" if args.view else "push-release"
     o = DemoOptions(scenario=args.scenario, controller=args.controller, arm=args.arm,
                     duration_s=args.duration, session=args.session, listen=args.listen,
                     connect=args.connect, zenoh_config=args.zenoh_config,
@@ -556,13 +565,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     console = Console(stderr=quiet)
     live_ctx: Any = contextlib.nullcontext()
     status: Any = None
-    dash = _DashChild(o.session) if (not quiet and console.is_terminal
-                                      and not args.no_dash) else None
+    dash = _DashChild(o.session) if (not quiet and console.is_terminal and not args.no_dash
+                                      and not args.view) else None  # the page has the status
     if not quiet and console.is_terminal and dash is None:
         status = console.status("starting remote, proxy and local ...")
         live_ctx = status
 
     endpoint_seen = [""]
+    view = _ViewChild(o.session, args.scenario, args.view_port) if args.view else None
 
     def on_endpoint(ep: str) -> None:
         endpoint_seen[0] = ep
@@ -575,6 +585,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     def on_tick(el: float, procs: list[Proc]) -> bool:
         if stop["flag"]:
             return False
+        if view is not None and view.popen is None:
+            view.start(endpoint_seen[0])
         if dash is not None:
             if dash.popen is None:
                 dash.start(endpoint_seen[0])
@@ -594,6 +606,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         with live_ctx:
             res = run_demo(o, on_tick=on_tick, on_endpoint=on_endpoint)
     finally:
+        if view is not None:
+            view.stop()
         if dash is not None:
             dash.stop()
         signal.signal(signal.SIGINT, old)
@@ -632,6 +646,23 @@ class _DashChild:
                 p.send_signal(sig)
             with contextlib.suppress(subprocess.TimeoutExpired):
                 p.wait(timeout)
+
+
+class _ViewChild(_DashChild):
+    """``teleop view`` beside the demo's processes (``--view``): it prints its URL on the
+    demo's stdout; its own process, stopped with the demo."""
+
+    def __init__(self, session: str, scenario: str, port: int) -> None:
+        super().__init__(session)
+        self.scenario = scenario
+        self.port = port
+
+    def start(self, endpoint: str) -> None:
+        self.popen = subprocess.Popen(
+            [sys.executable, "-m", "teleopnet.station.cli", "--session", self.session,
+             "--connect", _connectable(endpoint), "--scenario", self.scenario,
+             "--port", str(self.port)], preexec_fn=_die_with_parent,
+            stdin=subprocess.DEVNULL)
 
 
 def _print_summary(console: Any, s: dict[str, Any]) -> None:

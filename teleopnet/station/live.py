@@ -37,9 +37,9 @@ __all__ = ["LiveFeed", "LiveStation", "run_live"]
 
 RING = 64  # samples kept per subscription between two polls (telemetry 40 Hz, feedback 100+)
 FEEDBACK_FRESH_S = 0.3  # the local arm is drawn from the feedback while it is this fresh
-PLOT_PERIOD_S = 0.1
-STATUS_PERIOD_S = 0.25
-FOLLOW_PERIOD_S = 0.1
+PLOT_PERIOD_S = 0.1  # one plot sample per 100 ms (15 s window: 150 points)
+STATUS_PERIOD_S = 0.5
+FOLLOW_PERIOD_S = 0.2  # the handle and sliders follow the arm (while the hand is off)
 
 
 def _side_of(key: str) -> str:
@@ -121,7 +121,7 @@ class LiveStation:
     """The update thread: rings → dashboard model → scene, plots, status."""
 
     def __init__(self, server: Any, scene: Any, feed: LiveFeed, dash: Any,
-                 controls: Any = None, hz: float = 50.0) -> None:
+                 controls: Any = None, hz: float = 50.0, plot_hz: float = 2.0) -> None:
         from teleopnet.station.plots import Plots
 
         self.server = server
@@ -133,6 +133,9 @@ class LiveStation:
         with server.gui.add_folder("Status", order=0):
             self.status = server.gui.add_html("<i>waiting for the session</i>")
         self.plots = Plots(server, window=round(15.0 / PLOT_PERIOD_S))
+        self.plot_period_s = 1.0 / plot_hz
+        self._next_flush = 0.0
+        self._status_text = ""
         self.frames = 0
         self.frame_hz = 0.0
         self.felt_N = 0.0
@@ -177,10 +180,44 @@ class LiveStation:
     def update(self, now: float) -> None:
         """One frame (also called directly by the tests)."""
         d, sc = self.dash, self.scene
+        if not self.server.get_clients():  # nobody looks: keep the feed, skip the drawing
+            self.feed.poll(d, now)
+            return
         self.feed.poll(d, now)
         with d.lock:
             ml = d.views["local"].msg if d.status("local", now) == "live" else None
             mr = d.views["remote"].msg if d.status("remote", now) == "live" else None
+        with self.server.atomic():  # one frame: the page applies it at once
+            q_l = self._frame(now, ml, mr)
+        self.frames += 1
+        t0, f0 = self._fps_mark
+        if now - t0 >= 1.0:
+            self.frame_hz = (self.frames - f0) / (now - t0)
+            self._fps_mark = (now, self.frames)
+        if self.controls is not None and now >= self._next_follow:
+            self._next_follow = now + FOLLOW_PERIOD_S
+            self.controls.follow(q_l, sc.local.ee_world() - sc.local.offset
+                                 if q_l is not None else None)
+        if now >= self._next_plot:
+            self._next_plot = now + PLOT_PERIOD_S
+            self._plot(now, ml, mr)
+        if now >= self._next_flush:
+            self._next_flush = now + self.plot_period_s
+            self.plots.flush()
+        if now >= self._next_status:
+            self._next_status = now + STATUS_PERIOD_S
+            fb_age = now - self.feed.feedback_rx
+            extra = [f"session {self.feed.session} · view {self.frame_hz:.0f} Hz · feedback "
+                     + (f"{fb_age * 1e3:.0f} ms old" if math.isfinite(fb_age) else "none")
+                     + f" · felt {self.felt_N:.1f} N · contact {self.contact_N:.1f} N"]
+            with d.lock:
+                text = _status(d, now, extra)
+            if text != self._status_text:
+                self._status_text = self.status.content = text
+
+    def _frame(self, now: float, ml: Any, mr: Any) -> Any:
+        """The scene's part of a frame; returns the local q drawn."""
+        sc = self.scene
         fb = self.feed.feedback
         fresh = fb is not None and now - self.feed.feedback_rx < FEEDBACK_FRESH_S
         q_l = fb.q if fresh else (ml or {}).get("q")
@@ -199,26 +236,7 @@ class LiveStation:
             sc.show_setpoint(None, None)
         self.felt_N = sc.show_felt_force(fb.force if fresh and fb.engaged else None)
         self.contact_N = sc.show_contact_force((mr or {}).get("tau_ext"))
-        self.frames += 1
-        t0, f0 = self._fps_mark
-        if now - t0 >= 1.0:
-            self.frame_hz = (self.frames - f0) / (now - t0)
-            self._fps_mark = (now, self.frames)
-        if self.controls is not None and now >= self._next_follow:
-            self._next_follow = now + FOLLOW_PERIOD_S
-            self.controls.follow(q_l, sc.local.ee_world() - sc.local.offset
-                                 if q_l is not None else None)
-        if now >= self._next_plot:
-            self._next_plot = now + PLOT_PERIOD_S
-            self._plot(now, ml, mr)
-        if now >= self._next_status:
-            self._next_status = now + STATUS_PERIOD_S
-            fb_age = now - self.feed.feedback_rx
-            extra = [f"session {self.feed.session} · view {self.frame_hz:.0f} Hz · feedback "
-                     + (f"{fb_age * 1e3:.0f} ms old" if math.isfinite(fb_age) else "none")
-                     + f" · felt {self.felt_N:.1f} N · contact {self.contact_N:.1f} N"]
-            with d.lock:
-                self.status.content = _status(d, now, extra)
+        return q_l
 
     def _plot(self, now: float, ml: Any, mr: Any) -> None:
         d = self.dash
@@ -243,7 +261,6 @@ class LiveStation:
             "tdot_r": ((mr or {}).get("channel") or {}).get("tdot"),
             "E": e["E"] if e else None, "V": e["V"] if e else None,
             "felt": self.felt_N, "contact": self.contact_N})
-        self.plots.flush()
 
 
 def _status(d: Any, now: float, extra: list[str]) -> str:
@@ -307,7 +324,7 @@ def run_live(args: argparse.Namespace) -> int:
     sp: SetpointPublisher | None = None
     pub: Any = None
     try:
-        server.gui.configure_theme(control_width="large", dark_mode=False,
+        server.gui.configure_theme(control_layout="fixed", control_width="large", dark_mode=False,
                                    show_share_button=False)
         scene = Scene(server, arm_l, arm_r, sc.environment, SceneOptions(layout=args.layout))
         zs = transport.open_session(cfg)

@@ -305,8 +305,7 @@ class Scene:
         stop = parent * m.jointPlacements[j] * pin.SE3(
             pin.AngleAxis(env.position_rad, axis).matrix(), np.zeros(3))
         u = self._wall_dir
-        w = np.cross(axis, u)
-        R_local = np.column_stack([u, axis, w])  # box x along the link, y along the axis
+        R_local = np.column_stack([u, axis, np.cross(u, axis)])  # x along the link, y the axis
         R = stop.rotation @ R_local
         centre = stop.translation + stop.rotation @ (u * self._wall_len / 2)
         self.wall.wxyz = tuple(_wxyz(R))

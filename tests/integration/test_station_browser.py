@@ -41,6 +41,7 @@ pytestmark = [
                        reason="needs Debian's chromium at /usr/bin/chromium "
                               "(apt-get install chromium; .ci/run does)"),
 ]
+UI_TIMEOUT_MS = 120_000  # SwiftShader on a loaded 2-core runner is slow; never a pass/fail figure
 ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
         "--disable-background-networking", "--disable-dev-shm-usage", "--mute-audio",
         "--no-first-run", "--disable-extensions"]
@@ -115,22 +116,37 @@ def view_url(p: Any) -> str:
 
 
 def open_page(browser: Any, url: str) -> Any:
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page = browser.new_page(viewport={"width": 960, "height": 640})
+    page.set_default_timeout(UI_TIMEOUT_MS)
     page.goto(url)
-    page.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
+    page.get_by_text("Connected", exact=True).wait_for(timeout=UI_TIMEOUT_MS)
+    # viser's "software WebGL" notice (SwiftShader) covers a corner of the view: hide it
+    page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
     return page
 
 
 def canvas_png(page: Any) -> bytes:
-    return bytes(page.locator("canvas").first.screenshot())
+    """The 3-D view: the largest canvas (uPlot draws on canvases too)."""
+    best, area = None, 0.0
+    for c in page.locator("canvas").all():
+        box = c.bounding_box()
+        if box is not None and box["width"] * box["height"] > area:
+            best, area = box, box["width"] * box["height"]
+    assert best is not None, "no canvas on the page"
+    return bytes(page.screenshot(clip=best))  # (an element shot waits for a still canvas)
 
 
+def step(what: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {what}", file=sys.stderr, flush=True)
+
+
+@pytest.mark.timeout(900)
 def test_live_station_in_a_browser(procs: Procs, browser: Any, tmp_path: Path) -> None:
     session = unique_session("view")
     ep = start_session(procs, session)
     view = procs.start("teleop-view", "teleopnet.station.cli",
                        ["--session", session, "--connect", ep, "--port", "0",
-                        "--scenario", "operate"])
+                        "--scenario", "operate", "--hz", "30"])
     zs = transport.open_session(transport.zenoh_config(connect=[ep]))
     try:
         tel = Telemetry(zs, session)
@@ -138,11 +154,15 @@ def test_live_station_in_a_browser(procs: Procs, browser: Any, tmp_path: Path) -
                          and all(m[s]["state"] == "running" for s in ("local", "remote")),
                          what="both sites running")
         q0 = np.array(first["local"]["q"])
+        step("sites running; opening the page")
         page = open_page(browser, view_url(view))
+        step("connected")
         # the status panel is fed by the station's update thread from the live telemetry
-        page.get_by_text("PASSIVE", exact=False).first.wait_for(timeout=30_000)
+        page.get_by_text("PASSIVE", exact=False).first.wait_for(timeout=UI_TIMEOUT_MS)
+        step("status shows the session")
         page.wait_for_timeout(1500)  # a few frames for SwiftShader
         png = canvas_png(page)
+        step("screenshot taken")
         c = colour_counts(png)
         assert c["std"] > 10, f"the 3-D view is blank: {c}"
         assert c["blue"] > 300 and c["orange"] > 300, f"two arms not both drawn: {c}"
@@ -158,6 +178,7 @@ def test_live_station_in_a_browser(procs: Procs, browser: Any, tmp_path: Path) -
         assert float(thumb.get_attribute("aria-valuenow") or "nan") == pytest.approx(
             start + 0.40, abs=0.011)
         target = start + 0.40
+        step("slider moved")
         got = tel.wait(lambda m: abs(m["local"]["q"][0] - target) < 0.05, what="local q1 moved")
         assert abs(got["local"]["q"][0] - q0[0]) > 0.2
         # the remote follows after the delay (pd+d: it tracks the local)
@@ -172,6 +193,7 @@ def test_live_station_in_a_browser(procs: Procs, browser: Any, tmp_path: Path) -
     assert codes["teleop-view"] == 0, view.stderr_tail()
 
 
+@pytest.mark.timeout(900)
 def test_replay_time_slider_changes_the_pose(procs: Procs, browser: Any, tmp_path: Path) -> None:
     rec = tmp_path / "sim.mcap"
     subprocess.run([sys.executable, "-m", "teleopnet.cli", "sim", "--scenario", "contact",
@@ -179,7 +201,7 @@ def test_replay_time_slider_changes_the_pose(procs: Procs, browser: Any, tmp_pat
     view = procs.start("teleop-view", "teleopnet.station.cli",
                        [str(rec), "--port", "0", "--paused"])
     page = open_page(browser, view_url(view))
-    page.get_by_text("Play", exact=True).wait_for(timeout=30_000)
+    page.get_by_text("Play", exact=True).wait_for(timeout=UI_TIMEOUT_MS)
     page.wait_for_timeout(1500)
     before = np.asarray(_png_array(canvas_png(page)))
     thumb = page.get_by_role("slider").nth(1)  # speed, then time

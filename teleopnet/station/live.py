@@ -324,8 +324,9 @@ def run_live(args: argparse.Namespace) -> int:
     sp: SetpointPublisher | None = None
     pub: Any = None
     try:
-        server.gui.configure_theme(control_layout="fixed", control_width="large", dark_mode=False,
+        server.gui.configure_theme(control_width="large", dark_mode=False,
                                    show_share_button=False)
+        server.gui.main_panel.dock_right()  # beside the 3-D view, not over it
         scene = Scene(server, arm_l, arm_r, sc.environment, SceneOptions(layout=args.layout))
         zs = transport.open_session(cfg)
         feed = LiveFeed(zs, name, auth)

@@ -189,9 +189,17 @@ class OperateControls:
         self.handle = server.scene.add_transform_controls(
             "/local/handle", scale=handle_scale, disable_rotations=True, depth_test=False,
             line_width=3.0)
-        self.handle.on_update(self._on_handle)
+        # async callbacks run on viser's event loop, in order (threadpool ones may not: an
+        # "update" after the "end" would grab the arm again); they only store, never block
+        async def on_handle(ev: Any) -> None:
+            self._on_handle(ev)
+
+        async def on_slider(ev: Any) -> None:
+            self._on_slider(ev)
+
+        self.handle.on_update(on_handle)
         for s in self.sliders:
-            s.on_update(self._on_slider)
+            s.on_update(on_slider)
         self.letgo.on_click(lambda ev: self._let_go(None))
         server.on_client_disconnect(self._on_disconnect)
 

@@ -261,8 +261,9 @@ def run_replay(args: argparse.Namespace) -> int:
     server = open_server(args.host, args.port)
     player: ReplayPlayer | None = None
     try:
-        server.gui.configure_theme(control_layout="fixed", control_width="large", dark_mode=False,
+        server.gui.configure_theme(control_width="large", dark_mode=False,
                                    show_share_button=False)
+        server.gui.main_panel.dock_right()  # beside the 3-D view, not over it
         scene = Scene(server, arm_l, arm_r, env, SceneOptions(layout=args.layout))
         player = ReplayPlayer(server, scene, data, speed=args.speed,
                               autoplay=not args.paused)

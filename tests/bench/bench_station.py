@@ -190,7 +190,7 @@ def main() -> int:
                 ("local", "sites.local", ["--connect", ep, "--connect", px, "--wait-peer", "15"])):
             p = Proc(name, [*py, mod, *common, *args], tmp / f"{name}.stderr")
             procs.append(p)
-            p.wait_ready()
+            p.wait_ready(120.0)
         zs = transport.open_session(transport.zenoh_config(connect=[ep]))
         latest = Latest(zs, session)
         end = time.monotonic() + 20
@@ -202,7 +202,7 @@ def main() -> int:
         view = Proc("view", [*py, "teleopnet.station.cli", "--session", session, "--connect", ep,
                              "--port", "0"], tmp / "view.stderr")
         procs.append(view)
-        view.wait_ready()
+        view.wait_ready(180.0)
         pids["view"] = view.popen.pid
         out["phases"].append(phase("view", a.phase_s, latest, pids))
         url = next(x for x in view.lines if x.startswith("READY view")).split()[-1]

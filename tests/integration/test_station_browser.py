@@ -146,7 +146,8 @@ def test_live_station_in_a_browser(procs: Procs, browser: Any, tmp_path: Path) -
     ep = start_session(procs, session)
     view = procs.start("teleop-view", "teleopnet.station.cli",
                        ["--session", session, "--connect", ep, "--port", "0",
-                        "--scenario", "operate", "--hz", "30"])
+                        "--scenario", "operate", "--hz", "30"], wait=False)
+    view.wait_ready(120.0)  # imports and the scene take long on a loaded runner
     zs = transport.open_session(transport.zenoh_config(connect=[ep]))
     try:
         tel = Telemetry(zs, session)
@@ -199,7 +200,8 @@ def test_replay_time_slider_changes_the_pose(procs: Procs, browser: Any, tmp_pat
     subprocess.run([sys.executable, "-m", "teleopnet.cli", "sim", "--scenario", "contact",
                     "--record", str(rec)], check=True, capture_output=True, timeout=120)
     view = procs.start("teleop-view", "teleopnet.station.cli",
-                       [str(rec), "--port", "0", "--paused"])
+                       [str(rec), "--port", "0", "--paused"], wait=False)
+    view.wait_ready(120.0)
     page = open_page(browser, view_url(view))
     page.get_by_text("Play", exact=True).wait_for(timeout=UI_TIMEOUT_MS)
     page.wait_for_timeout(1500)

@@ -114,7 +114,9 @@ def _with_damping(f_s: Vec, f_d: Vec, m: float) -> Vec:
     room = m - math.sqrt(float(np.dot(f_s, f_s)))
     if nd <= room:
         return f_s + f_d
-    return f_s + f_d * (max(room, 0.0) / nd)
+    if room <= 0.0:  # the spring uses the whole cap (or rounds just above it)
+        return f_s
+    return f_s + f_d * (room / nd)
 
 
 class OperatorHand:

@@ -11,7 +11,6 @@ go (``engaged = false``) at the end or on Ctrl-C.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -19,6 +18,7 @@ import time
 import zenoh
 
 from teleopnet import transport
+from teleopnet.argtypes import OneLineParser, positive_float
 from teleopnet.auth import Authenticator
 from teleopnet.errors import TeleopError
 from teleopnet.operator.messages import (
@@ -30,31 +30,37 @@ from teleopnet.operator.messages import (
 )
 
 RATE_HZ = 50.0
+FEEDBACK_WAIT_S = 30.0
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m teleopnet.operator.circle",
-                                description="Drive the local arm's end effector around a circle.")
+    p = OneLineParser(prog="python -m teleopnet.operator.circle",
+                      description="Drive the local arm's end effector around a circle.")
     p.add_argument("--session", default="demo")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
-    p.add_argument("--duration", type=float, default=10.0, metavar="S")
-    p.add_argument("--radius-m", type=float, default=0.05)
-    p.add_argument("--period-s", type=float, default=4.0)
+    p.add_argument("--duration", type=positive_float, default=10.0, metavar="S")
+    p.add_argument("--radius-m", type=positive_float, default=0.05)
+    p.add_argument("--period-s", type=positive_float, default=4.0)
     p.add_argument("--key-file", help="sign the set-points (the sites' --key-file)")
     a = p.parse_args(argv)
     try:
+        transport.check_session_name(a.session)
         auth = Authenticator.from_file(a.key_file) if a.key_file else None
         zs = transport.open_session(transport.zenoh_config(connect=a.connect))
     except TeleopError as e:
-        print(f"circle: error: {e}", file=sys.stderr)
+        print(f"{p.prog}: error: {e}", file=sys.stderr)
         return 2
     latest: list[Feedback] = []  # the newest feedback, written by Zenoh's thread
+
+    rejected: set[str] = set()
 
     def on_feedback(s: zenoh.Sample) -> None:
         try:
             latest[:] = [decode_feedback(s.payload.to_bytes(), a.session, auth)]
         except OperatorMessageError as e:
-            print(f"circle: feedback rejected ({e.reason}): {e}", file=sys.stderr)
+            if e.reason not in rejected:  # once per reason
+                rejected.add(e.reason)
+                print(f"{p.prog}: feedback rejected ({e.reason}): {e}", file=sys.stderr)
 
     sub = zs.declare_subscriber(transport.feedback_key(a.session), on_feedback)
     pub = zs.declare_publisher(transport.setpoint_key(a.session), **transport.OPERATOR_QOS)
@@ -67,7 +73,14 @@ def main(argv: list[str] | None = None) -> int:
         seq += 1
 
     try:
+        t_give_up = time.monotonic() + FEEDBACK_WAIT_S
         while not latest:  # the local site publishes feedback as soon as it runs
+            if time.monotonic() > t_give_up:
+                print(f"{p.prog}: error: no feedback on {transport.feedback_key(a.session)} "
+                      f"after {FEEDBACK_WAIT_S:g} s: is teleop-local running a scenario with "
+                      "[human] profile = \"operator\", with this --session and --connect?",
+                      file=sys.stderr)
+                return 1
             time.sleep(0.05)
         x0 = latest[0].x
         center = (x0[0] - a.radius_m, x0[1], x0[2])

@@ -63,3 +63,56 @@ def test_the_time_slider_seeks_the_pose(server: Any, sim_file: Path) -> None:
     np.testing.assert_allclose(sc.local.q, d.q["local"][d.frame(2.0)])
     np.testing.assert_allclose(sc.remote.q, d.q["remote"][d.frame(2.0)])
     assert not np.allclose(sc.local.q, q0)
+
+
+class _FakeNs:
+    def __init__(self, ns: int) -> None:
+        self.ns = ns
+
+    def __call__(self) -> int:
+        return self.ns
+
+    def sleep(self, s: float) -> None:
+        self.ns += round(s * 1e9)
+
+
+def _site_recording(path: Path, side: str, ticks: int) -> None:
+    """A real-time site's --record file, written by the site's own LoopTap + McapRecorder on a
+    fake clock (the remote in the wall of `contact`: τ_e ≠ 0)."""
+    from sites.runner import build_site
+    from teleopnet import transport
+    from teleopnet.recorder import McapRecorder
+    from teleopnet.rt_clock import RtClock
+    from teleopnet.telemetry import LoopTap
+    from teleopnet.wire import Decoder
+
+    sc, law, site = build_site(side, "contact", "pd+d", None, None)
+    if side == "remote":
+        site.q = site.q.copy()
+        site.q[0] = 0.55  # 50 mrad into the wall at 0.5 rad
+    fake = _FakeNs(10**12)
+    clock = RtClock(sc.rate_hz, clock_ns=fake, sleep=fake.sleep)
+    dec = Decoder(session="rec", expect_side=transport.peer_of(side), fields=site.receives,
+                  n=site.n)
+    tap = LoopTap(site, clock, dec, recorder=McapRecorder(path))
+    clock.start()
+    tap.start({"side": side, "session": "rec", "controller": law.name, "scenario": sc.name,
+               "rate_hz": sc.rate_hz, "dt_s": sc.dt_s, "n": site.n, "arm": sc.arm_remote,
+               "has_channel_energy": law.has_channel_energy(), "beta_r": 1.0})
+    for _ in range(ticks):
+        t = clock.wait()
+        site.tick(t, [])
+        tap.after_tick(t)
+    tap.finish({"side": side})
+
+
+def test_real_time_site_recordings_replay_with_the_contact_torque(tmp_path: Path) -> None:
+    run = tmp_path / "a"
+    run.mkdir()
+    for side in ("local", "remote"):
+        _site_recording(run / f"{side}.mcap", side, 400)
+    d = load_replay(sorted(run.glob("*.mcap")))
+    assert set(d.q) == {"local", "remote"} and d.scenario == "contact"
+    te = d.tau_ext["remote"]
+    assert te.shape == (d.t.size, 2)
+    assert np.abs(te[0]).max() > 1.0  # the wall pushes back at the start

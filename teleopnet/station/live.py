@@ -187,8 +187,9 @@ class LiveStation:
         with d.lock:
             ml = d.views["local"].msg if d.status("local", now) == "live" else None
             mr = d.views["remote"].msg if d.status("remote", now) == "live" else None
-        with self.server.atomic():  # one frame: the page applies it at once
-            q_l = self._frame(now, ml, mr)
+        # (no server.atomic() here: it holds back every message to every page while the frame
+        # is built, and on a loaded host a page then waits for minutes to get its first state)
+        q_l = self._frame(now, ml, mr)
         self.frames += 1
         t0, f0 = self._fps_mark
         if now - t0 >= 1.0:

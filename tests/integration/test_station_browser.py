@@ -41,7 +41,7 @@ pytestmark = [
                        reason="needs Debian's chromium at /usr/bin/chromium "
                               "(apt-get install chromium; .ci/run does)"),
 ]
-UI_TIMEOUT_MS = 120_000  # SwiftShader on a loaded 2-core runner is slow; never a pass/fail figure
+UI_TIMEOUT_MS = 300_000  # SwiftShader on a loaded 2-core runner is slow (minutes at load 25); no figure
 ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
         "--disable-background-networking", "--disable-dev-shm-usage", "--mute-audio",
         "--no-first-run", "--disable-extensions"]
@@ -140,7 +140,7 @@ def step(what: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {what}", file=sys.stderr, flush=True)
 
 
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(1500)
 def test_live_station_in_a_browser(procs: Procs, browser: Any, tmp_path: Path) -> None:
     session = unique_session("view")
     ep = start_session(procs, session)
@@ -194,7 +194,7 @@ def test_live_station_in_a_browser(procs: Procs, browser: Any, tmp_path: Path) -
     assert codes["teleop-view"] == 0, view.stderr_tail()
 
 
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(1500)
 def test_replay_time_slider_changes_the_pose(procs: Procs, browser: Any, tmp_path: Path) -> None:
     rec = tmp_path / "sim.mcap"
     subprocess.run([sys.executable, "-m", "teleopnet.cli", "sim", "--scenario", "contact",

@@ -41,7 +41,7 @@ pytestmark = [
                        reason="needs Debian's chromium at /usr/bin/chromium "
                               "(apt-get install chromium; .ci/run does)"),
 ]
-UI_TIMEOUT_MS = 300_000  # SwiftShader on a loaded 2-core runner is slow (minutes at load 25); no figure
+UI_TIMEOUT_MS = 300_000  # SwiftShader on a loaded 2-core runner: minutes at load 25; no figure
 ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
         "--disable-background-networking", "--disable-dev-shm-usage", "--mute-audio",
         "--no-first-run", "--disable-extensions"]

@@ -572,7 +572,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         live_ctx = status
 
     endpoint_seen = [""]
-    view = _ViewChild(o.session, args.scenario, args.view_port) if args.view else None
+    view = (_ViewChild(o.session, args.scenario, args.view_port, to_stderr=quiet)
+            if args.view else None)
 
     def on_endpoint(ep: str) -> None:
         endpoint_seen[0] = ep
@@ -652,17 +653,18 @@ class _ViewChild(_DashChild):
     """``teleop view`` beside the demo's processes (``--view``): it prints its URL on the
     demo's stdout; its own process, stopped with the demo."""
 
-    def __init__(self, session: str, scenario: str, port: int) -> None:
+    def __init__(self, session: str, scenario: str, port: int, to_stderr: bool = False) -> None:
         super().__init__(session)
         self.scenario = scenario
         self.port = port
+        self.to_stderr = to_stderr  # --json: stdout carries the summary only
 
     def start(self, endpoint: str) -> None:
         self.popen = subprocess.Popen(
             [sys.executable, "-m", "teleopnet.station.cli", "--session", self.session,
              "--connect", _connectable(endpoint), "--scenario", self.scenario,
              "--port", str(self.port)], preexec_fn=_die_with_parent,
-            stdin=subprocess.DEVNULL)
+            stdin=subprocess.DEVNULL, stdout=sys.stderr if self.to_stderr else None)
 
 
 def _print_summary(console: Any, s: dict[str, Any]) -> None:

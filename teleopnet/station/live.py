@@ -180,16 +180,15 @@ class LiveStation:
     def update(self, now: float) -> None:
         """One frame (also called directly by the tests)."""
         d, sc = self.dash, self.scene
-        if not self.server.get_clients():  # nobody looks: keep the feed, skip the drawing
-            self.feed.poll(d, now)
-            return
         self.feed.poll(d, now)
         with d.lock:
             ml = d.views["local"].msg if d.status("local", now) == "live" else None
             mr = d.views["remote"].msg if d.status("remote", now) == "live" else None
         # (no server.atomic() here: it holds back every message to every page while the frame
         # is built, and on a loaded host a page then waits for minutes to get its first state)
-        q_l = self._frame(now, ml, mr)
+        # the 3-D part only while a page shows it (viser registers a page at its first camera
+        # message); the plots and the status always
+        q_l = self._frame(now, ml, mr) if self.server.get_clients() else None
         self.frames += 1
         t0, f0 = self._fps_mark
         if now - t0 >= 1.0:

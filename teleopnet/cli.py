@@ -131,12 +131,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
         from teleopnet.recorder import record_trace
 
         record_trace(args.record, res, sc)
-    for c in res.conditions:
-        if not c.holds:
-            fix = (f"; the smallest equal damping B_l = B_r that satisfies it is "
-                   f"{c.min_damping:.3g}" if c.min_damping is not None else "")
-            print(f"warning: {law.name} gain condition {c.text} does not hold for this scenario's "
-                  f"delay bound (margin {c.margin:.3g}){fix}", file=sys.stderr)
+    from teleopnet.gain_check import warnings
+
+    for line in warnings(law, res.conditions):
+        print(line, file=sys.stderr)
     if res.diverged:
         print(f"warning: {law.name} on {sc.name}: {res.diverged} (run stopped)", file=sys.stderr)
     if args.json:

@@ -9,7 +9,9 @@ congestion DROP at low priority).
 
 Screen (fits 80×24): both sites side by side (state, loop rate, jitter, late ticks, CPU,
 tracking error, the incoming channel: the site's delay estimate beside the proxy's ground truth,
-Ṫ̂, γ, loss, rejected), an energy panel (V₁, V₂, E(t), V, with a PASSIVE / NOT PASSIVE mark),
+Ṫ̂, γ, loss, rejected), an energy panel (V₁, V₂, E(t), V, with a PASSIVE / NOT PASSIVE mark:
+E(t) ≥ 0 for the wave laws, and every gain condition the proofs support holding for the measured
+delay bound, the sites' ``gain_conditions``, see ``telemetry``),
 sparklines of tracking error, delay and energy over the last ~15 s, and the alerts. A site whose
 telemetry stops for ``--lost-after`` seconds is marked *silent*, one whose liveliness token
 disappears *gone*; a restarted site (new pid) starts fresh trend lines. ``q`` or Ctrl-C exits.
@@ -150,7 +152,7 @@ class Dashboard:
         elif has_E:
             passive, why = True, "E(t) ≥ 0 (25)"
         else:
-            passive, why = True, "gain conditions hold for the measured delays"
+            passive, why = True, "the proofs' gain conditions hold for the measured delays"
         return {"V1": V1, "V2": V2, "E": E, "V": V, "passive": passive, "why": why}
 
 

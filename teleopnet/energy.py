@@ -3,7 +3,12 @@
 - ``V₁ = ½q̇_lᵀM_l q̇_l + β_r·½q̇_rᵀM_r q̇_r``, the kinetic energies (3);
 - ``V₂ = E_h + β_r E_e`` with ``E_h = −∫q̇_lᵀτ_h`` and ``E_e = ∫q̇_rᵀτ_e`` (5), the energy taken
   from the human and given to the environment (A1);
-- ``E(t) = ∫(q̇_lsᵀτ_ls − q̇_rsᵀτ_rs)`` the channel energy of (25) for the wave schemes;
+- ``E(t) = ∫(q̇_lsᵀτ_ls − q̇_rsᵀτ_rs)`` the channel energy of (25) for the wave schemes, and
+  beside it the wave energy in flight, ``½∫_{t−T_l(t)}^t|s_l⁺|² + ½∫_{t−T_r(t)}^t|s_r⁻|²`` (the
+  first two terms of (25)): the waves sent that the peer has not yet applied. On a constant
+  delay without loss E(t) equals it (25); with γ, loss or a variable delay the difference is
+  (25)'s last terms in sampled form, ``½Σ(|s|² delivered) − ½Σ(|γs|² applied)``, ≥ 0 when
+  γ² ≤ 1 − Ṫ and lost waves are zeroed;
 - ``V₃`` the law's coupling storage (``Law.v3``), and ``V = V₁ + V₂ + V₃``;
 - or, for the laws of §6 (``Law.lyapunov``), the proposition's own V (``½vᵀMv + ½θ̃ᵀΓ⁻¹θ̃ + V₃``),
   stated for free motion: its reference ``V(0)`` restarts at every evaluation after a tick on
@@ -35,7 +40,16 @@ class EnergyMonitor:
         self.dt = local.dt_s
         self.beta_r = law.beta_r(gains)
         self.E = 0.0
+        self.E_flight = 0.0
         self.has_E = law.has_channel_energy()
+        waves = law.WAVE_FIELDS
+        self.wave_l = next((f for f in law.LOCAL_SENDS if f in waves), None)
+        self.wave_r = next((f for f in law.REMOTE_SENDS if f in waves), None)
+        # cumulative ½∫|s|² of the waves each side sent, indexed by tick (the in-flight energy)
+        self.sent_l = np.zeros(n_ticks + 2)
+        self.sent_r = np.zeros(n_ticks + 2)
+        #: the last tick on which the hand or the wall acted (-1: never): free motion after it
+        self.k_ext_last = -1
         # cumulative ∫|q̇|² per side, indexed by tick, for the windows of (28)
         self.cum_l = np.zeros(n_ticks + 2)
         self.cum_r = np.zeros(n_ticks + 2)
@@ -58,14 +72,24 @@ class EnergyMonitor:
         """Energy given to the environment so far (5), J."""
         return self.remote.E_ext_J
 
-    def after_tick(self, k: int, dq_l_prev: Any, dq_r_prev: Any) -> tuple[float, float]:
-        """Account for tick k (the sites hold their state at k+1 and last tick's torques).
-        Returns |q̇_l(k)|², |q̇_r(k)|² (the simulator's divergence check reuses them)."""
+    def after_tick(self, k: int, dq_l_prev: Any, dq_r_prev: Any, sent_l: Any = None,
+                   sent_r: Any = None) -> tuple[float, float]:
+        """Account for tick k (the sites hold their state at k+1 and last tick's torques);
+        ``sent_l``/``sent_r``: the packets the sites sent at tick k (for the in-flight wave
+        energy). Returns |q̇_l(k)|², |q̇_r(k)|² (the simulator's divergence check reuses them)."""
         loc, rem, dt = self.local, self.remote, self.dt
         if loc.ext_active or rem.ext_active:  # E_h, E_e: integrated by the sites (Site.E_ext_J)
             self.ext_seen = True
+            self.k_ext_last = k
         if self.has_E:
             self.E += dt * (loc.half.port_power - rem.half.port_power)
+            if self.wave_l and self.wave_r:
+                self.sent_l[k + 1] = self.sent_l[k] + _half_sq(sent_l, self.wave_l, dt)
+                self.sent_r[k + 1] = self.sent_r[k] + _half_sq(sent_r, self.wave_r, dt)
+                j_l = self._applied(rem, k)  # what the remote applied of the local's waves
+                j_r = self._applied(loc, k)
+                self.E_flight = float(self.sent_l[k + 1] - self.sent_l[j_l]
+                                      + self.sent_r[k + 1] - self.sent_r[j_r])
         s_l = float(np.dot(dq_l_prev, dq_l_prev))
         s_r = float(np.dot(dq_r_prev, dq_r_prev))
         self.cum_l[k + 1] = self.cum_l[k] + dt * s_l
@@ -91,6 +115,11 @@ class EnergyMonitor:
             self.V0 = self.V
         return self.V - self.V0
 
+    def _applied(self, site: Site, k: int) -> int:
+        """One past the tick index of the newest sample ``site`` has received by tick k."""
+        nw = site.newest
+        return 0 if nw is None else min(k + 1, max(0, round(nw.t_send_s / self.dt) + 1))
+
     def coupling_state(self, k: int) -> CouplingState:
         dt = self.dt
         loc, rem = self.local, self.remote
@@ -101,3 +130,11 @@ class EnergyMonitor:
         w_r = float(self.cum_r[k + 1] - self.cum_r[j_r])
         return CouplingState(q_l=loc.q, q_r=rem.q, E=self.E, local=loc.half, remote=rem.half,
                              window_l=w_l, window_r=w_r)
+
+
+def _half_sq(pkt: Any, name: str, dt: float) -> float:
+    """½·dt·|s|² of the wave ``name`` in a sent packet (0: nothing sent)."""
+    if pkt is None:
+        return 0.0
+    s = pkt.payload[name]
+    return 0.5 * dt * float(np.dot(s, s))

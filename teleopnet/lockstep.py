@@ -18,13 +18,14 @@ from typing import Any
 import numpy as np
 
 from netem.channel import Direction
+from netem.loss import GilbertElliottLoss, LossModel
 from teleopnet.arm import Arm
 from teleopnet.energy import EnergyMonitor
 from teleopnet.environment import Environment
-from teleopnet.errors import ArmError, Diverged
+from teleopnet.errors import ArmError, ConfigError, Diverged
 from teleopnet.human import make_hand
 from teleopnet.laws import get_law
-from teleopnet.laws.base import Condition, DelayBounds, Law
+from teleopnet.laws.base import Condition, DelayBounds, Dissipation, Law
 from teleopnet.metrics import finite_or_none as _f
 from teleopnet.packet import Packet
 from teleopnet.safety import SAFE_HOLD
@@ -51,6 +52,7 @@ class Trace:
     tau_l: np.ndarray
     tau_r: np.ndarray
     E: np.ndarray
+    E_flight: np.ndarray  # wave energy in flight (first terms of (25)); 0 for non-wave laws
     dV: np.ndarray  # V(t) − V(0), NaN between evaluations
     tdot_l_est: np.ndarray  # local's estimate of Ṫ_r (remote→local)
     tdot_r_est: np.ndarray
@@ -70,13 +72,54 @@ class SimResult:
     diverged: str | None = None
 
 
+#: the quantile of a direction's loss-burst length that the delay bound T̄ covers
+LOSS_QUANTILE = 0.999
+
+
+def burst_quantile(loss: LossModel, q: float = LOSS_QUANTILE) -> int:
+    """The smallest n with P(a loss burst is longer than n packets) ≤ 1 − q.
+
+    A burst starts at a lost packet after a delivered one; for Gilbert–Elliott the state of its
+    first packet is ``w ∝ π·diag(1 − loss)·P·diag(loss)`` and ``P(L > n) = w·Aⁿ·1`` with
+    ``A = P·diag(loss)`` (geometric, ``(1 − p_bg)ⁿ``, when loss_good = 0 and loss_bad = 1);
+    Bernoulli p: ``pⁿ``. 0 when nothing is lost."""
+    if loss.mean_loss_rate() <= 0.0:
+        return 0
+    if isinstance(loss, GilbertElliottLoss):
+        P = np.array([[1.0 - loss.p_gb, loss.p_gb], [loss.p_bg, 1.0 - loss.p_bg]])
+        lo = np.array([loss.loss_good, loss.loss_bad])
+        pi = np.array([1.0 - loss.stationary_bad(), loss.stationary_bad()])
+        w = (pi * (1.0 - lo)) @ P * lo
+        A = P * lo  # A[s, s'] = P[s, s']·loss[s']
+    else:  # memoryless: each packet lost with the mean rate
+        w, A = np.array([1.0]), np.array([[loss.mean_loss_rate()]])
+    if w.sum() <= 0.0:
+        return 0
+    tail, n = w / w.sum(), 0
+    while tail.sum() > 1.0 - q:
+        tail, n = tail @ A, n + 1
+        if n > 10**7:
+            raise ConfigError("loss model: bursts do not end (a loss burst longer than 10⁷ "
+                              "packets at the 99.9 % quantile); lower the loss rate")
+    return n
+
+
 def delay_bounds(sc: Scenario) -> DelayBounds:
-    """A3's bounds T̄ per direction, plus one control period (the sampling adds up to one)."""
-    l2r, r2l = sc.local_to_remote.delay, sc.remote_to_local.delay
+    """The delay bound T̄ every check uses, per direction: A3's upper bound of the delay model,
+    plus one control period (the sampling adds up to one), plus the age a held sample gains
+    through a loss burst of the direction's loss model at :data:`LOSS_QUANTILE` (its length in
+    packets × the period; the sites send one packet per tick). No loss model: nothing added, and
+    the bound says it assumes no loss (``loss_quantile`` None)."""
+    dt = sc.dt_s
+    l2r, r2l = sc.local_to_remote, sc.remote_to_local
+    n_l, n_r = burst_quantile(l2r.loss), burst_quantile(r2l.loss)
+    lossy = l2r.loss.mean_loss_rate() > 0 or r2l.loss.mean_loss_rate() > 0
     return DelayBounds(
-        T_l=l2r.upper_bound_s() + sc.dt_s,
-        T_r=r2l.upper_bound_s() + sc.dt_s,
-        variable=l2r.max_abs_rate() > 0 or r2l.max_abs_rate() > 0,
+        T_l=l2r.delay.upper_bound_s() + dt + n_l * dt,
+        T_r=r2l.delay.upper_bound_s() + dt + n_r * dt,
+        variable=l2r.delay.max_abs_rate() > 0 or r2l.delay.max_abs_rate() > 0,
+        hold_l=n_l * dt, hold_r=n_r * dt,
+        loss_quantile=LOSS_QUANTILE if lossy else None,
     )
 
 
@@ -109,10 +152,10 @@ def build_site(sc: Scenario, law: type[Law], gains: Any, side: str, arm: Arm) ->
     if side == "local":
         hand = make_hand(sc.human, sc.operator, arm, q_l)
         return Site("local", law, gains, arm, sc.dt_s, q_l, human=hand, policy=sc.policy,
-                    safety=sc.safety, delay_bound_s=b.T_r)
+                    safety=sc.safety, delay_bound_s=b.T_r - b.hold_r)
     return Site("remote", law, gains, arm, sc.dt_s, q_r,
                 environment=Environment(sc.environment, arm), policy=sc.policy,
-                safety=sc.safety, delay_bound_s=b.T_l)
+                safety=sc.safety, delay_bound_s=b.T_l - b.hold_l)
 
 
 def build_sites(
@@ -142,7 +185,8 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
     tr = Trace(
         t=np.arange(N) * dt,
         q_l=np.zeros((N, n)), q_r=np.zeros((N, n)), dq_l=np.zeros((N, n)), dq_r=np.zeros((N, n)),
-        tau_l=np.zeros((N, n)), tau_r=np.zeros((N, n)), E=np.zeros(N), dV=np.full(N, np.nan),
+        tau_l=np.zeros((N, n)), tau_r=np.zeros((N, n)), E=np.zeros(N), E_flight=np.zeros(N),
+        dV=np.full(N, np.nan),
         tdot_l_est=np.zeros(N), tdot_r_est=np.zeros(N),
         tdot_l_true=np.zeros(N), tdot_r_true=np.zeros(N),
         hold_l=np.zeros(N, dtype=bool), hold_r=np.zeros(N, dtype=bool),
@@ -164,11 +208,12 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
         l2r.submit(pkt_l, t)
         r2l.submit(pkt_r, t)
         tr.tau_l[k], tr.tau_r[k] = local.tau, remote.tau
-        s_l, s_r = mon.after_tick(k, dq_l0, dq_r0)
+        s_l, s_r = mon.after_tick(k, dq_l0, dq_r0, pkt_l, pkt_r)
         if sc.safety is not None:
             tr.hold_l[k] = local.safety is not None and local.safety.state == SAFE_HOLD
             tr.hold_r[k] = remote.safety is not None and remote.safety.state == SAFE_HOLD
         tr.E[k] = mon.E
+        tr.E_flight[k] = mon.E_flight
         if k % ENERGY_EVERY == 0:
             tr.dV[k] = mon.evaluate(k)
         if score_tdot and k % 10 == 0:
@@ -187,6 +232,8 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
     if k_end < N:
         tr = _truncate(tr, k_end)
     metrics = score(sc, law, tr, conditions, wall, diverged, score_tdot, l2r, r2l)
+    metrics.update(dissipation_metrics(law.dissipation(gains, bounds), bounds, tr, dt,
+                                       mon.k_ext_last))
     metrics.update(law.extra_metrics(local.half, remote.half))
     return SimResult(law.name, sc.name, metrics, tr, conditions, diverged)
 
@@ -226,6 +273,10 @@ def score(sc: Scenario, law: type[Law], tr: Trace, conditions: list[Condition], 
         "rms_position_error": _f(np.sqrt(np.mean(err**2))) if N else None,
         "max_abs_torque": _f(max(np.abs(tr.tau_l).max(), np.abs(tr.tau_r).max())) if N else None,
         "channel_energy_min": _f(tr.E.min()) if law.has_channel_energy() and N else None,
+        # E(t) minus the wave energy in flight: 0 on a constant lossless delay (25), ≥ 0 where
+        # γ² ≤ 1 − Ṫ and lost waves are zeroed (the last terms of (25), sampled)
+        "channel_energy_beyond_flight_min": (_f((tr.E - tr.E_flight).min())
+                                             if law.has_channel_energy() and N else None),
         "lyapunov_increase_max": _f(dV.max()) if v3_defined and dV.size else None,
         # max over s < t of V(t) − V(s): ≈ 0 where the proof gives V̇ ≤ 0 (V non-increasing)
         "lyapunov_rise_max": (_f(np.max(dV - np.minimum.accumulate(dV)))
@@ -240,6 +291,37 @@ def score(sc: Scenario, law: type[Law], tr: Trace, conditions: list[Condition], 
         "wall_s": wall_s,
         "realtime_factor": sim_s / wall_s if wall_s > 0 else None,
     }
+
+
+def dissipation_metrics(d: Dissipation | None, bounds: DelayBounds, tr: Trace, dt: float,
+                        k_ext_last: int) -> dict[str, Any]:
+    """The proof's dissipation inequality (``Law.dissipation``) in the free motion after the
+    last tick on which the hand or the wall acted (t₀: the first V evaluation after it):
+
+    ``dissipation_excess_max`` = max over t ≥ t₀ of ``V(t) − V(t₀) + λ_l‖q̇_l‖²_{[t₀,t]} +
+    λ_r‖q̇_r‖²_{[t₀,t]} − c_l‖q̇_l‖²_{[t₀−T̄_l,t₀]} − c_r‖q̇_r‖²_{[t₀−T̄_r,t₀]}`` (J), ≤ 0 where
+    the inequality holds. Unlike ``V(t) − V(0)`` (whose V₂ holds the hand's work) it can fail
+    when the gains leave no positive λ: the arms keep moving, ‖q̇‖² grows, V does not fall.
+    ``dissipation_rates``: the λ's, α's and whether both λ > 0 (the proof's hypothesis)."""
+    none = {"dissipation_excess_max": None, "dissipation_rates": None}
+    if d is None:
+        return none
+    rates = {"lam_l": d.lam_l, "lam_r": d.lam_r, "alpha_l": d.alpha_l, "alpha_r": d.alpha_r,
+             "feasible": d.feasible}
+    idx = np.flatnonzero(~np.isnan(tr.dV))
+    idx = idx[idx > k_ext_last]
+    if idx.size < 2:
+        return {"dissipation_excess_max": None, "dissipation_rates": rates}
+    # C[k + 1] = Σ_{j ≤ k} dt|q̇(j)|²; V evaluated after tick k is the state at k + 1
+    C_l = np.concatenate(([0.0], np.cumsum(dt * np.einsum("ij,ij->i", tr.dq_l, tr.dq_l))))
+    C_r = np.concatenate(([0.0], np.cumsum(dt * np.einsum("ij,ij->i", tr.dq_r, tr.dq_r))))
+    k0 = int(idx[0])
+    back_l = max(0, k0 + 1 - math.ceil(bounds.T_l / dt))
+    back_r = max(0, k0 + 1 - math.ceil(bounds.T_r / dt))
+    hist = d.c_l * (C_l[k0 + 1] - C_l[back_l]) + d.c_r * (C_r[k0 + 1] - C_r[back_r])
+    exc = (tr.dV[idx] - tr.dV[k0] + d.lam_l * (C_l[idx + 1] - C_l[k0 + 1])
+           + d.lam_r * (C_r[idx + 1] - C_r[k0 + 1]) - hist)
+    return {"dissipation_excess_max": _f(exc.max()), "dissipation_rates": rates}
 
 
 def _counts(d: Direction[Packet]) -> dict[str, int]:

@@ -78,6 +78,8 @@ TUTORIAL: dict[str, TutorialRow] = {
     "scattering-tracking": TutorialRow("Pos. track. controller", True, False, True, True),
     "scattering-symmetric-tracking": TutorialRow("Symm. pos. tracking", True, False, True, True),
     "scattering-vtd": TutorialRow("Classical scatt. var. TD", True, True, False, True),
+    "scattering-matched-vtd": TutorialRow("(Prop. 8 with Prop. 5)", True, True, False, True,
+                                          in_table=False),
     "scattering-tracking-vtd": TutorialRow("Pos. track. var. TD", True, True, True, True),
     "adaptive": TutorialRow("Asymp. regulation", True, False, True, False),
     "adaptive-scattering": TutorialRow("Scatt. state synch.", True, True, True, True),

@@ -17,6 +17,11 @@ alerts, the gain conditions for the measured delay bound), serialises one JSON o
 (so ``delay_s`` is the real one-way delay, not the clock offset) and its measured delay (the
 other direction's bound in the gain-condition check).
 
+The gain conditions are those the proofs support (``laws.base.supported``; the tutorial's
+printed forms of Props. 9, 10, 12 are weaker and left out), for the measured delay bound: the
+age of the newest applied peer sample, ``t − t_send`` clock-corrected, max over 5 s, which
+includes the hold through any loss burst (the dashboard's PASSIVE mark reads them).
+
 Alerts: ``gain condition <name> violated for the measured delay bound T̄ = ...``, ``late-tick
 burst: N ticks > 1 ms late in the last second``, ``peer lost: ...`` (safe hold, or no packet
 for 0.5 s).
@@ -249,7 +254,7 @@ class SiteTelemetry:
 
     def build(self, snap: tuple[Any, ...]) -> dict[str, Any]:
         """The telemetry message of one snapshot (in this thread, never on the loop)."""
-        from teleopnet.laws.base import DelayBounds
+        from teleopnet.laws.base import DelayBounds, supported
 
         (t, q, dq, tau, peer_q, peer_t, peer_seq, tdot, gamma, ke, e_ext, e_port, state,
          reason, received, rejected, ticks, late, skipped, jit_ns, dmax_raw, last_arrival,
@@ -293,7 +298,11 @@ class SiteTelemetry:
                 T_r, T_l = mine, (other + dt if other is not None else b.T_l)
             else:
                 T_l, T_r = mine, (other + dt if other is not None else b.T_r)
-            for c in self.law.conditions(self.gains, DelayBounds(T_l, T_r, b.variable)):
+            # the measured bound is the age of the newest applied peer sample (t − its sender
+            # time, clock-corrected, max over the window): it includes what a sample ages while
+            # held through a loss burst. PASSIVE rests on the conditions the proofs support.
+            for c in supported(self.law.conditions(self.gains,
+                                                   DelayBounds(T_l, T_r, b.variable))):
                 conds[c.name] = c.holds
                 if not c.holds:
                     alerts.append(f"gain condition {c.name} violated for the measured delay "

@@ -50,11 +50,79 @@ def test_damping_condition_flagged_and_accepted(capsys: pytest.CaptureFixture[st
         assert rc == (0 if ok else 1)
 
 
-def test_pdd_ordering_conditions(capsys: pytest.CaptureFixture[str]) -> None:
-    rc, rep = check(capsys, "--controller", "pd+d", "--gain", "B_l=3", "--gain", "B_r=2.5")
-    assert rc == 1
-    held = {c["name"]: c["holds"] for c in rep["laws"][0]["conditions"]}
-    assert held["B_r>=B_l"] is False and held["K_r>=K_l"] is True
+def test_pdd_ordering_conditions_are_printed_only(capsys: pytest.CaptureFixture[str]) -> None:
+    """Prop. 10 prints B_r ≥ B_l, K_r ≥ K_l; its proof does not use them: under a variable delay
+    they are reported (basis printed) and do not set the verdict; Cor. 11 (constant delay) has
+    none."""
+    argv = ("--controller", "pd+d", "--gain", "B_l=3", "--gain", "B_r=2.5")
+    rc, rep = check(capsys, *argv, "--scenario", "push-release-vtd")
+    assert rc == 0 and rep["holds"]
+    conds = {c["name"]: c for c in rep["laws"][0]["conditions"]}
+    assert conds["B_r>=B_l-printed"]["holds"] is False
+    assert conds["B_r>=B_l-printed"]["basis"] == "printed"
+    assert conds["Prop.10"]["holds"] is True and conds["Prop.10"]["basis"] == "proof"
+    rc, rep = check(capsys, *argv, "--scenario", "push-release")
+    names = {c["name"] for c in rep["laws"][0]["conditions"]}
+    assert rc == 0 and names == {"Cor.11", "Cor.11-printed"}
+
+
+def test_pdd_large_kd_with_unequal_stiffness_breaks_the_proof(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """With K_l ≠ K_r the proof's K_d cross terms move (K_d/2)(1 − K_l/K_r) from λ_r to λ_l, so
+    'any K_d' fails: K_l = 5, K_r = 10, B = 2 holds with K_d = 1 and not with K_d = 10, while the
+    printed conditions (orderings included) hold for both."""
+    base = ("--controller", "pd+d", "--scenario", "push-release-vtd", "--gain", "K_l=5",
+            "--gain", "K_r=10")
+    rc, rep = check(capsys, *base, "--gain", "K_d=1")
+    assert rc == 0
+    rc, rep = check(capsys, *base, "--gain", "K_d=10")
+    conds = {c["name"]: c["holds"] for c in rep["laws"][0]["conditions"]}
+    assert rc == 1 and conds == {"Prop.10": False, "Prop.10-printed": True,
+                                 "B_r>=B_l-printed": True, "K_r>=K_l-printed": True}
+
+
+@pytest.mark.parametrize(("name", "proof", "printed"), [
+    ("scattering-tracking-vtd", "Prop.9", "Prop.9-printed"),
+    ("pd+d", "Prop.10", "Prop.10-printed"),
+    ("p+d", "Prop.12", "Prop.12-printed"),
+])
+def test_all_json_shows_both_conditions(capsys: pytest.CaptureFixture[str], name: str,
+                                        proof: str, printed: str) -> None:
+    """``teleop check --all --json``: Props. 9, 10, 12 carry the printed and the proof's form,
+    each with margin and smallest equal damping; the proof's is the stronger."""
+    rep = check(capsys, "--all", "--scenario", "lossy")[1]
+    law = next(x for x in rep["laws"] if x["controller"] == name)
+    conds = {c["name"]: c for c in law["conditions"]}
+    a, b = conds[proof], conds[printed]
+    assert (a["basis"], b["basis"]) == ("proof", "printed")
+    assert a["min_damping"] > b["min_damping"] > 0 and a["margin"] < b["margin"]
+
+
+def test_verdict_rests_on_the_proof(capsys: pytest.CaptureFixture[str]) -> None:
+    """The issue's example: p+d, K = 10, T = 0.2 s each way (T̄ = 0.201 s), B = 1.6 passes the
+    printed condition and fails the proof's: exit status 1."""
+    sc = ("--scenario", "push-release", "--controller", "p+d")
+    # push-release has 0.1 s: scale the gain instead (the condition is in K·T̄): K = 20
+    rc, rep = check(capsys, *sc, "--gain", "K_l=20", "--gain", "K_r=20", "--gain", "B_l=1.6",
+                    "--gain", "B_r=1.6")
+    conds = {c["name"]: c["holds"] for c in rep["laws"][0]["conditions"]}
+    assert conds == {"Prop.12": False, "Prop.12-printed": True}
+    assert rc == 1 and rep["holds"] is False
+
+
+def test_delay_bound_includes_the_loss_hold(capsys: pytest.CaptureFixture[str]) -> None:
+    """lossy: Gilbert–Elliott, mean burst 4 packets: P(burst > n) = 0.75ⁿ ≤ 0.001 from n = 25,
+    so T̄ = 0.151 s (delay bound) + 1 ms (sampling) + 25 ms (hold) per direction; push-release
+    has no loss and says its bound assumes none."""
+    rep = check(capsys, "--scenario", "lossy", "--controller", "p+d")[1]
+    b = rep["delay_bounds"]
+    assert b["loss_quantile"] == 0.999
+    assert b["loss_hold_l"] == pytest.approx(0.025) and b["T_l"] == pytest.approx(0.177)
+    rep = check(capsys, "--scenario", "push-release", "--controller", "p+d")[1]
+    assert rep["delay_bounds"]["loss_quantile"] is None
+    assert rep["delay_bounds"]["T_l"] == pytest.approx(0.101)
+    main(["check", "--scenario", "push-release", "--controller", "p+d"])
+    assert "the bound assumes none" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("name", ["adaptive", "adaptive-r-sync"])
@@ -68,7 +136,8 @@ def test_text_report_and_all(capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["check", "--controller", "p+d", "--gain", "B_l=0.1", "--gain", "B_r=0.1"])
     out = capsys.readouterr()
     assert rc == 1
-    assert "VIOLATED" in out.out and "smallest B_l = B_r satisfying it: 0.7142" in out.out
+    assert "VIOLATED" in out.out and "smallest B_l = B_r satisfying it: 1.01 " in out.out
+    assert "not met (printed only" in out.out and "satisfying it: 0.7142" in out.out
     assert main(["check", "--all"]) == 0
     out = capsys.readouterr().out
     for name in REGISTRY:

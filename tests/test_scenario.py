@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from teleopnet import lockstep
 from teleopnet.errors import ConfigError, ScenarioError
 from teleopnet.laws import REGISTRY, get_law
+from teleopnet.laws.base import supported
 from teleopnet.scenario import load_scenario, parse_scenario, shipped_names
 
 SHIPPED = ["contact", "lossy", "push-release", "push-release-vtd"]
@@ -33,11 +34,15 @@ def test_every_shipped_scenario_runs_with_its_controller(
 @pytest.mark.parametrize("name", shipped_names())
 @pytest.mark.parametrize("controller", list(REGISTRY))
 def test_default_gains_satisfy_every_condition(name: str, controller: str) -> None:
+    """Printed and proof-supported alike, for the delay bound with the loss hold included; where
+    the tutorial prints a condition its proof does not support, the supported one is there."""
     sc = load_scenario(name)
     law = get_law(controller)
     conds = [c for c in law.conditions(lockstep.make_gains(law, sc), lockstep.delay_bounds(sc))
              if c.gain]  # not §6's constant-delay assumption: no gain can meet that
     assert all(c.holds for c in conds), [(c.text, c.margin) for c in conds if not c.holds]
+    if any(c.basis == "printed" for c in conds):
+        assert any(c.basis == "proof" for c in supported(conds))
 
 
 def test_same_seed_same_result() -> None:

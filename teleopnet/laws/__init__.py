@@ -13,6 +13,7 @@ from teleopnet.laws.pd_d import PDd
 from teleopnet.laws.r_sync import RSync
 from teleopnet.laws.scattering import Scattering
 from teleopnet.laws.scattering_matched import ScatteringMatched
+from teleopnet.laws.scattering_matched_vtd import ScatteringMatchedVtd
 from teleopnet.laws.scattering_symmetric_tracking import ScatteringSymmetricTracking
 from teleopnet.laws.scattering_tracking import ScatteringTracking
 from teleopnet.laws.scattering_tracking_vtd import ScatteringTrackingVtd
@@ -26,6 +27,7 @@ REGISTRY: dict[str, type[Law]] = {
         ScatteringTracking,
         ScatteringSymmetricTracking,
         ScatteringVtd,
+        ScatteringMatchedVtd,
         ScatteringTrackingVtd,
         PDd,
         Pd,

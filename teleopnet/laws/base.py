@@ -117,11 +117,21 @@ class Gains:
 
 @dataclass(frozen=True, slots=True)
 class DelayBounds:
-    """Known delays (A3): ``T_l`` local→remote, ``T_r`` remote→local, upper bounds ``T̄`` (s)."""
+    """Known delays (A3): ``T_l`` local→remote, ``T_r`` remote→local, upper bounds ``T̄`` (s).
+
+    ``T_l``/``T_r`` are the bounds every check uses: the age the newest sample a site applies
+    can reach. ``hold_l``/``hold_r`` say how much of that is the hold during a loss burst (the
+    non-wave laws hold the last position and velocity between packets, so a lost sample ages
+    on): the burst length at ``loss_quantile`` times the period (0 and None: the direction's
+    loss model loses nothing, so the bound assumes no loss).
+    """
 
     T_l: float
     T_r: float
     variable: bool = False
+    hold_l: float = 0.0
+    hold_r: float = 0.0
+    loss_quantile: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,15 +174,81 @@ def supported(conditions: list[Condition]) -> list[Condition]:
 
 
 def damping_condition(
-    name: str, text: str, B_l: float, B_r: float, coeff: float, T_l: float, T_r: float, KK: float
+    name: str, text: str, B_l: float, B_r: float, coeff: float, T_l: float, T_r: float, KK: float,
+    basis: str = "both",
 ) -> Condition:
-    """``coeff·B_l·B_r > (T̄_l² + T̄_r²)·KK``: the common form of (19), Prop. 9, 10 and 12."""
+    """``coeff·B_l·B_r > (T̄_l² + T̄_r²)·KK``: the printed form of (19), Props. 9, 10 and 12."""
     lhs = coeff * B_l * B_r
     rhs = (T_l**2 + T_r**2) * KK
     return Condition(
         name=name, text=text, holds=lhs > rhs, lhs=lhs, rhs=rhs,
-        min_damping=math.sqrt(rhs / coeff),
+        min_damping=math.sqrt(rhs / coeff), basis=basis,
     )
+
+
+def proof_condition(name: str, text: str, B_l: float, B_r: float, K_l: float, K_r: float,
+                    T_l: float, T_r: float, K_d: float = 0.0) -> Condition:
+    """What the proofs of Props. 9, 10 and 12 (and Cor. 11, 13) support.
+
+    They end with ``V(t) − V(0) ≤ −λ_l‖q̇_l‖² − λ_r‖q̇_r‖²`` (see :func:`delay_dissipation`);
+    positive α_l, α_r with λ_l, λ_r > 0 exist exactly when ``X > 0``, ``Y > 0`` and
+    ``X·Y > (T̄_l + T̄_r)²`` with ``X = 2B_l'/K_l``, ``Y = 2B_r'/K_l`` (the product of the two
+    inequalities is ``u + T̄_l² + T̄_r² + T̄_l²T̄_r²/u`` with ``u = α_lα_r``, smallest
+    ``(T̄_l + T̄_r)²`` at ``u = T̄_lT̄_r``, where a split of u meets both). Stated on the
+    printed condition's scale: ``(2B_l + K_dδ)(2B_r − K_dδ·K_r/K_l) > (T̄_l + T̄_r)²·K_l·K_r``
+    with ``δ = 1 − K_l/K_r`` (0 without K_d or when ``K_l = K_r``, leaving
+    ``4B_lB_r > (T̄_l + T̄_r)²K_lK_r``).
+    ``min_damping`` solves it for ``B_l = B_r``."""
+    a = K_d * (1.0 - K_l / K_r)  # the K_d share the proof moves onto λ_l (Young, weight 1)
+    c = K_d * (K_r / K_l - 1.0)  # ... and takes off λ_r (on the B_r scale)
+    f_l, f_r = 2.0 * B_l + a, 2.0 * B_r - c
+    both = f_l > 0 and f_r > 0
+    lhs = f_l * f_r if both else -abs(f_l * f_r)  # a product of two negatives is no margin
+    rhs = (T_l + T_r) ** 2 * K_l * K_r
+    holds = both and lhs > rhs
+    # (2B + a)(2B − c) = R, the larger root in x = 2B (it exceeds both c and −a)
+    x = 0.5 * ((c - a) + math.sqrt((a + c) ** 2 + 4.0 * rhs))
+    return Condition(name=name, text=text, holds=holds, lhs=lhs, rhs=rhs, min_damping=0.5 * x,
+                     basis="proof")
+
+
+@dataclass(frozen=True, slots=True)
+class Dissipation:
+    """The dissipation inequality a proof ends with, in free motion from ``t₀`` (after the
+    release, so V₂ is constant):
+
+    ``V(t) − V(t₀) ≤ −λ_l‖q̇_l‖²_{[t₀,t]} − λ_r‖q̇_r‖²_{[t₀,t]}
+    + c_l‖q̇_l‖²_{[t₀−T̄_l,t₀]} + c_r‖q̇_r‖²_{[t₀−T̄_r,t₀]}``
+
+    (Lemma 2 applied on ``[t₀, t]`` reaches back one delay: the ``c`` terms; 0 for the laws
+    whose V̇ ≤ 0). λ's are the weights of V's own terms (the remote side's times β_r), with
+    the α's named. ``feasible``: both λ > 0, the proof's hypothesis."""
+
+    lam_l: float
+    lam_r: float
+    c_l: float = 0.0
+    c_r: float = 0.0
+    alpha_l: float | None = None
+    alpha_r: float | None = None
+
+    @property
+    def feasible(self) -> bool:
+        return self.lam_l > 0 and self.lam_r > 0
+
+
+def delay_dissipation(B_l: float, B_r: float, K: float, T_l: float, T_r: float) -> Dissipation:
+    """λ_l = B_l − (K/2)(α_l + T̄_l²/α_r), λ_r = B_r − (K/2)(α_r + T̄_r²/α_l) at the α's that
+    maximise min(λ_l, λ_r) (Props. 6, 9, 12; Prop. 10 with its K_d shares already in B_l, B_r,
+    all on V's scale). ``c_l = K T̄_l²/(2α_r)``, ``c_r = K T̄_r²/(2α_l)``."""
+    grid = np.geomspace(1e-4, 1e2, 241)
+    al, ar = np.meshgrid(grid, grid, indexing="ij")
+    lam_l = B_l - 0.5 * K * (al + T_l**2 / ar)
+    lam_r = B_r - 0.5 * K * (ar + T_r**2 / al)
+    i, j = np.unravel_index(int(np.argmax(np.minimum(lam_l, lam_r))), al.shape)
+    a_l, a_r = float(grid[i]), float(grid[j])
+    return Dissipation(lam_l=float(lam_l[i, j]), lam_r=float(lam_r[i, j]),
+                       c_l=0.5 * K * T_l**2 / a_r, c_r=0.5 * K * T_r**2 / a_l,
+                       alpha_l=a_l, alpha_r=a_r)
 
 
 @dataclass(slots=True)
@@ -260,6 +336,12 @@ class Law:
         """The proposition's whole V where it is not (2)'s ``V₁ + V₂ + V₃`` (§6: V₁ in the
         reference velocities, V₂ the parameter storage), for free motion: the energy monitor
         restarts it after every tick on which the hand or the wall acted. None: use (2)."""
+        return None
+
+    @classmethod
+    def dissipation(cls, gains: Any, delays: DelayBounds) -> Dissipation | None:
+        """The proof's dissipation inequality for these gains and bounds (None: no rate given,
+        e.g. §6, whose V is in the reference velocities)."""
         return None
 
     @classmethod

@@ -13,7 +13,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from teleopnet.laws.base import CouplingState, Gains, Half, Law, LawInfo, Measurement, PeerView
+from teleopnet.laws.base import (
+    CouplingState,
+    DelayBounds,
+    Dissipation,
+    Gains,
+    Half,
+    Law,
+    LawInfo,
+    Measurement,
+    PeerView,
+)
 from teleopnet.packet import Vec
 
 
@@ -59,3 +69,9 @@ class OutputSync(Law):
     @classmethod
     def v3(cls, gains: Any, s: CouplingState) -> float | None:
         return 0.5 * gains.K_d * (s.window_l + s.window_r)  # (28), K_l = 0
+
+    @classmethod
+    def dissipation(cls, gains: Any, delays: DelayBounds) -> Dissipation | None:
+        # V̇ = −K_d|q̇_l − γ_r q̇_r(t − T_r)|² − K_d|q̇_r − γ_l q̇_l(t − T_l)|² − B_l|q̇_l|² − B_r|q̇_r|²
+        # with Remark 8's damping (the K_d terms dropped; with B = 0 the rates are 0)
+        return Dissipation(gains.B_l, gains.B_r)

@@ -1,9 +1,22 @@
 """P plus damping injection, Prop. 12 / Cor. 13, eq. (30).
 
 ``τ_l = K_l ε_l + B_l q̇_l``, ``τ_r = −K_r ε_r − B_r q̇_r`` with ε of (27): the newest received
-position. No γ (Remark 7: insensitive to abrupt delay changes). Condition:
-``4 B_l B_r > (T̄_l² + T̄_r²) K_l K_r``. Claims as Prop. 6: bounded, and in free motion
-``q̇_i → 0``, ``e_i → 0``. V₃ is (28) with K_d = 0 and β_r = K_l/K_r.
+position. No γ (Remark 7: insensitive to abrupt delay changes). Claims as Prop. 6: bounded, and
+in free motion ``q̇_i → 0``, ``e_i → 0``. V₃ is (28) with K_d = 0 and β_r = K_l/K_r.
+
+Condition. The text prints ``4 B_l B_r > (T̄_l² + T̄_r²) K_l K_r``; its proof ends with
+``λ_l = B_l − (K_l/2)(α_l + T̄_l²/α_r)``, ``λ_r = B_r − (K_r/2)(α_r + T̄_r²/α_l)`` and positive
+α's with λ_l, λ_r > 0 exist exactly when ``4 B_l B_r > (T̄_l + T̄_r)² K_l K_r`` (``proof_condition``
+in ``base``; up to 2× stronger than the printed one). **Choice made here:** both are reported
+(basis "printed" / "proof"); every verdict (``teleop check``'s exit status, the simulator's
+warnings, the dashboard's PASSIVE) rests on the proof's. Cor. 13 (constant delay) is the same
+condition with T̄ = T.
+
+Dissipation (``dissipation``): on V's scale (the remote's terms weighed by β_r = K_l/K_r) the
+proof gives ``V(t) − V(t₀) ≤ −λ_l‖q̇_l‖² − β_rλ_r‖q̇_r‖²`` plus Lemma 2's reach back one delay.
+
+Sampling: the delayed position is the newest received one, held between packets, so T̄ is the
+age that sample reaches (``lockstep.delay_bounds``: including the hold through a loss burst).
 """
 
 from __future__ import annotations
@@ -17,6 +30,7 @@ from teleopnet.laws.base import (
     Condition,
     CouplingState,
     DelayBounds,
+    Dissipation,
     Gains,
     Half,
     Law,
@@ -24,6 +38,8 @@ from teleopnet.laws.base import (
     Measurement,
     PeerView,
     damping_condition,
+    delay_dissipation,
+    proof_condition,
 )
 from teleopnet.packet import Vec
 
@@ -66,8 +82,18 @@ class Pd(Law):
     @classmethod
     def conditions(cls, gains: Any, delays: DelayBounds) -> list[Condition]:
         g = gains
-        return [damping_condition("Prop.12", "4·B_l·B_r > (T̄_l² + T̄_r²)·K_l·K_r", g.B_l, g.B_r,
-                                  4.0, delays.T_l, delays.T_r, g.K_l * g.K_r)]
+        T_l, T_r = delays.T_l, delays.T_r
+        return [
+            proof_condition("Prop.12", "4·B_l·B_r > (T̄_l + T̄_r)²·K_l·K_r (proof)", g.B_l, g.B_r,
+                            g.K_l, g.K_r, T_l, T_r),
+            damping_condition("Prop.12-printed", "4·B_l·B_r > (T̄_l² + T̄_r²)·K_l·K_r (printed)",
+                              g.B_l, g.B_r, 4.0, T_l, T_r, g.K_l * g.K_r, basis="printed"),
+        ]
+
+    @classmethod
+    def dissipation(cls, gains: Any, delays: DelayBounds) -> Dissipation | None:
+        g = gains
+        return delay_dissipation(g.B_l, cls.beta_r(g) * g.B_r, g.K_l, delays.T_l, delays.T_r)
 
     @classmethod
     def beta_r(cls, gains: Any) -> float:

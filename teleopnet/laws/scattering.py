@@ -5,6 +5,12 @@ Remote: ``τ_r = τ_rs − B_r q̇_r``, ``τ_rs = −K_r q̃_r − K_dr (q̇_r �
 Claim (constant delay, any positive gains): ``|q̇_i| → 0``; no position tracking (the drift of
 Remark 1 remains). ``V = V₁ + V₂ + E(t) + ½K_r|q̃_r|²``, ``V̇ = −B_l|q̇_l|² − B_r|q̇_r|² − K_dr|q̃̇_r|²``.
 
+What the Lyapunov figures can show here: E(t) is the integral of the same port powers that
+enter V̇₁, so ``V(t) ≤ V(0)`` and the dissipation ``V(t) − V(t₀) ≤ −B_l‖q̇_l‖² − B_r‖q̇_r‖²``
+(``dissipation``) hold by construction whatever the channel does; they check the damping and
+the bookkeeping, and can fail only through them. The channel's passivity is E(t) ≥ 0, which is
+(25): E(t) equals the wave energy in flight (tested against it on real runs).
+
 Sampling: see ``_ports``; the received wave is the newest one, held between packets.
 """
 
@@ -16,7 +22,17 @@ from typing import Any, ClassVar
 import numpy as np
 
 from teleopnet.laws._ports import LocalPort, RemotePort
-from teleopnet.laws.base import CouplingState, Gains, Half, Law, LawInfo, Measurement, PeerView
+from teleopnet.laws.base import (
+    CouplingState,
+    DelayBounds,
+    Dissipation,
+    Gains,
+    Half,
+    Law,
+    LawInfo,
+    Measurement,
+    PeerView,
+)
 from teleopnet.packet import Vec
 
 
@@ -84,3 +100,7 @@ class Scattering(Law):
     def v3(cls, gains: Any, s: CouplingState) -> float | None:
         q_t = s.remote.state()["q_tilde"]
         return s.E + 0.5 * gains.K_r * float(np.dot(q_t, q_t))  # Prop. 4's V₃
+
+    @classmethod
+    def dissipation(cls, gains: Any, delays: DelayBounds) -> Dissipation | None:
+        return Dissipation(gains.B_l, gains.B_r)  # the K_d|q̃̇|² terms dropped

@@ -7,6 +7,12 @@ the positions travel beside the waves. Condition (19): ``2 B_l B_r > (T_l² + T_
 Claim: velocities and position error bounded; in free motion ``|q̇_i| → 0`` and ``|e_i| → 0``.
 ``V₃ = E + ½K|q_l − q_r|²`` (20).
 
+The proof ends with ``λ_l = B_l − (K/2)(α_l + T_l²/α_r)``, ``λ_r = B_r − (K/2)(α_r + T_r²/α_l)``,
+for which positive α's exist exactly when ``4 B_l B_r > (T_l + T_r)² K²``; (19) implies it
+(``4B_lB_r > 2(T_l² + T_r²)K² ≥ (T_l + T_r)²K²``), so (19) is printed and supported (basis
+"both"), only stronger than needed. ``dissipation``: those λ's; the wave part of V̇ (E(t) is the
+integral of the port powers) adds ``−K_dr|q̃̇_r|²`` (and ``−K_dl|q̃̇_l|²``), dropped.
+
 Sampling: the delayed position is the one in the newest received packet (held between packets).
 """
 
@@ -22,6 +28,7 @@ from teleopnet.laws.base import (
     Condition,
     CouplingState,
     DelayBounds,
+    Dissipation,
     Gains,
     Half,
     Law,
@@ -29,6 +36,7 @@ from teleopnet.laws.base import (
     Measurement,
     PeerView,
     damping_condition,
+    delay_dissipation,
 )
 from teleopnet.packet import Vec
 
@@ -99,13 +107,15 @@ class ScatteringTracking(Law):
     WAVE_FIELDS = frozenset({"s_plus", "s_minus"})
     INFO = LawInfo(constant_delay=True, variable_delay=False, position_tracking=True,
                    scattering=True)
-    COEFF = 2.0  # (19): 2 B_l B_r > (T_l² + T_r²) K²
-    COND = "(19) 2·B_l·B_r > (T_l² + T_r²)·K²"
-
     @classmethod
     def conditions(cls, gains: Any, delays: DelayBounds) -> list[Condition]:
-        return [damping_condition(cls.COND.split()[0], cls.COND, gains.B_l, gains.B_r, cls.COEFF,
-                                  delays.T_l, delays.T_r, gains.K**2)]
+        return [damping_condition("(19)", "(19) 2·B_l·B_r > (T_l² + T_r²)·K² (printed; implies "
+                                  "the proof's 4·B_l·B_r > (T_l + T_r)²·K²)", gains.B_l,
+                                  gains.B_r, 2.0, delays.T_l, delays.T_r, gains.K**2)]
+
+    @classmethod
+    def dissipation(cls, gains: Any, delays: DelayBounds) -> Dissipation | None:
+        return delay_dissipation(gains.B_l, gains.B_r, gains.K, delays.T_l, delays.T_r)
 
     @classmethod
     def v3(cls, gains: Any, s: CouplingState) -> float | None:

@@ -25,6 +25,7 @@ CLAIMS: dict[str, tuple[bool, bool]] = {
     "scattering-tracking": (True, False),  # Prop. 6 (V(t) − V(0) ≤ −λ‖q̇‖², not V̇ ≤ 0)
     "scattering-symmetric-tracking": (True, False),  # Prop. 7
     "scattering-vtd": (False, True),  # Prop. 8
+    "scattering-matched-vtd": (False, True),  # Prop. 8 with Prop. 5
     "scattering-tracking-vtd": (True, False),  # Prop. 9
     "pd+d": (True, False),  # Prop. 10
     "p+d": (True, False),  # Prop. 12

@@ -5,7 +5,8 @@ Each tick ``k`` (``t = k·dt``): the channel releases every packet due by ``t`` 
 what arrived (receive → control → actuate → integrate one period) and sends its packet, which
 enters the channel at ``t``. A packet therefore reaches the peer's loop at the first tick at or
 after ``t + d`` (at least one period later), as in the real-time runtime, so the effective delay
-bound is ``T̄ + dt`` — the gain conditions are evaluated with it. Same seed, same result.
+bound is ``T̄ + dt`` — the gain conditions are evaluated with it, plus the hold through a loss
+burst (``delay_bounds``). Same seed, same result.
 """
 
 from __future__ import annotations
@@ -277,6 +278,9 @@ def score(sc: Scenario, law: type[Law], tr: Trace, conditions: list[Condition], 
         # γ² ≤ 1 − Ṫ and lost waves are zeroed (the last terms of (25), sampled)
         "channel_energy_beyond_flight_min": (_f((tr.E - tr.E_flight).min())
                                              if law.has_channel_energy() and N else None),
+        # max V(t) − V(0): ≤ 0 by construction for the wave laws without position terms (E(t)
+        # integrates the same port powers) and for any gains of the delay-coupled ones (V₂
+        # holds the hand's work); dissipation_excess_max is the proofs' claim, which can fail
         "lyapunov_increase_max": _f(dV.max()) if v3_defined and dV.size else None,
         # max over s < t of V(t) − V(s): ≈ 0 where the proof gives V̇ ≤ 0 (V non-increasing)
         "lyapunov_rise_max": (_f(np.max(dV - np.minimum.accumulate(dV)))

@@ -147,4 +147,6 @@ def test_sim_json_fields(capsys: pytest.CaptureFixture[str], name: str) -> None:
     adaptive = name != "r-sync"
     assert ("parameter_error_initial" in m) is adaptive
     if adaptive:
-        assert m["parameter_error_initial"] > 0.05 and m["parameter_error_final"] >= 0
+        # the estimate moved in that second (33): the error changed by more than rounding
+        assert m["parameter_error_initial"] > 0.05
+        assert abs(m["parameter_error_final"] - m["parameter_error_initial"]) > 1e-6

@@ -31,7 +31,11 @@ def test_position_tracking(sim: Callable[..., Any], name: str) -> None:
 
 @pytest.mark.parametrize("name", [n for n in CLAIMS if n not in NO_V])
 def test_lyapunov_never_above_start(sim: Callable[..., Any], name: str) -> None:
-    """V(t) − V(0) ≤ tolerance: the integrated inequality every proof ends with."""
+    """V(t) − V(0) ≤ tolerance. A bookkeeping check, not the proofs' claim: it holds by
+    construction for the wave laws without position terms (V₃ holds E(t), the integral of the
+    same port powers) and for the delay-coupled laws whatever their gains (V₂ holds the hand's
+    work, which only lowers V). The proofs' dissipation inequality, which can fail, is
+    ``test_dissipation``; the channel's passivity, E(t) against (25), ``test_channel_energy``."""
     m = sim(name, SCENARIO.get(name, "push-release")).metrics
     assert m["lyapunov_increase_max"] is not None
     assert m["lyapunov_increase_max"] <= LYAP_TOL

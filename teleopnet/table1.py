@@ -13,8 +13,9 @@ Empirical cells (tolerances as the claim tests, ``tests/laws/_claims.py``):
 - *E ≥ 0* (wave schemes): the channel energy (25) stays ≥ −1e-6 J.
 
 They are compared with the tutorial's columns: "constant TD" with *stable* under constant delay;
-"variable TD" with *E ≥ 0* under variable delay for the wave schemes (the channel passivity the
-tutorial's ✓ guarantees) and with *stable* under variable delay for the others; "position
+"variable TD" with *E ≥ 0* and *stable* under variable delay for the wave schemes (the channel
+passivity the tutorial's ✓ guarantees, and the constant-delay conclusions it says carry over)
+and with *stable* under variable delay for the others; "position
 tracking" with *tracks* under constant delay; "scattering" with the law's structure. A cell that
 differs is marked ``≠`` and explained: a blank in the tutorial is no claim of failure (its
 conditions are sufficient, not necessary), and a ✓ is an asymptotic claim that a finite run can
@@ -120,6 +121,7 @@ def run_case(controller: str, scenario: str, duration_s: float | None) -> dict[s
     process: only the small dict travels back)."""
     from teleopnet import lockstep
     from teleopnet.laws import get_law
+    from teleopnet.laws.base import supported
     from teleopnet.scenario import load_scenario
 
     sc = load_scenario(scenario).with_overrides(duration_s=duration_s)
@@ -153,6 +155,9 @@ def run_case(controller: str, scenario: str, duration_s: float | None) -> dict[s
             "channel_energy_min", "lyapunov_increase_max", "gain_conditions",
             "parameter_error_initial", "parameter_error_final", "sim_s", "wall_s")
     out = {k: m.get(k) for k in keep if k in m}
+    # the verdict on the gains rests on the conditions the proofs support (printed ones shown)
+    out["gain_conditions_hold"] = all(c.holds for c in supported(res.conditions))
+    out["dissipation_excess_max"] = m.get("dissipation_excess_max")
     out.update({
         "controller": controller, "scenario": sc.name, "rms_error_push_rad": rms_push,
         "settling_time_s": settle, "peak_torque_Nm": peak if peak is None or np.isfinite(peak)
@@ -192,7 +197,10 @@ def build_row(name: str, const: dict[str, Any], var: dict[str, Any]) -> dict[str
         "channel_passive_variable": _passive(var),
         "scattering": wave,
     }
-    var_cell = emp["channel_passive_variable"] if wave else emp["stable_variable"]
+    # the wave schemes' "Var." claim: the channel stays passive and the claims of the
+    # constant-delay case carry over (Prop. 8, Prop. 9, Remark 14: velocities → 0)
+    var_cell = (bool(emp["channel_passive_variable"]) and emp["stable_variable"] if wave
+                else emp["stable_variable"])
     compared = {"constant": emp["stable_constant"], "variable": bool(var_cell),
                 "tracking": emp["tracks_constant"], "scattering": wave}
     tutorial = {c: getattr(tut, c) for c in COLUMNS}
@@ -201,9 +209,7 @@ def build_row(name: str, const: dict[str, Any], var: dict[str, Any]) -> dict[str
         if compared[c] != tutorial[c]:
             diffs.append({"column": c, "tutorial": tutorial[c], "empirical": compared[c],
                           "why": _why(name, c, tutorial[c], const, var, wave)})
-    notes = []
-    if wave and emp["channel_passive_variable"] and not emp["stable_variable"]:
-        notes.append(_residual_note(name, var))
+    notes: list[str] = []
     return {
         "controller": name, "proposition": law.proposition, "label": tut.label,
         "in_table1": tut.in_table, "tutorial": tutorial, "empirical": emp,
@@ -237,7 +243,17 @@ def _why(name: str, column: str, tutorial: bool, const: dict[str, Any], var: dic
                 "scattering": "it uses waves"}[column]
         return (f"no claim in the tutorial, yet in this run {what}: a blank is not a claim of "
                 "failure, the conditions are sufficient, not necessary")
-    if column == "variable" and wave:
+    if (name, column) == ("adaptive-scattering", "variable"):
+        return (f"Remark 14's claim is not reached: the channel stays passive (E ≥ "
+                f"{_fmt(var.get('channel_energy_min'))} J) but the arms keep moving (last-second "
+                f"speed {_fmt(var.get('final_velocity_norm'))} rad/s, |q_l − q_r| "
+                f"{_fmt(var.get('final_position_error'))} rad). The scattered r = q̇ + λq is λq ≠ "
+                "0 at rest, so γ(t) = √(1 − Ṫ) scales the steady wave that carries it: the "
+                "received r_s is γ·λq, the rest point moves with γ(t), and a delay whose rate "
+                "never settles (this sinusoid) keeps forcing the arms (with γ = 1 the same run "
+                "converges to 2e-6 rad/s, but that channel is not passive)")
+    if column == "variable" and wave and run.get("channel_energy_min") is not None \
+            and run["channel_energy_min"] < -E_TOL:
         return (f"channel energy reached {_fmt(run.get('channel_energy_min'))} J < 0 under "
                 "variable delay")
     if run.get("diverged"):
@@ -245,17 +261,6 @@ def _why(name: str, column: str, tutorial: bool, const: dict[str, Any], var: dic
     return (f"asymptotic claim not reached in the run: last-second speed "
             f"{_fmt(run.get('final_velocity_norm'))} rad/s, |q_l − q_r| "
             f"{_fmt(run.get('final_position_error'))} rad (tolerances {VEL_TOL:g}, {POS_TOL:g})")
-
-
-def _residual_note(name: str, var: dict[str, Any]) -> str:
-    if name == "adaptive-scattering":
-        return ("under variable delay the channel stays passive but the arms keep moving "
-                f"(last-second speed {_fmt(var.get('final_velocity_norm'))} rad/s, |q_l − q_r| "
-                f"{_fmt(var.get('final_position_error'))} rad): the scattered r = q̇ + λq is "
-                "not zero at rest, so γ(t) modulates the steady wave that carries it; the "
-                "motion decays only as the channel dissipates r")
-    return (f"under variable delay the channel stays passive but the last-second speed is "
-            f"{_fmt(var.get('final_velocity_norm'))} rad/s")
 
 
 def run_table(jobs: int = 2, duration_s: float | None = None,

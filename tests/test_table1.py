@@ -23,6 +23,9 @@ TRACKING_EXCEPTIONS = {"scattering", "scattering-matched"}
 #: variable-delay cells of non-wave schemes that differ: claimed for constant delay only, yet
 #: stable under this mild variation (a sufficient condition is not a necessary one)
 VARIABLE_EXCEPTIONS = {"adaptive", "r-sync", "adaptive-r-sync"}
+#: variable-delay cells of wave schemes that differ: the channel stays passive but Remark 14's
+#: conclusions are not reached (γ modulates the steady wave of r = λq; see table1's note)
+VARIABLE_WAVE_EXCEPTIONS = {"adaptive-scattering"}
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +64,8 @@ def test_variable_delay_column_wave_schemes_channel_energy(
         wave = get_law(name).has_channel_energy()
         assert r["empirical"]["scattering"] is wave
         if wave:  # E(t) ≥ 0 under variable delay exactly where the tutorial ticks "Var."
-            assert r["compared"]["variable"] == r["tutorial"]["variable"], name
+            same = r["compared"]["variable"] == r["tutorial"]["variable"]
+            assert same is (name not in VARIABLE_WAVE_EXCEPTIONS), name
             assert r["empirical"]["channel_passive_variable"] is r["tutorial"]["variable"]
             assert r["empirical"]["channel_passive_constant"] is True
         else:
@@ -73,7 +77,7 @@ def test_constant_delay_column_and_differences_explained(
         table: tuple[dict[str, Any], Path]) -> None:
     t, _ = table
     expected = ({(n, "tracking") for n in TRACKING_EXCEPTIONS}
-                | {(n, "variable") for n in VARIABLE_EXCEPTIONS})
+                | {(n, "variable") for n in VARIABLE_EXCEPTIONS | VARIABLE_WAVE_EXCEPTIONS})
     found = set()
     for name, r in rows(table).items():
         assert r["empirical"]["stable_constant"], name  # every scheme: velocities → 0
@@ -91,7 +95,8 @@ def test_transient_figures_and_parameter_errors(table: tuple[dict[str, Any], Pat
             assert run["energy_absorbed_J"] > 0  # the controllers dissipate the push
     for name in ("adaptive", "adaptive-r-sync", "adaptive-scattering"):
         c = rows(table)[name]["constant"]
-        assert c["parameter_error_initial"] > 0.05 and c["parameter_error_final"] is not None
+        assert c["parameter_error_initial"] > 0.05
+        assert abs(c["parameter_error_final"] - c["parameter_error_initial"]) > 1e-3  # (33)
     # scattering-vtd drifts (no position term), so it never settles to |q_l − q_r| < 0.01 rad
     assert rows(table)["scattering-vtd"]["variable"]["settling_time_s"] is None
     assert rows(table)["pd+d"]["constant"]["settling_time_s"] < 1.0
@@ -108,7 +113,8 @@ def test_render_marks_the_differences(table: tuple[dict[str, Any], Path],
                                       capsys: pytest.CaptureFixture[str]) -> None:
     render(table[0])
     out = capsys.readouterr().out
-    assert out.count("≠[") == len(TRACKING_EXCEPTIONS) + len(VARIABLE_EXCEPTIONS)
+    assert out.count("≠[") == (len(TRACKING_EXCEPTIONS) + len(VARIABLE_EXCEPTIONS)
+                               + len(VARIABLE_WAVE_EXCEPTIONS))
     assert "sufficient, not necessary" in out
 
 

@@ -18,6 +18,25 @@ for constant delays and by (24), γ-scaled, for variable ones (Remark 14; ``use_
 ``V̇ = −K|r_l − r_ls|² − K|r_r − r_rs|² ≤ 0`` in free motion. Claim: position errors (17) → 0,
 constant or variable delay; the channel energy stays ≥ 0.
 
+Sign of (38). The text prints ``τ̄_i = K(v_is − v_i)``; the terminations here use
+``τ̄_l = K(r_l − r_ls)`` (and ``τ_rs = −K(r_r − r_rs)``), the local sign opposite to the printed
+one. **Choice made here:** the code's sign, because it is the one for which the storage above has
+``V̇ = −K|r_l − r_ls|² − K|r_r − r_rs|² ≤ 0`` (with the printed sign the local term is
+``+K|r_l − r_ls|²``); it is also the sign of (16)/(23) for q̇, which (38) transcribes for v.
+
+Limit under variable delay (measured, not claimed away): Remark 14 says (38) with (24) yields
+"the same conclusions"; on ``push-release-wrong-model-vtd`` the channel stays passive
+(E ≥ 0.0014 J) but the arms keep moving: 0.052 rad/s and 0.0127 rad apart in the last second
+of 8 s, still 0.037 rad/s at 16 s, and V rises by 5.4e-6 J. Why: at rest ``r_i = λq_i ≠ 0``,
+so a steady wave carries ``λq``; the receiver decodes ``γ·λq`` with ``γ = √(1 − Ṫ)``, so the rest
+point of the coupling moves with γ(t), and the sinusoidal delay's Ṫ never settles. Not
+adaptation (Γ → 0: the same, 0.064 rad/s), smaller with a smaller λ (λ = 0.5: 0.036 rad/s), gone
+with γ = 1 (2e-6 rad/s, but that channel is not passive under a varying delay). The remark's
+conclusion thus needs r = 0 at the rest point (the origin) or a delay rate that vanishes; with
+``r = q̇ + λq`` it holds for constant delays only. V's rise: V̇ ≤ 0 needs γ² = 1 − Ṫ exactly, the
+estimate lags the sinusoid. ``teleop controllers``, the README and ``teleop table1`` (var. TD
+cell ≠, with these figures) say so.
+
 Sampling: the ports are solved at the tick with the newest received wave (``_ports``, zero wave
 on loss by the site's policy); θ̂ by forward Euler at the tick.
 """
@@ -92,7 +111,8 @@ class AdaptiveScatteringRemote(AdaptiveScatteringHalf):
 class AdaptiveScattering(AdaptiveLaw):
     name = "adaptive-scattering"
     proposition = "Remarks 13–14"
-    summary = "adaptive control with scattered r = q̇ + λq (38), γ for variable delays"
+    summary = ("adaptive control with scattered r = q̇ + λq (38); under variable delay the "
+               "channel stays passive but the arms do not settle (γ scales the steady wave λq)")
     GainsT = AdaptiveScatteringGains
     Local = AdaptiveScatteringLocal
     Remote = AdaptiveScatteringRemote

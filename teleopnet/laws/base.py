@@ -97,7 +97,7 @@ class Gains:
             )
         clean: dict[str, Any] = {}
         for k, v in values.items():
-            default = getattr(cls, k, None)
+            default = names[k].default  # (a slotted class's attribute is a descriptor)
             if isinstance(default, bool):
                 if not isinstance(v, bool):
                     raise ConfigError(f"{where}.{k} = {v!r}: must be true or false")

@@ -152,7 +152,7 @@ class Dashboard:
         elif has_E:
             passive, why = True, "E(t) ≥ 0 (25)"
         else:
-            passive, why = True, "the proofs' gain conditions hold for the measured delays"
+            passive, why = True, "gain conditions hold for the measured delays"
         return {"V1": V1, "V2": V2, "E": E, "V": V, "passive": passive, "why": why}
 
 

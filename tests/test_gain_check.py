@@ -164,3 +164,18 @@ def test_console_script_flag_error() -> None:
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "write --gain NAME=VALUE" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_readme_sample_output_is_what_the_command_prints() -> None:
+    """The README's `teleop check` sample block: its `$` line, run, prints exactly the lines
+    below it (stdout, then the stderr line)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    marker = "$ teleop check --controller p+d --gain K_l=20"
+    block = text[text.index(marker):].split("```", 1)[0].rstrip("\n").split("\n")
+    cmd, shown = block[0][2:].split(), block[1:]
+    p = subprocess.run([sys.executable, "-m", "teleopnet.cli", *cmd[1:]], capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 1
+    assert (p.stdout + p.stderr).rstrip("\n").split("\n") == shown

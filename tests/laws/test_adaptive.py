@@ -23,7 +23,7 @@ WRONG = "push-release-wrong-model"
 E_TOL = 1e-6  # J
 
 
-def _with_gains(scenario: str, law: str, **gains: float) -> Any:
+def _with_gains(scenario: str, law: str, **gains: float | bool) -> Any:
     sc = load_scenario(scenario)
     table = dict(sc.gains)
     table[law] = {**table.get(law, {}), **gains}
@@ -120,13 +120,27 @@ def test_constant_delay_condition(name: str) -> None:
 
 def test_adaptive_scattering_channel_passive_under_variable_delay(sim: Callable[..., Any]) -> None:
     """Remark 14: with γ the channel energy (25) of the scattered r stays ≥ 0 under variable
-    delay; the positions stay close (measured 0.013 rad at 8 s, see table1's note: γ modulates
-    the steady wave that carries r = λq ≠ 0 at rest, a residual motion of ~0.05 rad/s)."""
+    delay and the positions stay close (measured 0.0127 rad at 8 s) — but the arms do not settle
+    (0.052 rad/s): the documented limit (module docstring, README, Table 1)."""
     for scenario in (WRONG, WRONG + "-vtd"):
         m = sim("adaptive-scattering", scenario).metrics
         assert m["channel_energy_min"] >= -E_TOL, scenario
         assert m["diverged"] is None
-    assert sim("adaptive-scattering", WRONG + "-vtd").metrics["final_position_error"] < 0.02
+    m = sim("adaptive-scattering", WRONG + "-vtd").metrics
+    assert m["final_position_error"] < 0.02
+    assert m["final_velocity_norm"] > 10 * VEL_TOL  # the limit; if this fails, update the docs
+
+
+def test_adaptive_scattering_limit_is_gamma_on_the_steady_wave() -> None:
+    """The cause: at rest r = λq ≠ 0 rides a steady wave that γ(t) scales. With γ = 1 the same
+    variable-delay run settles (measured 2e-6 rad/s; that channel is not passive in general),
+    and without adaptation (Γ → 0) it still does not (0.064 rad/s): γ, not θ̂."""
+    no_gamma = lockstep.run(_with_gains(WRONG + "-vtd", "adaptive-scattering", use_gamma=False),
+                            "adaptive-scattering")
+    assert no_gamma.metrics["final_velocity_norm"] < VEL_TOL
+    frozen = lockstep.run(_with_gains(WRONG + "-vtd", "adaptive-scattering", Gamma=1e-9),
+                          "adaptive-scattering")
+    assert frozen.metrics["final_velocity_norm"] > 10 * VEL_TOL
 
 
 @pytest.mark.parametrize("name", ["r-sync", "adaptive", "adaptive-r-sync", "adaptive-scattering"])

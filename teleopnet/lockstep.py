@@ -78,31 +78,32 @@ LOSS_QUANTILE = 0.999
 
 
 def burst_quantile(loss: LossModel, q: float = LOSS_QUANTILE) -> int:
-    """The smallest n with P(a loss burst is longer than n packets) ≤ 1 − q.
+    """The smallest n with P(a loss burst is longer than n packets) ≤ 1 − q, for a burst that
+    starts in the chain's state whose bursts last longest (so a model whose good state also
+    loses, with many short bursts, is not credited with them).
 
-    A burst starts at a lost packet after a delivered one; for Gilbert–Elliott the state of its
-    first packet is ``w ∝ π·diag(1 − loss)·P·diag(loss)`` and ``P(L > n) = w·Aⁿ·1`` with
-    ``A = P·diag(loss)`` (geometric, ``(1 − p_bg)ⁿ``, when loss_good = 0 and loss_bad = 1);
-    Bernoulli p: ``pⁿ``. 0 when nothing is lost."""
+    Gilbert–Elliott: from state s, ``P(L > n) = e_s·Aⁿ·1`` with ``A = P·diag(loss)`` (geometric,
+    ``(1 − p_bg)ⁿ``, when loss_good = 0 and loss_bad = 1); Bernoulli p: ``pⁿ``. 0 when nothing is
+    lost."""
     if loss.mean_loss_rate() <= 0.0:
         return 0
     if isinstance(loss, GilbertElliottLoss):
         P = np.array([[1.0 - loss.p_gb, loss.p_gb], [loss.p_bg, 1.0 - loss.p_bg]])
         lo = np.array([loss.loss_good, loss.loss_bad])
-        pi = np.array([1.0 - loss.stationary_bad(), loss.stationary_bad()])
-        w = (pi * (1.0 - lo)) @ P * lo
         A = P * lo  # A[s, s'] = P[s, s']·loss[s']
+        starts = [np.eye(2)[i] for i in (0, 1) if lo[i] > 0.0]
     else:  # memoryless: each packet lost with the mean rate
-        w, A = np.array([1.0]), np.array([[loss.mean_loss_rate()]])
-    if w.sum() <= 0.0:
-        return 0
-    tail, n = w / w.sum(), 0
-    while tail.sum() > 1.0 - q:
-        tail, n = tail @ A, n + 1
-        if n > 10**7:
-            raise ConfigError("loss model: bursts do not end (a loss burst longer than 10⁷ "
-                              "packets at the 99.9 % quantile); lower the loss rate")
-    return n
+        A, starts = np.array([[loss.mean_loss_rate()]]), [np.array([1.0])]
+    worst = 0
+    for tail in starts:
+        n = 0
+        while tail.sum() > 1.0 - q:
+            tail, n = tail @ A, n + 1
+            if n > 10**7:
+                raise ConfigError("loss model: bursts do not end (longer than 10⁷ packets at "
+                                  "the 99.9 % quantile); lower the loss rate or loss_bad")
+        worst = max(worst, n)
+    return worst
 
 
 def delay_bounds(sc: Scenario) -> DelayBounds:

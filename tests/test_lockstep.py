@@ -65,3 +65,19 @@ def test_diverged_runs_are_cut_short_not_nan(sim: Callable[..., Any]) -> None:
     assert res.diverged is not None
     assert len(res.trace.t) < 30000
     assert np.isfinite(res.trace.q_l).all()
+
+
+def test_burst_quantile_of_the_loss_models() -> None:
+    """The hold T̄ gains under loss: the burst length at the 99.9 % quantile. Bernoulli p:
+    P(burst > n) = pⁿ; Gilbert–Elliott (loss_bad = 1, loss_good = 0): (1 − p_bg)ⁿ; a chain whose
+    good state also loses is scored from its worse state: its bursts there last longer."""
+    from netem.loss import BernoulliLoss, GilbertElliottLoss, NoLoss
+    from teleopnet.lockstep import burst_quantile
+
+    assert burst_quantile(NoLoss()) == 0
+    assert burst_quantile(BernoulliLoss(0.1)) == 3  # 0.1³ = 0.001
+    assert burst_quantile(BernoulliLoss(0.5)) == 10  # 2⁻¹⁰ < 0.001 < 2⁻⁹
+    assert burst_quantile(GilbertElliottLoss.from_rate(0.05, 4.0)) == 25  # 0.75²⁵ < 0.001
+    pure = GilbertElliottLoss(0.01, 0.25)
+    leaky = GilbertElliottLoss(0.01, 0.25, loss_good=0.6)
+    assert burst_quantile(leaky) > burst_quantile(pure)

@@ -46,7 +46,7 @@ import numpy as np
 
 from netem.channel import Direction, DirectionSpec
 from sites.runner import StopFlag, add_zenoh_arguments, emit_summary
-from teleopnet.argtypes import OneLineParser, nonneg_float, positive_float
+from teleopnet.argtypes import OneLineParser, nonneg_float, run_seconds, telemetry_hz
 from teleopnet.errors import ConfigError, TeleopError
 from teleopnet.rt_clock import Histogram, set_timer_slack, try_sched_fifo
 from teleopnet.wire import WireError, peek_header
@@ -266,7 +266,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--seed", type=int, help="impairment seed (default: the scenario's)")
     p.add_argument("--ground-truth", metavar="PATH",
                    help="write per-packet ground truth on exit (.npz, or .csv)")
-    p.add_argument("--duration", type=positive_float, metavar="S",
+    p.add_argument("--duration", type=run_seconds, metavar="S",
                    help="run this many seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary there")
     p.add_argument("--sched-fifo", action="store_true",
@@ -274,7 +274,7 @@ def build_parser() -> OneLineParser:
                         "CAP_SYS_NICE)")
     p.add_argument("--record", metavar="PATH.mcap",
                    help="record every packet's ground truth and the telemetry to an MCAP file")
-    p.add_argument("--telemetry-hz", type=nonneg_float, default=20.0, metavar="HZ",
+    p.add_argument("--telemetry-hz", type=telemetry_hz, default=20.0, metavar="HZ",
                    help="telemetry (ground-truth delays) on teleop/<session>/proxy/telemetry "
                         "(default: 20; 0: off)")
     p.add_argument("--key-file", metavar="FILE",

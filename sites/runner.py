@@ -38,7 +38,14 @@ from typing import Any
 
 import numpy as np
 
-from teleopnet.argtypes import OneLineParser, finite_float, nonneg_float, positive_float
+from teleopnet.argtypes import (
+    OneLineParser,
+    finite_float,
+    rate_hz,
+    run_seconds,
+    telemetry_hz,
+    wait_seconds,
+)
 from teleopnet.errors import ConfigError, TeleopError
 
 SIDES = ("local", "remote")
@@ -75,16 +82,16 @@ def build_parser(side: str) -> OneLineParser:
     add_zenoh_arguments(p)
     p.add_argument("--direct", action="store_true",
                    help=f"no proxy: subscribe to the {peer} site's output directly")
-    p.add_argument("--duration", type=positive_float, metavar="S",
+    p.add_argument("--duration", type=run_seconds, metavar="S",
                    help="run this many seconds, then exit (default: until SIGINT/SIGTERM)")
-    p.add_argument("--rate-hz", type=positive_float, help="control rate (default: the scenario's)")
+    p.add_argument("--rate-hz", type=rate_hz, help="control rate (default: the scenario's)")
     p.add_argument("--phase-offset-s", type=finite_float, metavar="S",
                    help="tick phase on the monotonic clock's period grid (default: "
                         + ("0" if side == "local" else "half a period") + ")")
     p.add_argument("--sched-fifo", action="store_true",
                    help="run the loop thread under SCHED_FIFO (needs root or CAP_SYS_NICE)")
     p.add_argument("--fifo-priority", type=int, default=50, help=argparse.SUPPRESS)
-    p.add_argument("--wait-peer", type=nonneg_float, default=0.0, metavar="S",
+    p.add_argument("--wait-peer", type=wait_seconds, default=0.0, metavar="S",
                    help="before the first tick, wait up to S seconds for a subscriber of this "
                         "site's output (the proxy or the peer); READY is printed after it")
     p.add_argument("--log", metavar="PATH.npz",
@@ -95,7 +102,7 @@ def build_parser(side: str) -> OneLineParser:
     p.add_argument("--record", metavar="PATH.mcap",
                    help="record every tick (and the telemetry) to an MCAP file (teleop report "
                         "reads it; Foxglove opens it)")
-    p.add_argument("--telemetry-hz", type=nonneg_float, default=40.0, metavar="HZ",
+    p.add_argument("--telemetry-hz", type=telemetry_hz, default=40.0, metavar="HZ",
                    help="decimated telemetry on teleop/<session>/<side>/telemetry for teleop "
                         "dash (default: 40; 0: off)")
     add_safety_arguments(p)
@@ -215,6 +222,10 @@ def emit_summary(prog: str, summary: dict[str, Any], path: str | None) -> bool:
             return False
     print(line, flush=True)
     return True
+
+
+class _StoppedBeforeStart(Exception):
+    """SIGINT/SIGTERM while waiting for the peer (``--wait-peer``): exit without starting."""
 
 
 class StopFlag:
@@ -347,9 +358,12 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         alive = transport.Liveliness(zs, session_name, side, watch=peer)
         if args.wait_peer > 0:
             t_end = time.monotonic() + args.wait_peer
+            if not _matched(pub):
+                print(f"{prog}: waiting up to {args.wait_peer:g} s for the {peer} (a subscriber "
+                      f"of {link.pub_key})", file=sys.stderr, flush=True)
             while not _matched(pub) and time.monotonic() < t_end and not stop.set:
                 time.sleep(0.01)
-            if not _matched(pub):
+            if not _matched(pub) and not stop.set:  # (stopped while waiting: no READY, below)
                 wait_note = (f"no subscriber of {link.pub_key} after {args.wait_peer:g} s; "
                              "starting anyway")
                 print(f"{prog}: warning: {wait_note}", file=sys.stderr)
@@ -364,6 +378,11 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
             fifo_note = try_sched_fifo(args.fifo_priority)
             if fifo_note:
                 print(f"{prog}: warning: {fifo_note}", file=sys.stderr)
+        if stop.set:  # a signal while waiting for the peer: stop without starting
+            raise _StoppedBeforeStart
+        if not _matched(pub) and not wait_note:  # nobody receives our packets: say it once
+            print(f"{prog}: waiting for the {peer} (no subscriber of {link.pub_key} yet); "
+                  f"the arms stay uncoupled until its first packet arrives", file=sys.stderr)
         print(f"READY {side} {session_name}", flush=True)
         wall0 = time.monotonic()
         ru0 = resource.getrusage(resource.RUSAGE_SELF)
@@ -446,6 +465,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                 break
     except TeleopError as e:
         fault = str(e)
+    except _StoppedBeforeStart:
+        pass
     finally:
         wall = max(time.monotonic() - wall0, 1e-9)
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
@@ -499,6 +520,13 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     }
     if oplink is not None:
         summary["operator"] = oplink.summary()
+    summary["coupled"] = dec.stats.accepted > 0  # False: the peer never reached us
+    if not summary["coupled"] and clock.ticks > 0:  # e.g. teleop-local without its remote
+        reasons = ", ".join(sorted(dec.stats.rejected_by_reason))
+        why = f" ({dec.stats.rejected} rejected: {reasons})" if dec.stats.rejected else ""
+        never = f"never coupled: no valid packet from the {peer} in {clock.ticks * dt:.1f} s{why}"
+        print(f"{prog}: warning: {never}", file=sys.stderr)
+        wait_note = f"{wait_note}; {never}" if wait_note else never
     if wait_note:
         summary["warning"] = wait_note
     if args.log is not None:

@@ -15,6 +15,7 @@ every method returns fresh arrays that never alias Pinocchio's workspace.
 
 from __future__ import annotations
 
+import math
 from importlib import resources
 from pathlib import Path
 
@@ -68,6 +69,18 @@ def _model_problem(model: pin.Model) -> str | None:
                 f"joint '{model.names[jid]}' is {kind}{hint}; only 1-DOF revolute or prismatic "
                 "joints are supported"
             )
+        inertia = model.inertias[jid]
+        mass = float(inertia.mass)
+        link = f"the link moved by joint '{model.names[jid]}'"
+        if not (math.isfinite(mass) and mass >= 0.0):
+            return f"{link} has mass {mass:g} kg; a URDF <mass value> must be finite and >= 0"
+        rot = np.asarray(inertia.inertia, dtype=np.float64)
+        if not np.all(np.isfinite(rot)):
+            return f"{link} has a non-finite <inertia>"
+        eig = np.linalg.eigvalsh(rot)
+        if eig[0] < -1e-12 * max(1.0, float(eig[-1])):
+            return (f"{link} has an <inertia> that is not positive semi-definite (eigenvalues "
+                    f"{', '.join(f'{e:.3g}' for e in eig)} kg·m²)")
     return None
 
 

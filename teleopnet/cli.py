@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from teleopnet.argtypes import nonneg_int, positive_float
+from teleopnet.argtypes import nonneg_int, sim_seconds
 from teleopnet.errors import TeleopError
 
 
@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenario", default="push-release",
                    help="shipped scenario name or path to a .toml file (default: push-release)")
     s.add_argument("--arm", help="arm for both sides: planar2, sample6 or a .urdf path")
-    s.add_argument("--duration", type=positive_float, help="simulated seconds")
+    s.add_argument("--duration", type=sim_seconds, help="simulated seconds")
     s.add_argument("--seed", type=nonneg_int, help="random seed of the channel impairments")
     s.add_argument("--json", action="store_true", help="print the run's metrics as one JSON object")
     s.add_argument("--wave-loss", choices=("zero", "hold", "energy-bounded"),
@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sim: lockstep real-time factor; rt: local + proxy + remote in real "
                         "time (jitter, late ticks, CPU, added latency vs bare Zenoh, proxy "
                         "release error), normal scheduler and SCHED_FIFO")
-    b.add_argument("--duration", type=positive_float,
+    b.add_argument("--duration", type=sim_seconds,
                    help="sim: simulated seconds per case (default 5); rt: seconds per run "
                         "(default 30)")
     b.add_argument("--sched", choices=["both", "normal", "fifo"], default="both",
@@ -75,7 +75,10 @@ PLUGINS: list[str] = [
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # `teleop demo --bogus`: the subcommand's usage, not the top-level one
+        sub = _subparser(parser, args.command)
+        (sub or parser).error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         handler = getattr(args, "func", None) or COMMANDS[args.command]
         return int(handler(args) or 0)
@@ -90,6 +93,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+
+
+def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser | None:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            found = action.choices.get(name)
+            return found if isinstance(found, argparse.ArgumentParser) else None
+    return None
 
 
 def cmd_controllers(args: argparse.Namespace) -> int:

@@ -353,11 +353,17 @@ def _positive(text: str) -> float:
     return positive_float(text)
 
 
+def _run_seconds(text: str) -> float:
+    from teleopnet.argtypes import run_seconds
+
+    return run_seconds(text)
+
+
 def _fill_parser(p: argparse.ArgumentParser) -> None:
     from sites.runner import add_zenoh_arguments
 
     add_zenoh_arguments(p)
-    p.add_argument("--duration", type=_positive, metavar="S", help="exit after S seconds")
+    p.add_argument("--duration", type=_run_seconds, metavar="S", help="exit after S seconds")
     p.add_argument("--refresh-hz", type=_positive, default=4.0, help="screen refresh rate")
     p.add_argument("--lost-after", type=_positive, default=1.5, metavar="S",
                    help="mark a site silent after S seconds without telemetry (default: 1.5)")

@@ -86,7 +86,8 @@ class Proc:
     """A child process whose stdout is read line by line: ``READY`` and the JSON summary."""
 
     def __init__(self, name: str, argv: Sequence[str], stderr_path: Path,
-                 env: dict[str, str] | None = None, new_session: bool = True) -> None:
+                 env: dict[str, str] | None = None, new_session: bool = True,
+                 pass_fds: Sequence[int] = ()) -> None:
         self.name = name
         self.argv = list(argv)
         self.stderr_path = stderr_path
@@ -98,6 +99,7 @@ class Proc:
         self.popen = subprocess.Popen(
             self.argv, stdout=subprocess.PIPE, stderr=self._stderr, stdin=subprocess.DEVNULL,
             env=env, start_new_session=new_session, preexec_fn=_die_with_parent,
+            pass_fds=tuple(pass_fds),
         )
         self._reader = threading.Thread(target=self._read, name=f"{name}-stdout", daemon=True)
         self._reader.start()
@@ -117,7 +119,11 @@ class Proc:
     def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> None:
         """Block until the READY line; a one-line TeleopError if the process exits first."""
         ok = self.ready.wait(timeout_s)
-        if self.popen.poll() is not None and not any(x.startswith("READY") for x in self.lines):
+        ready = any(x.startswith("READY") for x in self.lines)
+        if ok and not ready:  # stdout closed without READY: the process is exiting
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.popen.wait(5.0)
+        if self.popen.poll() is not None and not ready:
             raise TeleopError(f"{self.name} exited with status {self.popen.returncode} before "
                               f"it was ready: {self.stderr_tail()}")
         if not ok:
@@ -126,7 +132,8 @@ class Proc:
 
     def stderr_tail(self, n: int = 3) -> str:
         with contextlib.suppress(OSError):
-            self._stderr.flush()
+            if not self._stderr.closed:  # closed once the process was stopped
+                self._stderr.flush()
             text = self.stderr_path.read_text(encoding="utf-8", errors="replace").strip()
             if text:
                 return " | ".join(text.splitlines()[-n:])
@@ -164,6 +171,86 @@ def stop_all(procs: Sequence[Proc], int_timeout_s: float = 8.0) -> dict[str, int
     return {p.name: p.stop(int_timeout_s) for p in procs}
 
 
+# -- the demo's private folder ---------------------------------------------------------------
+#
+# Without --log-dir the sites' logs and the proxy's ground truth go to a ``teleop-demo-*`` folder
+# in the temp directory, removed when the demo ends (also on SIGINT, SIGTERM, SIGHUP). A demo
+# killed with SIGKILL cannot remove it: its children get SIGTERM (PR_SET_PDEATHSIG) and stop, and
+# the folder is removed by the next ``teleop demo``. Which folders are stale is told by a lock,
+# not by a pid (pids are reused): the demo holds an exclusive ``flock`` on ``.lock`` in its folder
+# and passes that descriptor to its children, so the lock is free only once the demo *and* every
+# child that could still write there are gone.
+
+TMP_PREFIX = "teleop-demo-"
+_LOCK = ".lock"
+_UNLOCKED_GRACE_S = 60.0  # a folder without .lock younger than this may be starting up
+
+
+class DemoTmp:
+    """The demo's private temp folder, locked while the demo (or a child) runs."""
+
+    def __init__(self) -> None:
+        import fcntl
+        import os
+
+        self.path = Path(tempfile.mkdtemp(prefix=TMP_PREFIX))
+        self.lock_fd = os.open(self.path / _LOCK, os.O_CREAT | os.O_RDWR, 0o600)
+        fcntl.flock(self.lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+    def cleanup(self) -> None:
+        import os
+        import shutil
+
+        shutil.rmtree(self.path, ignore_errors=True)
+        if self.lock_fd >= 0:
+            with contextlib.suppress(OSError):
+                os.close(self.lock_fd)
+            self.lock_fd = -1
+
+
+def clean_stale_tmp(root: Path | None = None) -> list[Path]:
+    """Remove the ``teleop-demo-*`` folders of this user whose demo and children are gone
+    (their lock is free); returns what was removed."""
+    import fcntl
+    import os
+    import shutil
+
+    removed: list[Path] = []
+    base = root if root is not None else Path(tempfile.gettempdir())
+    for d in base.glob(f"{TMP_PREFIX}*"):
+        try:
+            st = d.lstat()
+            if not d.is_dir() or d.is_symlink() or st.st_uid != os.getuid():
+                continue
+            try:
+                fd = os.open(d / _LOCK, os.O_RDWR)
+            except FileNotFoundError:  # made by an older version, or being made right now
+                if time.time() - st.st_mtime < _UNLOCKED_GRACE_S:
+                    continue
+                shutil.rmtree(d, ignore_errors=True)
+                removed.append(d)
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                continue  # a running demo (or its children)
+            finally:
+                os.close(fd)
+            shutil.rmtree(d, ignore_errors=True)
+            removed.append(d)
+        except OSError:
+            continue
+    return removed
+
+
+def _check_out_dir(path: str, flag: str) -> Path:
+    """``path`` exists as a directory or can be made: else a one-line ConfigError (nothing is
+    created here)."""
+    from teleopnet.argtypes import check_output_dir
+
+    return check_output_dir(path, flag)
+
+
 # -- the demo -------------------------------------------------------------------------------
 
 @dataclass
@@ -196,6 +283,7 @@ class DemoResult:
     exit_codes: dict[str, int]
     endpoint: str
     log_dir: Path
+    fault: str | None = None  # a process stopped on its own during the run (exit status 1)
 
 
 def _connectable(endpoint: str) -> str:
@@ -255,13 +343,21 @@ def validate(o: DemoOptions) -> tuple[Any, Any, dict[str, Any]]:
 
     check_session_name(o.session)
     if o.key_file:
-        from teleopnet.auth import load_key
+        from teleopnet.auth import key_file_warning, load_key
 
         load_key(o.key_file)  # a missing or empty key: one line before anything starts
+        if kw := key_file_warning(o.key_file):  # the sites warn on stderr, which we keep
+            print(f"teleop demo: warning: {kw}", file=sys.stderr)
     for e in o.listen:
         check_endpoint(e, "--listen")
     for e in o.connect:
         check_endpoint(e, "--connect")
+    from teleopnet.transport import zenoh_config
+
+    zenoh_config(o.listen, o.connect, o.zenoh_config)  # a missing or unparsable file: one line
+    for d, flag in ((o.log_dir, "--log-dir"), (o.record_dir, "--record")):
+        if d:
+            _check_out_dir(d, flag)
     sc = load_scenario(o.scenario)
     law = get_law(o.controller or sc.controller)
     if o.arm:
@@ -278,23 +374,36 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
     """Start remote, proxy and local; run; stop; analyse. ``on_tick(elapsed_s, procs)`` is
     called ~5 times a second and returns False to stop early."""
     sc, law, specs = validate(o)
-    tmp: tempfile.TemporaryDirectory[str] | None = None
+    clean_stale_tmp()  # the folders of demos killed with SIGKILL
+    from teleopnet.argtypes import make_output_dir
+
+    rec_dir = make_output_dir(o.record_dir, "--record") if o.record_dir else None
+    tmp: DemoTmp | None = None
     if o.log_dir:
-        log_dir = Path(o.log_dir)
-        log_dir.mkdir(parents=True, exist_ok=True)
+        log_dir = make_output_dir(o.log_dir, "--log-dir")
     else:
-        tmp = tempfile.TemporaryDirectory(prefix="teleop-demo-")
-        log_dir = Path(tmp.name)
+        tmp = DemoTmp()
+        log_dir = tmp.path
+    try:
+        return _run_demo(o, sc, law, specs, log_dir, rec_dir,
+                         () if tmp is None else (tmp.lock_fd,), on_tick, on_endpoint)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def _run_demo(o: DemoOptions, sc: Any, law: Any, specs: Any, log_dir: Path,
+              rec_dir: Path | None, fds: Sequence[int],
+              on_tick: Callable[[float, list[Proc]], bool] | None,
+              on_endpoint: Callable[[str], None] | None) -> DemoResult:
     py = [sys.executable, "-m"]
     paths = {k: log_dir / f"{k}.npz" for k in ("local", "remote", "ground_truth")}
-    rec_dir = Path(o.record_dir) if o.record_dir else None
-    if rec_dir is not None:
-        rec_dir.mkdir(parents=True, exist_ok=True)
 
     def rec(side: str) -> list[str]:
         return ["--record", str(rec_dir / f"{side}.mcap")] if rec_dir is not None else []
     procs: list[Proc] = []
     codes: dict[str, int] = {}
+    fault: str | None = None
     try:
         endpoint = ""
         for attempt in range(3):
@@ -304,7 +413,7 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
             remote = Proc("teleop-remote",
                           [*py, "sites.remote", *_common_args(o), *flags, *_site_args(o),
                            "--log", str(paths["remote"]), *rec("remote")],
-                          log_dir / "remote.stderr")
+                          log_dir / "remote.stderr", pass_fds=fds)
             try:
                 remote.wait_ready()
             except TeleopError:
@@ -330,14 +439,14 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
                      [*py, "netem.proxy", *_common_args(o), "--connect", ep,
                       *(["--listen", to_proxy[1]] if to_proxy else []), *proxy_args(o),
                       "--ground-truth", str(paths["ground_truth"]), *rec("proxy")],
-                     log_dir / "proxy.stderr")
+                     log_dir / "proxy.stderr", pass_fds=fds)
         procs.append(proxy)
         proxy.wait_ready()
         local = Proc("teleop-local",
                      [*py, "sites.local", *_common_args(o), "--connect", ep, *to_proxy,
                       *_site_args(o), "--wait-peer", "15", "--log", str(paths["local"]),
                       *rec("local")],
-                     log_dir / "local.stderr")
+                     log_dir / "local.stderr", pass_fds=fds)
         procs.append(local)
         local.wait_ready()
         t0 = time.monotonic()
@@ -346,9 +455,10 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
             if o.duration_s is not None and el >= o.duration_s:
                 break
             dead = [p for p in procs if not p.alive()]
-            if dead:
-                raise TeleopError(f"{dead[0].name} stopped with status "
-                                  f"{dead[0].popen.returncode}: {dead[0].stderr_tail()}")
+            if dead:  # a fault, not bad input: the summary of the others, then exit status 1
+                fault = (f"{dead[0].name} stopped with status {dead[0].popen.returncode} during "
+                         f"the run: {dead[0].stderr_tail()}")
+                break
             if on_tick is not None and not on_tick(el, procs):
                 break
             time.sleep(0.2)
@@ -358,10 +468,8 @@ def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None
     summary = analyze(paths["local"], paths["remote"], paths["ground_truth"],
                       {p.name: p.summary for p in procs}, specs, law.has_channel_energy())
     summary.update(scenario=sc.name, controller=law.name, session=o.session, endpoint=endpoint,
-                   exit_codes=codes)
-    if tmp is not None:
-        tmp.cleanup()
-    return DemoResult(summary, codes, endpoint, log_dir)
+                   exit_codes=codes, fault=fault)
+    return DemoResult(summary, codes, endpoint, log_dir, fault)
 
 
 # -- analysis -------------------------------------------------------------------------------
@@ -490,7 +598,7 @@ def _tracking(logs: dict[str, Any], t0: dict[str, float | None], has_E: bool) ->
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``teleop demo`` on the ``teleop`` command's subparsers."""
-    from teleopnet.argtypes import nonneg_float, positive_float
+    from teleopnet.argtypes import nonneg_float, rate_hz, run_seconds
 
     d = subparsers.add_parser(
         "demo", help="run remote, proxy and local on loopback and print a summary",
@@ -500,7 +608,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="shipped scenario name or .toml path (default: push-release)")
     d.add_argument("--controller", help="control law (see `teleop controllers`)")
     d.add_argument("--arm", help="arm for both sides: planar2, sample6 or a .urdf path")
-    d.add_argument("--duration", type=positive_float, metavar="S",
+    d.add_argument("--duration", type=run_seconds, metavar="S",
                    help="seconds to run (default: until Ctrl-C)")
     d.add_argument("--session", default="demo", help="session name (default: demo)")
     d.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
@@ -516,7 +624,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     d.add_argument("--loss", type=nonneg_float, metavar="P", help="Bernoulli loss (both "
                                                                  "directions)")
     d.add_argument("--seed", type=int, help="impairment seed")
-    d.add_argument("--rate-hz", type=positive_float, help="control rate of both sites")
+    d.add_argument("--rate-hz", type=rate_hz, help="control rate of both sites")
     d.add_argument("--sched-fifo", action="store_true", help="sites' loops under SCHED_FIFO")
     d.add_argument("--log-dir", metavar="DIR", help="keep the logs and ground truth there")
     d.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -544,12 +652,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
                     seed=args.seed, rate_hz=args.rate_hz, sched_fifo=args.sched_fifo,
                     log_dir=args.log_dir, record_dir=args.record, key_file=args.key_file,
                     tdpa=args.tdpa, wave_loss=args.wave_loss)
-    stop = {"flag": False}
+    stop = {"flag": False, "started": False}
 
-    def on_sigint(signum: int, frame: Any) -> None:
+    def on_stop_signal(signum: int, frame: Any) -> None:
+        # SIGINT (Ctrl-C), SIGTERM, SIGHUP: stop the processes cleanly, print the summary and
+        # remove the private folder; while they are still starting, abandon the start
+        first = not stop["flag"]
         stop["flag"] = True
+        if first and not stop["started"]:
+            raise DemoInterrupted(signal.Signals(signum).name)
 
-    old = signal.signal(signal.SIGINT, on_sigint)
+    old = {sig: signal.signal(sig, on_stop_signal) for sig in STOP_SIGNALS}
     quiet = bool(args.json)
     from rich.console import Console
 
@@ -573,6 +686,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     last_print = [0.0]
 
     def on_tick(el: float, procs: list[Proc]) -> bool:
+        stop["started"] = True  # from here a stop signal ends the run with its summary
         if stop["flag"]:
             return False
         if dash is not None:
@@ -593,19 +707,39 @@ def cmd_demo(args: argparse.Namespace) -> int:
     try:
         with live_ctx:
             res = run_demo(o, on_tick=on_tick, on_endpoint=on_endpoint)
+    except DemoInterrupted as e:
+        print(f"teleop demo: stopped by {e} while starting; nothing was run", file=sys.stderr)
+        return 130
     finally:
+        stop["started"] = True  # no DemoInterrupted from here on
         if dash is not None:
             dash.stop()
-        signal.signal(signal.SIGINT, old)
-    if args.json:
-        print(json.dumps(res.summary))
-    else:
-        _print_summary(console, res.summary)
+    try:
+        if args.json:
+            print(json.dumps(res.summary), flush=True)
+        else:
+            _print_summary(console, res.summary)
+    except OSError:  # SIGHUP: the terminal is gone
+        pass
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    if res.fault:
+        print(f"teleop demo: error: {res.fault}", file=sys.stderr)
+        return 1
     bad = {k: v for k, v in res.exit_codes.items() if v != 0}
     if bad:
         print(f"teleop demo: warning: not every process exited cleanly: {bad}", file=sys.stderr)
         return 1
     return 0
+
+
+#: the signals that stop a demo cleanly (with its summary)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class DemoInterrupted(TeleopError):
+    """A stop signal arrived while the processes were starting."""
 
 
 class _DashChild:
@@ -635,37 +769,47 @@ class _DashChild:
 
 
 def _print_summary(console: Any, s: dict[str, Any]) -> None:
+    """The summary tables; they fit 80 columns (a piped or default terminal): units in the
+    headings, no vertical rules, the title and the closing figures on their own lines."""
+    from rich import box
     from rich.table import Table
 
-    def f(v: Any, unit: str = "", nd: int = 4) -> str:
+    def f(v: Any, nd: int = 4) -> str:
         if v is None:
             return "—"
         if isinstance(v, float):
-            return f"{v:.{nd}g}{unit}"
-        return f"{v}{unit}"
+            return f"{v:.{nd}g}"
+        return f"{v}"
 
-    t = Table(title=f"teleop demo: {s['controller']} on {s['scenario']} (session {s['session']})")
-    t.add_column("site")
-    for col in ("ticks", "late > 1 ms", "skipped", "jitter p50", "p99", "max", "CPU"):
-        t.add_column(col, justify="right")
+    def us(v: Any) -> str:
+        return "—" if v is None else f"{v:.0f}"
+
+    console.print(f"teleop demo: {s['controller']} on {s['scenario']} (session {s['session']})",
+                  overflow="fold")
+    t = Table(box=box.SIMPLE_HEAD, show_edge=False, padding=(0, 1, 0, 0))
+    t.add_column("\nsite", no_wrap=True)
+    for col in ("\nticks", "late\n> 1 ms", "\nskipped", "jitter\np50 µs", "\np99 µs", "\nmax µs",
+                "\nCPU %"):
+        t.add_column(col, justify="right", no_wrap=True)
     for side, v in s["sites"].items():
         t.add_row(side, f(v["ticks"]), f(v["late_ticks"]), f(v["skipped_ticks"]),
-                  f(v["period_jitter_p50_us"], " µs"), f(v["period_jitter_p99_us"], " µs"),
-                  f(v["period_jitter_max_us"], " µs"), f(v["cpu_percent"], " %", 3))
+                  us(v["period_jitter_p50_us"]), us(v["period_jitter_p99_us"]),
+                  us(v["period_jitter_max_us"]), f(v["cpu_percent"], 3))
     console.print(t)
-    c = Table(title="channel")
-    c.add_column("direction")
-    for col in ("sent", "delivered", "dropped", "rejected", "delay p50", "p99", "Ṫ RMS err"):
-        c.add_column(col, justify="right")
+    c = Table(box=box.SIMPLE_HEAD, show_edge=False, padding=(0, 1, 0, 0))
+    c.add_column("\nchannel", no_wrap=True)
+    for col in ("\nsent", "\ndelivered", "\ndropped", "\nrejected", "delay\np50 ms", "\np99 ms",
+                "Ṫ RMS\nerror"):
+        c.add_column(col, justify="right", no_wrap=True)
     for name, v in s["channel"].items():
-        c.add_row(name.replace("_", " "), f(v["sent"]), f(v["delivered"]), f(v["dropped"]),
-                  f(v["rejected"]), f(v.get("one_way_delay_p50_ms"), " ms"),
-                  f(v.get("one_way_delay_p99_ms"), " ms"), f(v.get("tdot_rms_error"), "", 3))
+        c.add_row(name.replace("_to_", "→"), f(v["sent"]), f(v["delivered"]), f(v["dropped"]),
+                  f(v["rejected"]), f(v.get("one_way_delay_p50_ms")),
+                  f(v.get("one_way_delay_p99_ms")), f(v.get("tdot_rms_error"), 3))
     console.print(c)
-    console.print(f"final position error {f(s['final_position_error'], ' rad')}, RMS "
-                  f"{f(s['rms_position_error'], ' rad')}, min channel energy "
-                  f"{f(s['channel_energy_min'], ' J')}; proxy CPU "
-                  f"{f((s.get('proxy') or {}).get('cpu_percent'), ' %', 3)}")
+    console.print(f"final position error {f(s['final_position_error'])} rad, RMS "
+                  f"{f(s['rms_position_error'])} rad, min channel energy "
+                  f"{f(s['channel_energy_min'])} J", overflow="fold")
+    console.print(f"proxy CPU {f((s.get('proxy') or {}).get('cpu_percent'), 3)} %")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

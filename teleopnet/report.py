@@ -73,6 +73,7 @@ class Run:
     proxy: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # direction → arrays
     proxy_summary: dict[str, Any] | None = None
     t0_unix_s: float = 0.0
+    corrupt: list[tuple[Path, int, int, str]] = field(default_factory=list)  # file, at, size, why
 
 
 def _arr(msgs: list[dict[str, Any]], key: str, n: int | None = None) -> np.ndarray:
@@ -109,6 +110,10 @@ def load_runs(paths: Sequence[str | Path], progress: Any = None) -> list[Run]:
         rec = read_recording(p)
         if progress is not None:
             progress()
+        if rec.corrupt_at is not None and not rec.messages:
+            raise ConfigError(f"{str(p)!r} is corrupt at byte {rec.corrupt_at} of {rec.size} "
+                              f"({rec.truncated_error}), before any recorded message: nothing "
+                              "to report (was it copied or written incompletely?)")
         meta = rec.run
         if not meta:
             raise ConfigError(f"{str(p)!r}: no 'run' metadata; is it a teleopnet recording "
@@ -119,6 +124,8 @@ def load_runs(paths: Sequence[str | Path], progress: Any = None) -> list[Run]:
             run = runs[key] = Run(name=f"{Path(p).resolve().parent.name}/"
                                        f"{meta.get('session', '')}")
         run.files.append(Path(p))
+        if rec.corrupt_at is not None:
+            run.corrupt.append((Path(p), rec.corrupt_at, rec.size, rec.truncated_error or ""))
         side = meta.get("side")
         if side == "proxy":
             run.proxy_summary = rec.summary
@@ -284,7 +291,9 @@ def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
+    from teleopnet.argtypes import make_output_dir
+
+    make_output_dir(str(out), "--out")
     styles = ["-", "--", ":", "-."]
     multi = len(runs) > 1
     written: dict[str, Path] = {}
@@ -435,17 +444,20 @@ def cmd_report(args: argparse.Namespace) -> int:
     for p in paths:
         if p.suffix != ".mcap":
             raise ConfigError(f"{str(p)!r}: expected an .mcap recording (written with --record)")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {args.out!r} is a file; give a directory")
+    from teleopnet.argtypes import check_output_dir
+
+    out = check_output_dir(args.out, "--out")  # made once the recordings have been read
     console = Console(stderr=True)
     with Progress(console=console, transient=True, disable=not console.is_terminal) as prog:
         task = prog.add_task("report", total=len(paths) + len(FIGURES))
         runs = load_runs(paths, progress=lambda: prog.advance(task))
         written = write_report(runs, out, progress=lambda: prog.advance(task))
     for r in runs:
+        for f, at, size, why in r.corrupt:
+            print(f"teleop report: warning: {str(f)!r} is corrupt at byte {at} of {size} "
+                  f"({why}): read up to there", file=sys.stderr)
         for sd in r.sides.values():
-            if not sd.complete:
+            if not sd.complete and not r.corrupt:
                 print(f"teleop report: note: {r.name}: a recording was cut short (crash?); "
                       "read up to its last complete chunk", file=sys.stderr)
                 break

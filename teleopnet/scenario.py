@@ -124,7 +124,7 @@ class Scenario:
         from dataclasses import replace
 
         out = replace(self, **{k: v for k, v in changes.items() if v is not None})
-        _check_run(out.duration_s, out.rate_hz, out.seed, "override")
+        _check_run(out.duration_s, out.rate_hz, out.seed, "")
         return out
 
 
@@ -197,8 +197,8 @@ def _build(doc: dict[str, Any], source: str, base_dir: Path | None) -> Scenario:
     arm_r = _arm_spec(_get(arms, "remote", str, arm_l, "arms"), base_dir)
     init = _table(doc, "initial")
     _only(init, {"q_local", "q_remote"}, "initial")
-    q_l = _floats(init.get("q_local"), "initial.q_local")
-    q_r = _floats(init.get("q_remote"), "initial.q_remote")
+    q_l = _initial_q(init.get("q_local"), "initial.q_local")
+    q_r = _initial_q(init.get("q_remote"), "initial.q_remote")
     gains = _table(doc, "gains")
     for k, v in gains.items():
         if not isinstance(v, dict):
@@ -306,6 +306,20 @@ def _floats(v: Any, where: str) -> tuple[float, ...] | None:
     out = tuple(float(x) for x in v)
     if not all(math.isfinite(x) for x in out):
         raise ConfigError(f"{where} = {v!r}: entries must be finite")
+    return out
+
+
+#: largest |q| accepted as an initial joint position (rad, or m for a prismatic joint): about
+#: 16 turns; far beyond it the dynamics overflow (1e308 ends in a numpy RuntimeWarning and null
+#: metrics) and no arm is ever started there
+MAX_INITIAL_Q = 100.0
+
+
+def _initial_q(v: Any, where: str) -> tuple[float, ...] | None:
+    out = _floats(v, where)
+    if out is not None and any(abs(x) > MAX_INITIAL_Q for x in out):
+        raise ConfigError(f"{where} = {v!r}: entries must be within ±{MAX_INITIAL_Q:g} rad "
+                          "(a joint position; the arm's limits are usually ±π)")
     return out
 
 

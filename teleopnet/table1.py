@@ -45,7 +45,6 @@ from typing import Any
 
 import numpy as np
 
-from teleopnet.argtypes import int_at_least
 from teleopnet.errors import ConfigError
 
 CONSTANT = "push-release-wrong-model"
@@ -405,10 +404,6 @@ def plot(table: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def _jobs(text: str) -> int:
-    return int_at_least(1, text)
-
-
 def cmd_table1(args: argparse.Namespace) -> int:
     from teleopnet.laws import get_law
 
@@ -432,7 +427,7 @@ def cmd_table1(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``teleop table1`` on the ``teleop`` command's subparsers."""
-    from teleopnet.argtypes import positive_float
+    from teleopnet.argtypes import jobs, sim_seconds
 
     p = subparsers.add_parser(
         "table1", help="run every scheme under constant and variable delay: Table 1 reproduced",
@@ -441,9 +436,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                     "differing cell explained, plus transient figures.")
     p.add_argument("--json", action="store_true", help="print the table as one JSON object")
     p.add_argument("--out", metavar="DIR", help="also write DIR/table1.json and DIR/table1.png")
-    p.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1),
+    p.add_argument("--jobs", type=jobs, default=min(2, os.cpu_count() or 1),
                    help="worker processes (default: 2)")
-    p.add_argument("--duration", type=positive_float, metavar="S",
+    p.add_argument("--duration", type=sim_seconds, metavar="S",
                    help="simulated seconds per run (default: the scenarios' 8 s)")
     p.add_argument("--controller", action="append", metavar="NAME",
                    help="only this law (repeatable; default: every registered law)")

@@ -99,8 +99,8 @@ REASONS = (
     "side", "fields", "dimension", "non_finite", "range",
     # stream checks (Decoder)
     "replay", "old_seq", "old_epoch", "time_backwards", "time_future",
-    # signed packets (teleopnet.auth)
-    "unsigned", "bad_tag", "auth_mismatch",
+    # signed packets (teleopnet.auth); ``signed``: a signed packet at a site without a key
+    "unsigned", "bad_tag", "auth_mismatch", "signed",
 )
 
 
@@ -170,6 +170,10 @@ def _unpack(data: Any, trailer_ok: bool = False) -> dict[Any, Any]:
             max_array_len=MAX_DOF, max_map_len=MAX_MAP_LEN,
         )
     except msgpack.ExtraData as e:
+        if len(e.extra) == TRAILER_BYTES and not trailer_ok:
+            raise WireError("signed", "the peer signs its packets (it runs with --key-file) and "
+                                      "this site has no key: give both sites the same "
+                                      "--key-file") from None
         if not (trailer_ok and len(e.extra) == TRAILER_BYTES):
             raise WireError("not_msgpack", f"not a valid msgpack packet ({len(e.extra)} bytes "
                                            "after the map)") from None
@@ -341,7 +345,12 @@ class Decoder:
     def _decode(self, data: Any, t_recv_s: float | None) -> Packet:
         if self.auth is not None:
             check_bytes(data)
-            body, t_ep, t_seq = self.auth.verify(bytes(data))  # before msgpack reads a byte
+            try:
+                body, t_ep, t_seq = self.auth.verify(bytes(data))  # before msgpack reads a byte
+            except WireError as e:
+                if e.reason == "bad_tag" and "bad_tag" not in self.stats.rejected_by_reason:
+                    self._diagnose_unsigned(data)  # the first one only: its message is shown
+                raise
             self._check_stream(t_ep, t_seq)
             ep, pkt = decode_full(body, session=self.session, expect_side=self.expect_side,
                                   fields=self.fields, n=self.n)
@@ -355,6 +364,18 @@ class Decoder:
         self._check_time(ep, pkt, t_recv_s)
         self._commit(ep, pkt, t_recv_s)
         return pkt
+
+    def _diagnose_unsigned(self, data: Any) -> None:
+        """A packet that failed the tag check but is a whole valid unsigned packet: the peer
+        runs without the key (a clearer ``bad_tag`` message than a forgery's)."""
+        try:
+            decode_full(data, session=self.session, expect_side=self.expect_side,
+                        fields=self.fields, n=self.n)
+        except Exception:
+            return
+        raise WireError("bad_tag", "the peer does not sign its packets (it runs without "
+                                   "--key-file) and this site requires a signature: give both "
+                                   "sites the same --key-file")
 
     def _check_stream(self, ep: int, seq: int) -> None:
         if ep < self._ep:

@@ -32,6 +32,7 @@ import contextlib
 import ctypes
 import ctypes.util
 import json
+import math
 import signal
 import socket
 import subprocess
@@ -683,7 +684,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             console.print(f"teleop demo: remote listening on [bold]{ep}[/] — other peers can "
                           f"join with --connect {_connectable(ep)} (session {o.session!r})")
 
-    last_print = [0.0]
+    last_print = [-math.inf]  # not in a terminal: a line when the run starts, then every 5 s
 
     def on_tick(el: float, procs: list[Proc]) -> bool:
         stop["started"] = True  # from here a stop signal ends the run with its summary

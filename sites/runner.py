@@ -286,6 +286,13 @@ def safety_summary(site: Any) -> dict[str, Any] | None:
             "nonfinite": sm.nonfinite}
 
 
+def _knows_nonce(alive: Any, nonce: bytes | None) -> bool:
+    """Signed packets: whether the peer's receiver nonce is known (else they are refused)."""
+    from teleopnet.auth import NO_NONCE
+
+    return nonce is None or alive.peer_nonce != NO_NONCE
+
+
 def _matched(pub: Any) -> bool:
     ms = pub.matching_status
     return bool(getattr(ms, "matching", ms))
@@ -306,7 +313,7 @@ def run(side: str, argv: Sequence[str] | None = None) -> int:
 
 def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     from teleopnet import transport
-    from teleopnet.auth import Authenticator, key_file_warning
+    from teleopnet.auth import Authenticator, key_file_warning, new_nonce
     from teleopnet.rt_clock import Histogram, RtClock, set_timer_slack, try_sched_fifo
     from teleopnet.wire import PROCESS_EPOCH, Decoder, WireError, encode
 
@@ -316,6 +323,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     if args.log_every < 1:
         raise ConfigError(f"--log-every {args.log_every}: must be >= 1")
     auth = Authenticator.from_file(args.key_file) if args.key_file else None
+    nonce = new_nonce() if auth is not None else None  # this run's: the peer signs over it
     if args.key_file and (kw := key_file_warning(args.key_file)):
         print(f"{prog}: warning: {kw}", file=sys.stderr)
     sc, law, site = build_site(side, args.scenario, args.controller, args.arm, args.rate_hz,
@@ -327,7 +335,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
     n_ticks = round(args.duration * sc.rate_hz) if args.duration else None
     dec = Decoder(session=session_name, expect_side=peer, fields=site.receives, n=site.n,
-                  auth=auth)
+                  auth=auth, nonce=nonce)
     logging = args.log is not None
     rec = Recorder(site.n, ((n_ticks or 60 * round(sc.rate_hz)) // args.log_every) + 2
                    if logging else 16)
@@ -355,13 +363,15 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         link = transport.SiteLink(zs, session_name, side, direct=args.direct)
         pub, sub = link.pub, link.sub
         assert pub is not None and sub is not None
-        alive = transport.Liveliness(zs, session_name, side, watch=peer)
+        alive = transport.Liveliness(zs, session_name, side, watch=peer, nonce=nonce,
+                                     epoch=PROCESS_EPOCH)
         if args.wait_peer > 0:
             t_end = time.monotonic() + args.wait_peer
             if not _matched(pub):
                 print(f"{prog}: waiting up to {args.wait_peer:g} s for the {peer} (a subscriber "
                       f"of {link.pub_key})", file=sys.stderr, flush=True)
-            while not _matched(pub) and time.monotonic() < t_end and not stop.set:
+            while not (_matched(pub) and _knows_nonce(alive, nonce)) \
+                    and time.monotonic() < t_end and not stop.set:
                 time.sleep(0.01)
             if not _matched(pub) and not stop.set:  # (stopped while waiting: no READY, below)
                 wait_note = (f"no subscriber of {link.pub_key} after {args.wait_peer:g} s; "
@@ -410,10 +420,11 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         op_after = oplink.after_tick if oplink is not None else None
         sign = auth.sign if auth is not None else None
         peer_gone = alive.poll_gone
+        live = alive  # peer_nonce: kept current by a Zenoh callback (the peer's newest run)
 
         def send(out: Any) -> None:
             data = encode(out, session_name, side)
-            put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq))
+            put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq, live.peer_nonce))
             busy_add(mono_ns() - clock.wake_ns)  # wake → published: the sender's share of
             # the one-way latency
 
@@ -508,6 +519,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         "peer_alive": alive.peer_alive if alive is not None else None,
         "peer_token_events": ({"put": alive.puts, "delete": alive.deletes}
                               if alive is not None else None),
+        "peer_nonces_seen": alive.peer_nonces_seen if alive is not None and auth else None,
         "safety": safety_summary(site),
         "tdpa": ({"dissipated_J": site.tdpa.dissipated_J, "active_ticks": site.tdpa.active_ticks,
                   "observed_J": site.tdpa.observed_J()} if site.tdpa is not None else None),

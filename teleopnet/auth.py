@@ -1,16 +1,30 @@
 """Packet authentication with a pre-shared key (``--key-file``): HMAC-SHA256 over every packet.
 
-A signed packet is the wire format's msgpack map followed by a fixed 48-byte trailer::
+A signed packet is the wire format's msgpack map followed by a fixed 64-byte trailer::
 
-    body (msgpack map) || epoch (u64, big-endian) || seq (u64, big-endian) || tag (32 bytes)
-    tag = HMAC-SHA256(key, DOMAIN || epoch || seq || body)
+    body (msgpack map) || nonce (16 bytes) || epoch (u64, big-endian) || seq (u64, big-endian)
+        || tag (32 bytes)
+    tag = HMAC-SHA256(key, DOMAIN || nonce || epoch || seq || body)
 
 The receiver (``wire.Decoder`` with an :class:`Authenticator`) checks the tag over the whole
-packet with a constant-time comparison *before* msgpack reads a byte, then runs its replay window
-on the trailer's (epoch, seq), decodes, and requires the header to carry the same epoch and
-sequence number. A packet without a valid tag is counted (``unsigned`` when it is too short to
-carry a trailer, ``bad_tag`` otherwise) and dropped. The epoch (the sender's start time) makes
-a recording of an earlier run useless: its epoch is older than the current one (``old_epoch``).
+packet with a constant-time comparison *before* msgpack reads a byte, then that the packet was
+signed over *its own* nonce, then runs its replay window on the trailer's (epoch, seq), decodes,
+and requires the header to carry the same epoch and sequence number. A packet without a valid
+tag is counted (``unsigned`` when it is too short to carry a trailer, ``bad_tag`` otherwise) and
+dropped. The epoch (the sender's start time) makes a recording of an earlier run of the
+*sender* useless: its epoch is older than the current one (``old_epoch``).
+
+The receiver's nonce closes the window the epoch leaves open: right after the *receiver*
+restarts it has no epoch to compare with, so a recording of the genuine sender would be accepted
+until the sender's newer epoch arrives. Each site draws a fresh random nonce
+(:func:`new_nonce`, 16 bytes from ``os.urandom``) when it starts and announces it as a Zenoh
+liveliness token (``teleop/<session>/<side>/nonce/<epoch>/<hex>``, see
+``teleopnet.transport.Liveliness``); the peer signs every packet over the newest nonce it has seen
+(:data:`NO_NONCE` before it has seen one). A packet signed over another nonce — anything
+recorded before the receiver's restart, or sent before the sender saw the new token — is
+``stale_nonce`` and never applied. The nonce is public (it is in the key expression): it needs
+to be fresh, not secret; the key makes it unforgeable. The proxy, which has no nonce of its
+own, checks the tag only (``verify`` accepts any nonce).
 
 The key file holds the key itself: any bytes, at least :data:`MIN_KEY_BYTES` of them after
 stripping surrounding whitespace (``openssl rand -hex 32 > teleop.key`` makes a good one). It is
@@ -30,13 +44,24 @@ from pathlib import Path
 from teleopnet.errors import ConfigError
 from teleopnet.wire import TRAILER_BYTES, WireError
 
-__all__ = ["MIN_KEY_BYTES", "Authenticator", "load_key"]
+__all__ = ["MIN_KEY_BYTES", "NONCE_BYTES", "NO_NONCE", "Authenticator", "load_key", "new_nonce"]
 
 MIN_KEY_BYTES = 16
 MAX_KEY_BYTES = 4096
-DOMAIN = b"teleopnet/hmac-sha256/v1\x00"
-_U64 = struct.Struct(">QQ")
+DOMAIN = b"teleopnet/hmac-sha256/v2\x00"  # v2: the receiver's nonce in the signed trailer
+NONCE_BYTES = 16
+NO_NONCE = bytes(NONCE_BYTES)  # signed before the receiver's nonce was known: never accepted
+_HEAD = struct.Struct(f">{NONCE_BYTES}sQQ")
 _TAG = 32
+assert _HEAD.size + _TAG == TRAILER_BYTES
+
+
+def new_nonce() -> bytes:
+    """A fresh random receiver nonce (never :data:`NO_NONCE`)."""
+    while True:
+        n = os.urandom(NONCE_BYTES)
+        if n != NO_NONCE:
+            return n
 
 
 def load_key(path: str) -> bytes:
@@ -101,13 +126,20 @@ class Authenticator:
         h.update(body)
         return h.digest()
 
-    def sign(self, body: bytes, epoch: int, seq: int) -> bytes:
-        """``body`` with its trailer (epoch, seq, tag). About 2 µs."""
-        head = _U64.pack(epoch, seq)
+    def sign(self, body: bytes, epoch: int, seq: int, nonce: bytes = NO_NONCE) -> bytes:
+        """``body`` with its trailer (the receiver's ``nonce``, epoch, seq, tag). About 2 µs."""
+        head = _HEAD.pack(nonce, epoch, seq)
         return body + head + self._tag(head, body)
 
     def verify(self, data: bytes) -> tuple[bytes, int, int]:
-        """(body, epoch, seq) of a signed packet; :class:`WireError` if its tag is not valid."""
+        """(body, epoch, seq) of a signed packet, over whatever nonce; :class:`WireError` if
+        its tag is not valid."""
+        body, _, epoch, seq = self.verify_full(data)
+        return body, epoch, seq
+
+    def verify_full(self, data: bytes) -> tuple[bytes, bytes, int, int]:
+        """(body, nonce, epoch, seq) of a signed packet; :class:`WireError` if its tag is not
+        valid (the caller compares the nonce with its own)."""
         if len(data) <= TRAILER_BYTES:
             raise WireError("unsigned", f"packet of {len(data)} bytes carries no signature "
                                         "(is the sender running with the same --key-file?)")
@@ -116,5 +148,5 @@ class Authenticator:
         if not hmac.compare_digest(self._tag(head, body), data[-_TAG:]):
             raise WireError("bad_tag", "packet signature does not match the key (a sender "
                                        "without the same --key-file, or a tampered packet)")
-        epoch, seq = _U64.unpack(head)
-        return body, epoch, seq
+        nonce, epoch, seq = _HEAD.unpack(head)
+        return body, nonce, epoch, seq

@@ -57,6 +57,7 @@ __all__ = [
     "close_quietly",
     "feedback_key",
     "in_key",
+    "nonce_key",
     "open_session",
     "out_key",
     "peer_of",
@@ -140,6 +141,17 @@ def setpoint_key(session: str) -> str:
 def feedback_key(session: str) -> str:
     """Where the local site publishes what the operator's hand feels."""
     return f"teleop/{check_session_name(session)}/operator/feedback"
+
+
+def nonce_key(session: str, side: str, epoch: int | None = None, nonce: bytes | None = None
+              ) -> str:
+    """The liveliness token announcing ``side``'s receiver nonce (``teleopnet.auth``):
+    ``teleop/<session>/<side>/nonce/<epoch>/<hex>``; without ``epoch`` the key expression of
+    all of them."""
+    base = f"teleop/{check_session_name(session)}/{side}/nonce"
+    if epoch is None or nonce is None:
+        return f"{base}/*/*"
+    return f"{base}/{epoch}/{nonce.hex()}"
 
 
 def check_endpoint(endpoint: str, flag: str = "endpoint") -> str:
@@ -249,10 +261,19 @@ class Liveliness:
     so ``poll_gone(t)`` — cheap, non-blocking, called by the loop — tells when the peer process
     is gone. A drop counts once the token stayed away for ``grace_s`` (Zenoh may withdraw and
     re-announce a token while the peers re-mesh, e.g. when one of them restarts).
-    ``peer_alive``: True while the token is present, False after it went, None unknown."""
+    ``peer_alive``: True while the token is present, False after it went, None unknown.
+
+    With ``nonce`` (signed packets, ``teleopnet.auth``) it also declares the token
+    ``nonce_key(session, side, epoch, nonce)`` and, with ``watch``, follows the peer's: a Zenoh
+    callback keeps ``peer_nonce`` (what our packets are signed over) at the nonce of the peer's
+    newest live run (the highest epoch; a killed run's token may linger until its lease ends).
+    The loop only reads the attribute."""
 
     def __init__(self, session: zenoh.Session, name: str, side: str, *,
-                 watch: str | None = None, grace_s: float = 0.03) -> None:
+                 watch: str | None = None, grace_s: float = 0.03,
+                 nonce: bytes | None = None, epoch: int = 0) -> None:
+        from teleopnet.auth import NO_NONCE
+
         self.key = alive_key(name, side)
         self.peer_key = alive_key(name, watch) if watch else None
         self.grace_s = grace_s
@@ -262,8 +283,19 @@ class Liveliness:
         self._gone_since: float | None = None
         self.token: Any = None
         self.sub: Any = None
+        self.nonce_token: Any = None
+        self.nonce_sub: Any = None
+        self.peer_nonce: bytes = NO_NONCE  #: the peer's current receiver nonce (read by send)
+        self.peer_nonces_seen = 0  #: nonce announcements of the peer (one per run)
+        self._peer_nonces: dict[int, bytes] = {}  # live tokens: epoch → nonce
         try:
             self.token = session.liveliness().declare_token(self.key)
+            if nonce is not None:
+                self.nonce_token = session.liveliness().declare_token(
+                    nonce_key(name, side, epoch, nonce))
+                if watch:
+                    self.nonce_sub = session.liveliness().declare_subscriber(
+                        nonce_key(name, watch), self._on_nonce, history=True)
             if self.peer_key is not None:
                 self.sub = session.liveliness().declare_subscriber(
                     self.peer_key, zenoh.handlers.RingChannel(16), history=True)
@@ -271,6 +303,24 @@ class Liveliness:
             self.close()
             raise TransportError(f"cannot declare the liveliness token {self.key}: {_zerr(e)}"
                                  ) from None
+
+    def _on_nonce(self, sample: Any) -> None:
+        """(Zenoh thread) a peer nonce token appeared or went."""
+        try:
+            *_, ep_text, hex_text = str(sample.key_expr).split("/")
+            ep, nonce = int(ep_text), bytes.fromhex(hex_text)
+        except ValueError:
+            return  # not one of ours
+        if sample.kind == zenoh.SampleKind.PUT:
+            if len(nonce) != len(self.peer_nonce):
+                return
+            if ep not in self._peer_nonces:
+                self.peer_nonces_seen += 1
+            self._peer_nonces[ep] = nonce
+        else:
+            self._peer_nonces.pop(ep, None)
+        if self._peer_nonces:  # the newest live run; when none is live, keep the last one
+            self.peer_nonce = self._peer_nonces[max(self._peer_nonces)]
 
     def poll_gone(self, t_s: float) -> bool:
         """Drain the peer-token events (``t_s``: the caller's clock); True once, when the token
@@ -297,8 +347,8 @@ class Liveliness:
         return False
 
     def close(self) -> None:
-        close_quietly(self.sub, self.token)
-        self.sub = self.token = None
+        close_quietly(self.nonce_sub, self.sub, self.nonce_token, self.token)
+        self.sub = self.token = self.nonce_sub = self.nonce_token = None
 
 
 class SiteLink:

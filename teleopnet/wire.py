@@ -33,12 +33,14 @@ sender time (``time_backwards``) and must not claim that more sender time has pa
 newest packet than receiver time plus ``max_ahead_s`` (``time_future``; after
 :data:`FUTURE_RESYNC` such packets in a row the jump is accepted: the delay really dropped).
 
-Signed packets (``teleopnet.auth``, ``--key-file``): ``msgpack map || epoch (8 bytes) || seq (8
-bytes) || HMAC-SHA256 tag (32 bytes)``. With a key the :class:`Decoder` verifies the tag over
-everything before it *before* msgpack sees a byte (``unsigned``/``bad_tag``), runs the replay
-window on the trailer's (epoch, seq), then decodes and requires the header to carry the same
-epoch and sequence number (``auth_mismatch``). :func:`peek_header` reads the header of a signed
-packet without the key (the proxy forwards the bytes untouched).
+Signed packets (``teleopnet.auth``, ``--key-file``): ``msgpack map || receiver nonce (16 bytes) ||
+epoch (8 bytes) || seq (8 bytes) || HMAC-SHA256 tag (32 bytes)``. With a key the :class:`Decoder`
+verifies the tag over everything before it *before* msgpack sees a byte (``unsigned``/
+``bad_tag``), then (given its own ``nonce``) that the packet was signed over it
+(``stale_nonce``), runs the replay window on the trailer's (epoch, seq), then decodes and
+requires the header to carry the same epoch and sequence number (``auth_mismatch``).
+:func:`peek_header` reads the header of a signed packet without the key (the proxy forwards the
+bytes untouched).
 """
 
 from __future__ import annotations
@@ -88,8 +90,8 @@ MAX_AHEAD_S = 1.0
 FUTURE_RESYNC = 200
 #: the sender's epoch may be at most this far ahead of the receiver's wall clock (ns)
 _EPOCH_AHEAD_NS = 86_400 * 10**9
-#: length of the trailer of a signed packet: epoch, seq, tag
-TRAILER_BYTES = 8 + 8 + 32
+#: length of the trailer of a signed packet: the receiver's nonce, epoch, seq, tag
+TRAILER_BYTES = 16 + 8 + 8 + 32
 #: this process's epoch (see the table above)
 PROCESS_EPOCH = time.time_ns()
 
@@ -99,8 +101,10 @@ REASONS = (
     "side", "fields", "dimension", "non_finite", "range",
     # stream checks (Decoder)
     "replay", "old_seq", "old_epoch", "time_backwards", "time_future",
-    # signed packets (teleopnet.auth); ``signed``: a signed packet at a site without a key
-    "unsigned", "bad_tag", "auth_mismatch", "signed",
+    # signed packets (teleopnet.auth); ``signed``: a signed packet at a site without a key;
+    # ``stale_nonce``: signed over another nonce than this receiver's (a replay of a recording
+    # made before it restarted, or a sender that has not yet seen its new nonce)
+    "unsigned", "bad_tag", "auth_mismatch", "signed", "stale_nonce",
 )
 
 
@@ -305,16 +309,19 @@ class Decoder:
 
     __slots__ = ("_ep", "_future_run", "_max_seq", "_seen", "_t_recv", "_t_send", "auth",
                  "expect_side",
-                 "fields", "max_ahead_s", "n", "new_epoch", "session", "stats", "window")
+                 "fields", "max_ahead_s", "n", "new_epoch", "nonce", "session", "stats",
+                 "window")
 
     def __init__(self, *, session: str, expect_side: str, fields: Sequence[str], n: int,
                  auth: Any = None, window: int = REPLAY_WINDOW,
-                 max_ahead_s: float = MAX_AHEAD_S) -> None:
+                 max_ahead_s: float = MAX_AHEAD_S, nonce: bytes | None = None) -> None:
         self.session = session
         self.expect_side = expect_side
         self.fields = tuple(fields)
         self.n = n
         self.auth = auth  #: a ``teleopnet.auth.Authenticator`` or None
+        #: this receiver's nonce (with ``auth``): packets signed over another are refused
+        self.nonce = nonce
         self.window = window
         self.max_ahead_s = max_ahead_s
         self.stats = WireStats()
@@ -345,12 +352,16 @@ class Decoder:
     def _decode(self, data: Any, t_recv_s: float | None) -> Packet:
         if self.auth is not None:
             check_bytes(data)
-            try:
-                body, t_ep, t_seq = self.auth.verify(bytes(data))  # before msgpack reads a byte
+            try:  # before msgpack reads a byte
+                body, nonce, t_ep, t_seq = self.auth.verify_full(bytes(data))
             except WireError as e:
                 if e.reason == "bad_tag" and "bad_tag" not in self.stats.rejected_by_reason:
                     self._diagnose_unsigned(data)  # the first one only: its message is shown
                 raise
+            if self.nonce is not None and nonce != self.nonce:
+                raise WireError("stale_nonce", "packet signed for another run of this site (a "
+                                               "replayed recording, or a sender that has not "
+                                               "yet seen this site's new nonce)")
             self._check_stream(t_ep, t_seq)
             ep, pkt = decode_full(body, session=self.session, expect_side=self.expect_side,
                                   fields=self.fields, n=self.n)

@@ -249,7 +249,8 @@ def test_signed_hostile_packets_tampered_unsigned_and_replayed() -> None:
         return bytes(b)
 
     good3 = wire_of(g[3], auth)
-    forged_seq = good3[:-TRAILER_BYTES] + struct.pack(">QQ", EPOCH, 99) + good3[-32:]
+    forged_seq = (good3[:-TRAILER_BYTES + 16] + struct.pack(">QQ", EPOCH, 99)  # nonce kept
+                  + good3[-32:])
     # a validly signed packet whose header disagrees with the signed trailer
     mismatch = auth.sign(encode(Packet(50, 0.05, g[3].payload), SESSION, "local", EPOCH), EPOCH,
                          51)

@@ -103,7 +103,9 @@ def test_rogue_flood_cannot_move_the_remote_arm(with_key: bool, procs: Any,
         # way: congestion control DROP, the 64-sample ring; how much depends on the load)
         assert by.get("bad_tag", 0) >= 0.3 * sent["unsigned"] and by["bad_tag"] >= 1000
         assert by.get("replay", 0) + by.get("old_seq", 0) >= 100
-        assert set(by) <= {"bad_tag", "replay", "old_seq"}
+        # (stale_nonce: the local's first packets, before it saw the remote's nonce token)
+        assert set(by) <= {"bad_tag", "replay", "old_seq", "stale_nonce"}
+        assert by.get("stale_nonce", 0) < 100
         # no replay was accepted (each genuine packet at most once) and the local still drives
         assert 0.8 * ls["sent"] <= rs["received"] <= ls["sent"]
         assert d_r <= d_l + 0.05  # no farther than the local commands

@@ -525,6 +525,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                   "observed_J": site.tdpa.observed_J()} if site.tdpa is not None else None),
         "final_q": site.q.tolist(),
         "t0_mono_ns": clock.t0_ns,
+        "last_deadline_ns": clock.deadline_ns if clock.ticks else None,  # the grid's last point
         "timer_slack_1ns": timer_slack,
         "sched_fifo": bool(args.sched_fifo) and fifo_note is None,
         "stop_signal": stop.signal,

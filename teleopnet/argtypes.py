@@ -112,6 +112,11 @@ def run_seconds(text: str) -> float:
                      unit=" seconds (a day at most; without --duration it runs until Ctrl-C)")
 
 
+def soak_minutes(text: str) -> float:
+    """Minutes of ``teleop bench soak``: (0, :data:`MAX_RUN_S` / 60]."""
+    return _in_range(text, 0.0, MAX_RUN_S / 60, lo_open=True, unit=" minutes")
+
+
 def wait_seconds(text: str) -> float:
     """A wait: [0, :data:`MAX_RUN_S`]."""
     return _in_range(text, 0.0, MAX_RUN_S, lo_open=False, unit=" seconds")

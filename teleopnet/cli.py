@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from teleopnet.argtypes import nonneg_int, sim_seconds
+from teleopnet.argtypes import nonneg_int, sim_seconds, soak_minutes
 from teleopnet.errors import TeleopError
 
 
@@ -48,17 +48,21 @@ def build_parser() -> argparse.ArgumentParser:
         importlib.import_module(module).add_parser(sub)
 
     b = sub.add_parser("bench", help="benchmarks that print figures")
-    b.add_argument("what", choices=["sim", "rt"],
+    b.add_argument("what", choices=["sim", "rt", "soak"],
                    help="sim: lockstep real-time factor; rt: local + proxy + remote in real "
                         "time (jitter, late ticks, CPU, added latency vs bare Zenoh, proxy "
-                        "release error), normal scheduler and SCHED_FIFO")
+                        "release error), normal scheduler and SCHED_FIFO; soak: a long run "
+                        "with recording and the dashboard (RSS, fds, tick grid drift, counter "
+                        "consistency, recording size)")
+    b.add_argument("--minutes", type=soak_minutes, default=2.0, metavar="M",
+                   help="soak: minutes to run (default 2)")
     b.add_argument("--duration", type=sim_seconds,
                    help="sim: simulated seconds per case (default 5); rt: seconds per run "
                         "(default 30)")
     b.add_argument("--sched", choices=["both", "normal", "fifo"], default="both",
                    help="rt: which scheduler(s) to run the sites' loops under (default: both)")
-    b.add_argument("--json", action="store_true", help="rt: print the figures as one JSON "
-                                                       "object")
+    b.add_argument("--json", action="store_true", help="rt, soak: print the figures as one "
+                                                       "JSON object")
     return p
 
 
@@ -192,6 +196,10 @@ def _print_summary(m: dict[str, Any]) -> None:
 def cmd_bench(args: argparse.Namespace) -> int:
     from teleopnet.bench import bench_rt, bench_sim
 
+    if args.what == "soak":
+        from teleopnet.soak import cmd_soak
+
+        return cmd_soak(args.minutes, args.json)
     if args.what == "rt":
         modes = {"both": (False, True), "normal": (False,), "fifo": (True,)}[args.sched]
         out = bench_rt(args.duration or 30.0, modes, json_out=args.json)

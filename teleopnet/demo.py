@@ -493,7 +493,7 @@ SITE_KEYS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p5
              "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "tick_busy_p50_us",
              "tick_busy_p99_us", "cpu_percent", "sent",
              "received", "rejected", "rejected_by_reason", "ignored_old", "waves_lost_ticks",
-             "sched_fifo", "fault")
+             "sched_fifo", "fault", "coupled", "t0_mono_ns", "last_deadline_ns", "rate_hz")
 
 
 def analyze(local_log: Path, remote_log: Path, ground_truth: Path | None,

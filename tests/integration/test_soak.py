@@ -1,0 +1,34 @@
+"""``teleop bench soak`` (issue 13, part 2): the demo pair with recording and the dashboard,
+watched for slow failures. CI runs a 1-minute case (the suite's time: 2 minutes of three
+real-time processes on a 2-core machine is too much for every run; the 60-minute figures are
+in the README), asserting the relations that must hold whatever the length: no fd growth, a
+bounded RSS growth after the warm-up, every grid point of each site's tick grid accounted for,
+the per-direction counters consistent, the recordings' size as predicted from their rate."""
+
+from __future__ import annotations
+
+import pytest
+
+from teleopnet.soak import print_soak, run_soak
+
+pytestmark = pytest.mark.integration
+
+
+def test_soak_one_minute_relations() -> None:
+    out = run_soak(1.0, sample_s=2.0, warmup_s=20.0)
+    print_soak(out)
+    assert out["fault"] is None and set(out["exit_codes"].values()) == {0}, out["exit_codes"]
+    assert set(out["processes"]) == {"teleop-remote", "teleop-netem", "teleop-local",
+                                     "teleop-dash"}
+    for name, p in out["processes"].items():
+        # a per-tick leak of 100 bytes would be 4 MB in these 40 s
+        assert p["rss_growth_after_warmup_mb"] < 10.0, (name, p)
+        assert p["fds_max_after_warmup"] <= p["fds_at_warmup"] + 2, (name, p)
+    for side, s in out["sites"].items():
+        assert s["ticks_plus_skipped"] == s["grid_points"], (side, s)
+    for d, c in out["channel"].items():
+        assert c["consistent"], (d, c)
+        assert c["delivered"] > 0.8 * (c["sent"] - c["not_reaching_proxy"]), (d, c)
+    for f in ("local.mcap", "remote.mcap", "proxy.mcap"):
+        r = out["recording"][f]
+        assert r["exists"] and 0.7 <= r["ratio"] <= 1.4, (f, r)

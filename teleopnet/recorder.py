@@ -100,15 +100,19 @@ def json_bytes(obj: Any) -> bytes:
 class RecorderStats:
     queued: int = 0
     written: int = 0
-    dropped: int = 0
+    dropped: int = 0  # not recorded: full queue, or after the recording stopped
     max_queue: int = 0
     bytes: int = 0
     errors: int = 0
     error: str | None = None
+    lost_after_stop: int = 0  # of ``dropped``: messages after a write error stopped it
+    stopped_at_written: int | None = None  # messages in the file when a write error stopped it
 
     def as_dict(self) -> dict[str, Any]:
         return {"queued": self.queued, "written": self.written, "dropped": self.dropped,
-                "max_queue": self.max_queue, "bytes": self.bytes, "error": self.error}
+                "max_queue": self.max_queue, "bytes": self.bytes, "error": self.error,
+                "stopped": self.stopped_at_written is not None,
+                "lost_after_stop": self.lost_after_stop}
 
 
 class McapRecorder:
@@ -116,12 +120,13 @@ class McapRecorder:
 
     def __init__(self, path: str | Path, *, queue_capacity: int = QUEUE_CAPACITY,
                  chunk_size: int = CHUNK_SIZE, poll_s: float = 0.02,
-                 compression: str = "zstd") -> None:
+                 compression: str = "zstd", label: str = "teleop") -> None:
         self.path = Path(path)
         self.capacity = int(queue_capacity)
         self.chunk_size = chunk_size
         self.poll_s = poll_s
         self.compression = compression
+        self.label = label  # the program named in the one message of a write error
         self.stats = RecorderStats()
         self._q: deque[tuple[int, int, Any]] = deque()
         self._channels: list[tuple[str, str]] = []  # (topic, schema kind)
@@ -178,6 +183,8 @@ class McapRecorder:
         q = self._q
         if len(q) >= self.capacity or self.closed:
             self.stats.dropped += 1
+            if self.stats.stopped_at_written is not None:
+                self.stats.lost_after_stop += 1
             return False
         q.append((channel, log_time_ns, item))
         return True
@@ -199,6 +206,8 @@ class McapRecorder:
                 data = enc(item) if enc is not None else item
                 w.add_message(ids[ch], log_time=t_ns, data=data, publish_time=t_ns,
                               sequence=st.written)
+            except OSError:  # the file, not the item: stop (``_run``)
+                raise
             except Exception as e:  # a bad item must not kill the recording
                 st.errors += 1
                 if st.error is None:
@@ -216,11 +225,28 @@ class McapRecorder:
             try:
                 self._drain()
             except OSError as e:  # disk full ...: stop writing, keep the loop running
-                self.stats.error = f"writing {self.path}: {e.strerror or e}"
-                self.closed = True
+                self._stopped(e)
                 return
         with contextlib.suppress(OSError):
             self._drain()
+
+    def _stopped(self, e: OSError) -> None:
+        """(writer thread) A write failed (disk full, I/O error): stop recording for good, say
+        so once; the loop goes on, what it puts from now is counted (``lost_after_stop``)."""
+        import sys
+
+        st = self.stats
+        st.error = f"writing {self.path}: {e.strerror or e}"
+        st.stopped_at_written = st.written
+        self.closed = True
+        lost = len(self._q)
+        self._q.clear()
+        st.dropped += lost
+        st.lost_after_stop += lost
+        print(f"{self.label}: recording stopped: {st.error}; the control loop goes on, "
+              f"{st.written} messages are in the file (teleop report reads it up to the last "
+              "complete chunk); later ones are counted in recorder.lost_after_stop",
+              file=sys.stderr, flush=True)
 
     def close(self, summary: dict[str, Any] | None = None) -> dict[str, Any]:
         """Stop the thread, write what is queued, the ``summary`` metadata and the MCAP
@@ -231,7 +257,11 @@ class McapRecorder:
         self.closed = True
         self.stats.queued = self.stats.written + len(self._q)
         w = self._writer
-        if w is not None:
+        if w is not None and self.stats.stopped_at_written is not None:  # the disk is full:
+            with contextlib.suppress(OSError, ValueError):  # leave the file as it is
+                self._fh.close()
+            self._writer = None
+        elif w is not None:
             try:
                 if summary is not None:
                     w.add_metadata("summary", {"json": json.dumps(summary,

@@ -335,10 +335,10 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
     n_ticks = round(args.duration * sc.rate_hz) if args.duration else None
     dec = Decoder(session=session_name, expect_side=peer, fields=site.receives, n=site.n,
-                  auth=auth, nonce=nonce)
+                  auth=auth, nonce=nonce, min_interval_s=0.95 * dt)
     logging = args.log is not None
-    rec = Recorder(site.n, ((n_ticks or 60 * round(sc.rate_hz)) // args.log_every) + 2
-                   if logging else 16)
+    prealloc = min(n_ticks or 60 * round(sc.rate_hz), 600 * round(sc.rate_hz))  # it grows
+    rec = Recorder(site.n, (prealloc // args.log_every) + 2 if logging else 16)
     timer_slack = set_timer_slack(1)
 
     record_path = None

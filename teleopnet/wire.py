@@ -100,7 +100,7 @@ REASONS = (
     "not_bytes", "too_large", "not_msgpack", "not_map", "version", "keys", "type", "session",
     "side", "fields", "dimension", "non_finite", "range",
     # stream checks (Decoder)
-    "replay", "old_seq", "old_epoch", "time_backwards", "time_future",
+    "replay", "old_seq", "old_epoch", "time_backwards", "time_future", "too_fast",
     # signed packets (teleopnet.auth); ``signed``: a signed packet at a site without a key;
     # ``stale_nonce``: signed over another nonce than this receiver's (a replay of a recording
     # made before it restarted, or a sender that has not yet seen its new nonce)
@@ -309,12 +309,13 @@ class Decoder:
 
     __slots__ = ("_ep", "_future_run", "_max_seq", "_seen", "_t_recv", "_t_send", "auth",
                  "expect_side",
-                 "fields", "max_ahead_s", "n", "new_epoch", "nonce", "session", "stats",
-                 "window")
+                 "fields", "max_ahead_s", "min_interval_s", "n", "new_epoch", "nonce",
+                 "session", "stats", "window")
 
     def __init__(self, *, session: str, expect_side: str, fields: Sequence[str], n: int,
                  auth: Any = None, window: int = REPLAY_WINDOW,
-                 max_ahead_s: float = MAX_AHEAD_S, nonce: bytes | None = None) -> None:
+                 max_ahead_s: float = MAX_AHEAD_S, nonce: bytes | None = None,
+                 min_interval_s: float = 0.0) -> None:
         self.session = session
         self.expect_side = expect_side
         self.fields = tuple(fields)
@@ -324,6 +325,11 @@ class Decoder:
         self.nonce = nonce
         self.window = window
         self.max_ahead_s = max_ahead_s
+        #: a packet newer than the newest must be at least this much later in sender time
+        #: (the runner: 0.95 of the control period; the genuine sender's ticks are a period apart
+        #: on its grid): a peer sending faster is cut to the nominal rate (``too_fast``) instead
+        #: of feeding the Ṫ estimator and the wave-energy budget many times per tick
+        self.min_interval_s = min_interval_s
         self.stats = WireStats()
         self.new_epoch = False
         self._ep = -1  # no packet yet
@@ -412,6 +418,11 @@ class Decoder:
         if t < self._t_send:
             raise WireError("time_backwards", f"seq {pkt.seq} has sender time {t:.6f} s, before "
                                               f"the newest packet's {self._t_send:.6f} s")
+        if t - self._t_send < self.min_interval_s:
+            raise WireError("too_fast", f"seq {pkt.seq} is {(t - self._t_send) * 1e3:.3f} ms of "
+                                        "sender time after the newest packet: the peer sends "
+                                        "faster than the control rate (run both sites at the "
+                                        "same --rate-hz)")
         if t_recv_s is not None and (t - self._t_send) - (t_recv_s - self._t_recv) \
                 > self.max_ahead_s:
             self._future_run += 1

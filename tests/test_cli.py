@@ -60,7 +60,7 @@ def test_violated_condition_warns_on_one_line(tmp_path: Path) -> None:
     (["sim", "--controller", "nope"], "unknown controller 'nope'; choose one of"),
     (["sim", "--scenario", "nope"], "unknown scenario 'nope'"),
     (["sim", "--arm", "missing.urdf"], "cannot load arm 'missing.urdf': no such file"),
-    (["sim", "--duration", "-1"], "must be a finite number > 0"),
+    (["sim", "--duration", "-1"], "must be in (0, 3600] simulated seconds"),
     (["sim", "--seed", "x"], "is not an integer"),
     (["sim", "--scenario", "/nonexistent/x.toml"], "not found"),
 ])

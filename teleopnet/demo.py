@@ -276,6 +276,10 @@ class DemoOptions:
     tdpa: bool = False
     wave_loss: str | None = None
     site_args: list[str] = field(default_factory=list)
+    #: the sites' --log and the proxy's --ground-truth (kept in memory, written at exit: the
+    #: summary's delays, Ṫ and tracking figures); off for long runs (teleop bench soak), where
+    #: they grow by ~90 MB/h per site and ~360 MB/h in the proxy
+    analysis_logs: bool = True
 
 
 @dataclass
@@ -400,6 +404,9 @@ def _run_demo(o: DemoOptions, sc: Any, law: Any, specs: Any, log_dir: Path,
     py = [sys.executable, "-m"]
     paths = {k: log_dir / f"{k}.npz" for k in ("local", "remote", "ground_truth")}
 
+    def log(name: str, flag: str) -> list[str]:  # the in-memory logs the summary is made of
+        return [flag, str(paths[name])] if o.analysis_logs else []
+
     def rec(side: str) -> list[str]:
         return ["--record", str(rec_dir / f"{side}.mcap")] if rec_dir is not None else []
     procs: list[Proc] = []
@@ -413,7 +420,7 @@ def _run_demo(o: DemoOptions, sc: Any, law: Any, specs: Any, log_dir: Path,
             flags += [x for e in o.connect for x in ("--connect", e)]
             remote = Proc("teleop-remote",
                           [*py, "sites.remote", *_common_args(o), *flags, *_site_args(o),
-                           "--log", str(paths["remote"]), *rec("remote")],
+                           *log("remote", "--log"), *rec("remote")],
                           log_dir / "remote.stderr", pass_fds=fds)
             try:
                 remote.wait_ready()
@@ -439,13 +446,13 @@ def _run_demo(o: DemoOptions, sc: Any, law: Any, specs: Any, log_dir: Path,
         proxy = Proc("teleop-netem",
                      [*py, "netem.proxy", *_common_args(o), "--connect", ep,
                       *(["--listen", to_proxy[1]] if to_proxy else []), *proxy_args(o),
-                      "--ground-truth", str(paths["ground_truth"]), *rec("proxy")],
+                      *log("ground_truth", "--ground-truth"), *rec("proxy")],
                      log_dir / "proxy.stderr", pass_fds=fds)
         procs.append(proxy)
         proxy.wait_ready()
         local = Proc("teleop-local",
                      [*py, "sites.local", *_common_args(o), "--connect", ep, *to_proxy,
-                      *_site_args(o), "--wait-peer", "15", "--log", str(paths["local"]),
+                      *_site_args(o), "--wait-peer", "15", *log("local", "--log"),
                       *rec("local")],
                      log_dir / "local.stderr", pass_fds=fds)
         procs.append(local)

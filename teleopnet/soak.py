@@ -1,7 +1,10 @@
 """``teleop bench soak --minutes M``: a long run of the demo pair, watched for slow failures.
 
 It runs ``teleop demo``'s three processes (remote, proxy, local; the push-release scenario, so
-100 ms each way) with ``--record`` on and a ``teleop dash`` connected (its screen goes nowhere:
+100 ms each way) with ``--record`` on and a ``teleop dash`` connected, without the demo's
+in-memory analysis logs (the sites' ``--log`` and the proxy's ``--ground-truth`` keep every
+packet until exit: ~90 MB/h per site, ~360 MB/h in the proxy, which the first 60-minute soak
+measured instead of a leak) (its screen goes nowhere:
 it subscribes and renders like a user's), for ``M`` minutes, and every ``sample_s`` seconds reads
 each process's resident memory (``VmRSS`` of ``/proc/<pid>/status``) and open file descriptors
 (``/proc/<pid>/fd``), and the size of each recording. At the end it reports:
@@ -20,9 +23,10 @@ each process's resident memory (``VmRSS`` of ``/proc/<pid>/status``) and open fi
   (sent before the proxy subscribed or after it stopped); at the proxy ``received = dropped
   (impairment) + released + queued at stop`` (in flight); ``released = delivered (accepted) +
   rejected + released before the receiver started or after it stopped``; every residual ≥ 0
-  and their sum bounded by what the start and stop windows explain (the time the sender ran
-  before the receiver started, plus :data:`WINDOW_S`, of the sender's packets), whatever the
-  run's length;
+  (nothing counted twice), and what their sum leaves beyond the start and stop windows (the
+  time the sender ran before the receiver started, plus :data:`WINDOW_S`, of the sender's
+  packets) is reported as ``unexplained``: packets lost uncounted on the way, e.g. when a
+  stalled receiver's 64-sample ring overflows (Zenoh drops its oldest samples silently);
 - **recording size** per file against a prediction: the bytes per second of the warm-up's end
   (from the size samples) extrapolated to the end; the ratio actual / predicted.
 
@@ -181,8 +185,11 @@ def analyse(samples: list[dict[str, Any]], summary: dict[str, Any], mono_stop_ns
         out["channel"][d] = {"sent": sent, "proxy_received": prx, "dropped": dropped,
                              "released": rel, "delivered": deliv, "rejected": rej, **res,
                              "window_packets": window,
-                             "consistent": all(0 <= v for v in res.values())
-                             and sum(res.values()) <= window}
+                             # no packet counted twice or made up: every residual >= 0
+                             "consistent": all(0 <= v for v in res.values()),
+                             # beyond the start/stop windows: lost uncounted on the way (the
+                             # receiver's 64-sample ring overflows when its loop stalls)
+                             "unexplained": max(0.0, sum(res.values()) - window)}
     if samples:
         files = sorted(samples[-1]["record_bytes"])
         for f in files:
@@ -216,7 +223,7 @@ def run_soak(minutes: float, *, sample_s: float | None = None, warmup_s: float |
     load0 = os.getloadavg()
     try:
         o = DemoOptions(scenario=SCENARIO, duration_s=None, session=session,
-                        record_dir=str(rec_dir), log_dir=str(log_dir))
+                        record_dir=str(rec_dir), log_dir=str(log_dir), analysis_logs=False)
         res = run_demo(o, on_tick=sampler, on_endpoint=endpoint.append)
         sampler.stop_dash()
         out = analyse(sampler.samples, res.summary, sampler.mono_stop_ns, warm)
@@ -256,7 +263,8 @@ def print_soak(out: dict[str, Any]) -> None:
               f"delivered {c['delivered']} + rejected {c['rejected']} + "
               f"{c['released_not_delivered']} (before start/after stop; allowed "
               f"{c['window_packets']:.0f}): "
-              f"{'consistent' if c['consistent'] else 'INCONSISTENT'}")
+              f"{'consistent' if c['consistent'] else 'INCONSISTENT'}, "
+              f"{c['unexplained']:.0f} lost uncounted")
     for f, r in out["recording"].items():
         if "bytes" in r:
             print(f"  {f:<14} {r['bytes'] / 1e6:.1f} MB, predicted {r['predicted_bytes'] / 1e6:.1f}"

@@ -38,7 +38,14 @@ from typing import Any
 
 import numpy as np
 
-from teleopnet.argtypes import OneLineParser, finite_float, nonneg_float, positive_float
+from teleopnet.argtypes import (
+    OneLineParser,
+    finite_float,
+    rate_hz,
+    run_seconds,
+    telemetry_hz,
+    wait_seconds,
+)
 from teleopnet.errors import ConfigError, TeleopError
 
 SIDES = ("local", "remote")
@@ -75,16 +82,16 @@ def build_parser(side: str) -> OneLineParser:
     add_zenoh_arguments(p)
     p.add_argument("--direct", action="store_true",
                    help=f"no proxy: subscribe to the {peer} site's output directly")
-    p.add_argument("--duration", type=positive_float, metavar="S",
+    p.add_argument("--duration", type=run_seconds, metavar="S",
                    help="run this many seconds, then exit (default: until SIGINT/SIGTERM)")
-    p.add_argument("--rate-hz", type=positive_float, help="control rate (default: the scenario's)")
+    p.add_argument("--rate-hz", type=rate_hz, help="control rate (default: the scenario's)")
     p.add_argument("--phase-offset-s", type=finite_float, metavar="S",
                    help="tick phase on the monotonic clock's period grid (default: "
                         + ("0" if side == "local" else "half a period") + ")")
     p.add_argument("--sched-fifo", action="store_true",
                    help="run the loop thread under SCHED_FIFO (needs root or CAP_SYS_NICE)")
     p.add_argument("--fifo-priority", type=int, default=50, help=argparse.SUPPRESS)
-    p.add_argument("--wait-peer", type=nonneg_float, default=0.0, metavar="S",
+    p.add_argument("--wait-peer", type=wait_seconds, default=0.0, metavar="S",
                    help="before the first tick, wait up to S seconds for a subscriber of this "
                         "site's output (the proxy or the peer); READY is printed after it")
     p.add_argument("--log", metavar="PATH.npz",
@@ -95,7 +102,7 @@ def build_parser(side: str) -> OneLineParser:
     p.add_argument("--record", metavar="PATH.mcap",
                    help="record every tick (and the telemetry) to an MCAP file (teleop report "
                         "reads it; Foxglove opens it)")
-    p.add_argument("--telemetry-hz", type=nonneg_float, default=40.0, metavar="HZ",
+    p.add_argument("--telemetry-hz", type=telemetry_hz, default=40.0, metavar="HZ",
                    help="decimated telemetry on teleop/<session>/<side>/telemetry for teleop "
                         "dash (default: 40; 0: off)")
     add_safety_arguments(p)
@@ -217,6 +224,10 @@ def emit_summary(prog: str, summary: dict[str, Any], path: str | None) -> bool:
     return True
 
 
+class _StoppedBeforeStart(Exception):
+    """SIGINT/SIGTERM while waiting for the peer (``--wait-peer``): exit without starting."""
+
+
 class StopFlag:
     """Set by SIGINT/SIGTERM; the loop polls it every tick."""
 
@@ -247,7 +258,7 @@ def _make_tap(side: str, session_name: str, zs: Any, site: Any, law: Any, sc: An
     sys.setswitchinterval(1e-4)
     tel = (SiteTelemetry(zs, session_name, side, law, site.gains, lockstep.delay_bounds(sc),
                          hz=telemetry_hz) if telemetry_hz > 0 else None)
-    rec = McapRecorder(record_path) if record_path is not None else None
+    rec = McapRecorder(record_path, label=f"teleop-{side}") if record_path is not None else None
     return LoopTap(site, clock, dec, recorder=rec, telemetry=tel,
                    telemetry_hz=telemetry_hz or 40.0)
 
@@ -275,6 +286,13 @@ def safety_summary(site: Any) -> dict[str, Any] | None:
             "nonfinite": sm.nonfinite}
 
 
+def _knows_nonce(alive: Any, nonce: bytes | None) -> bool:
+    """Signed packets: whether the peer's receiver nonce is known (else they are refused)."""
+    from teleopnet.auth import NO_NONCE
+
+    return nonce is None or alive.peer_nonce != NO_NONCE
+
+
 def _matched(pub: Any) -> bool:
     ms = pub.matching_status
     return bool(getattr(ms, "matching", ms))
@@ -295,7 +313,7 @@ def run(side: str, argv: Sequence[str] | None = None) -> int:
 
 def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     from teleopnet import transport
-    from teleopnet.auth import Authenticator, key_file_warning
+    from teleopnet.auth import Authenticator, key_file_warning, new_nonce
     from teleopnet.rt_clock import Histogram, RtClock, set_timer_slack, try_sched_fifo
     from teleopnet.wire import PROCESS_EPOCH, Decoder, WireError, encode
 
@@ -305,6 +323,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     if args.log_every < 1:
         raise ConfigError(f"--log-every {args.log_every}: must be >= 1")
     auth = Authenticator.from_file(args.key_file) if args.key_file else None
+    nonce = new_nonce() if auth is not None else None  # this run's: the peer signs over it
     if args.key_file and (kw := key_file_warning(args.key_file)):
         print(f"{prog}: warning: {kw}", file=sys.stderr)
     sc, law, site = build_site(side, args.scenario, args.controller, args.arm, args.rate_hz,
@@ -316,10 +335,10 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
     n_ticks = round(args.duration * sc.rate_hz) if args.duration else None
     dec = Decoder(session=session_name, expect_side=peer, fields=site.receives, n=site.n,
-                  auth=auth)
+                  auth=auth, nonce=nonce, min_interval_s=0.95 * dt)
     logging = args.log is not None
-    rec = Recorder(site.n, ((n_ticks or 60 * round(sc.rate_hz)) // args.log_every) + 2
-                   if logging else 16)
+    prealloc = min(n_ticks or 60 * round(sc.rate_hz), 600 * round(sc.rate_hz))  # it grows
+    rec = Recorder(site.n, (prealloc // args.log_every) + 2 if logging else 16)
     timer_slack = set_timer_slack(1)
 
     record_path = None
@@ -344,12 +363,17 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         link = transport.SiteLink(zs, session_name, side, direct=args.direct)
         pub, sub = link.pub, link.sub
         assert pub is not None and sub is not None
-        alive = transport.Liveliness(zs, session_name, side, watch=peer)
+        alive = transport.Liveliness(zs, session_name, side, watch=peer, nonce=nonce,
+                                     epoch=PROCESS_EPOCH)
         if args.wait_peer > 0:
             t_end = time.monotonic() + args.wait_peer
-            while not _matched(pub) and time.monotonic() < t_end and not stop.set:
-                time.sleep(0.01)
             if not _matched(pub):
+                print(f"{prog}: waiting up to {args.wait_peer:g} s for the {peer} (a subscriber "
+                      f"of {link.pub_key})", file=sys.stderr, flush=True)
+            while not (_matched(pub) and _knows_nonce(alive, nonce)) \
+                    and time.monotonic() < t_end and not stop.set:
+                time.sleep(0.01)
+            if not _matched(pub) and not stop.set:  # (stopped while waiting: no READY, below)
                 wait_note = (f"no subscriber of {link.pub_key} after {args.wait_peer:g} s; "
                              "starting anyway")
                 print(f"{prog}: warning: {wait_note}", file=sys.stderr)
@@ -364,6 +388,11 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
             fifo_note = try_sched_fifo(args.fifo_priority)
             if fifo_note:
                 print(f"{prog}: warning: {fifo_note}", file=sys.stderr)
+        if stop.set:  # a signal while waiting for the peer: stop without starting
+            raise _StoppedBeforeStart
+        if not _matched(pub) and not wait_note:  # nobody receives our packets: say it once
+            print(f"{prog}: waiting for the {peer} (no subscriber of {link.pub_key} yet); "
+                  f"the arms stay uncoupled until its first packet arrives", file=sys.stderr)
         print(f"READY {side} {session_name}", flush=True)
         wall0 = time.monotonic()
         ru0 = resource.getrusage(resource.RUSAGE_SELF)
@@ -391,10 +420,11 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         op_after = oplink.after_tick if oplink is not None else None
         sign = auth.sign if auth is not None else None
         peer_gone = alive.poll_gone
+        live = alive  # peer_nonce: kept current by a Zenoh callback (the peer's newest run)
 
         def send(out: Any) -> None:
             data = encode(out, session_name, side)
-            put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq))
+            put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq, live.peer_nonce))
             busy_add(mono_ns() - clock.wake_ns)  # wake → published: the sender's share of
             # the one-way latency
 
@@ -446,6 +476,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                 break
     except TeleopError as e:
         fault = str(e)
+    except _StoppedBeforeStart:
+        pass
     finally:
         wall = max(time.monotonic() - wall0, 1e-9)
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
@@ -487,11 +519,13 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         "peer_alive": alive.peer_alive if alive is not None else None,
         "peer_token_events": ({"put": alive.puts, "delete": alive.deletes}
                               if alive is not None else None),
+        "peer_nonces_seen": alive.peer_nonces_seen if alive is not None and auth else None,
         "safety": safety_summary(site),
         "tdpa": ({"dissipated_J": site.tdpa.dissipated_J, "active_ticks": site.tdpa.active_ticks,
                   "observed_J": site.tdpa.observed_J()} if site.tdpa is not None else None),
         "final_q": site.q.tolist(),
         "t0_mono_ns": clock.t0_ns,
+        "last_deadline_ns": clock.deadline_ns if clock.ticks else None,  # the grid's last point
         "timer_slack_1ns": timer_slack,
         "sched_fifo": bool(args.sched_fifo) and fifo_note is None,
         "stop_signal": stop.signal,
@@ -499,6 +533,13 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     }
     if oplink is not None:
         summary["operator"] = oplink.summary()
+    summary["coupled"] = dec.stats.accepted > 0  # False: the peer never reached us
+    if not summary["coupled"] and clock.ticks > 0:  # e.g. teleop-local without its remote
+        reasons = ", ".join(sorted(dec.stats.rejected_by_reason))
+        why = f" ({dec.stats.rejected} rejected: {reasons})" if dec.stats.rejected else ""
+        never = f"never coupled: no valid packet from the {peer} in {clock.ticks * dt:.1f} s{why}"
+        print(f"{prog}: warning: {never}", file=sys.stderr)
+        wait_note = f"{wait_note}; {never}" if wait_note else never
     if wait_note:
         summary["warning"] = wait_note
     if args.log is not None:

@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from teleopnet.argtypes import nonneg_int, positive_float
+from teleopnet.argtypes import nonneg_int, sim_seconds, soak_minutes
 from teleopnet.errors import TeleopError
 
 
@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenario", default="push-release",
                    help="shipped scenario name or path to a .toml file (default: push-release)")
     s.add_argument("--arm", help="arm for both sides: planar2, sample6 or a .urdf path")
-    s.add_argument("--duration", type=positive_float, help="simulated seconds")
+    s.add_argument("--duration", type=sim_seconds, help="simulated seconds")
     s.add_argument("--seed", type=nonneg_int, help="random seed of the channel impairments")
     s.add_argument("--json", action="store_true", help="print the run's metrics as one JSON object")
     s.add_argument("--wave-loss", choices=("zero", "hold", "energy-bounded"),
@@ -48,17 +48,21 @@ def build_parser() -> argparse.ArgumentParser:
         importlib.import_module(module).add_parser(sub)
 
     b = sub.add_parser("bench", help="benchmarks that print figures")
-    b.add_argument("what", choices=["sim", "rt"],
+    b.add_argument("what", choices=["sim", "rt", "soak"],
                    help="sim: lockstep real-time factor; rt: local + proxy + remote in real "
                         "time (jitter, late ticks, CPU, added latency vs bare Zenoh, proxy "
-                        "release error), normal scheduler and SCHED_FIFO")
-    b.add_argument("--duration", type=positive_float,
+                        "release error), normal scheduler and SCHED_FIFO; soak: a long run "
+                        "with recording and the dashboard (RSS, fds, tick grid drift, counter "
+                        "consistency, recording size)")
+    b.add_argument("--minutes", type=soak_minutes, default=2.0, metavar="M",
+                   help="soak: minutes to run (default 2)")
+    b.add_argument("--duration", type=sim_seconds,
                    help="sim: simulated seconds per case (default 5); rt: seconds per run "
                         "(default 30)")
     b.add_argument("--sched", choices=["both", "normal", "fifo"], default="both",
                    help="rt: which scheduler(s) to run the sites' loops under (default: both)")
-    b.add_argument("--json", action="store_true", help="rt: print the figures as one JSON "
-                                                       "object")
+    b.add_argument("--json", action="store_true", help="rt, soak: print the figures as one "
+                                                       "JSON object")
     return p
 
 
@@ -76,7 +80,10 @@ PLUGINS: list[str] = [
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # `teleop demo --bogus`: the subcommand's usage, not the top-level one
+        sub = _subparser(parser, args.command)
+        (sub or parser).error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         handler = getattr(args, "func", None) or COMMANDS[args.command]
         return int(handler(args) or 0)
@@ -91,6 +98,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+
+
+def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser | None:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            found = action.choices.get(name)
+            return found if isinstance(found, argparse.ArgumentParser) else None
+    return None
 
 
 def cmd_controllers(args: argparse.Namespace) -> int:
@@ -132,12 +147,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
         from teleopnet.recorder import record_trace
 
         record_trace(args.record, res, sc)
-    for c in res.conditions:
-        if not c.holds:
-            fix = (f"; the smallest equal damping B_l = B_r that satisfies it is "
-                   f"{c.min_damping:.3g}" if c.min_damping is not None else "")
-            print(f"warning: {law.name} gain condition {c.text} does not hold for this scenario's "
-                  f"delay bound (margin {c.margin:.3g}){fix}", file=sys.stderr)
+    from teleopnet.gain_check import warnings
+
+    for line in warnings(law, res.conditions):
+        print(line, file=sys.stderr)
     if res.diverged:
         print(f"warning: {law.name} on {sc.name}: {res.diverged} (run stopped)", file=sys.stderr)
     if args.json:
@@ -184,6 +197,10 @@ def _print_summary(m: dict[str, Any]) -> None:
 def cmd_bench(args: argparse.Namespace) -> int:
     from teleopnet.bench import bench_rt, bench_sim
 
+    if args.what == "soak":
+        from teleopnet.soak import cmd_soak
+
+        return cmd_soak(args.minutes, args.json)
     if args.what == "rt":
         modes = {"both": (False, True), "normal": (False,), "fifo": (True,)}[args.sched]
         out = bench_rt(args.duration or 30.0, modes, json_out=args.json)

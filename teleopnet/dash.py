@@ -9,7 +9,9 @@ congestion DROP at low priority).
 
 Screen (fits 80×24): both sites side by side (state, loop rate, jitter, late ticks, CPU,
 tracking error, the incoming channel: the site's delay estimate beside the proxy's ground truth,
-Ṫ̂, γ, loss, rejected), an energy panel (V₁, V₂, E(t), V, with a PASSIVE / NOT PASSIVE mark),
+Ṫ̂, γ, loss, rejected), an energy panel (V₁, V₂, E(t), V, with a PASSIVE / NOT PASSIVE mark:
+E(t) ≥ 0 for the wave laws, and every gain condition the proofs support holding for the measured
+delay bound, the sites' ``gain_conditions``, see ``telemetry``),
 sparklines of tracking error, delay and energy over the last ~15 s, and the alerts. A site whose
 telemetry stops for ``--lost-after`` seconds is marked *silent*, one whose liveliness token
 disappears *gone*; a restarted site (new pid) starts fresh trend lines. ``q`` or Ctrl-C exits.
@@ -351,11 +353,17 @@ def _positive(text: str) -> float:
     return positive_float(text)
 
 
+def _run_seconds(text: str) -> float:
+    from teleopnet.argtypes import run_seconds
+
+    return run_seconds(text)
+
+
 def _fill_parser(p: argparse.ArgumentParser) -> None:
     from sites.runner import add_zenoh_arguments
 
     add_zenoh_arguments(p)
-    p.add_argument("--duration", type=_positive, metavar="S", help="exit after S seconds")
+    p.add_argument("--duration", type=_run_seconds, metavar="S", help="exit after S seconds")
     p.add_argument("--refresh-hz", type=_positive, default=4.0, help="screen refresh rate")
     p.add_argument("--lost-after", type=_positive, default=1.5, metavar="S",
                    help="mark a site silent after S seconds without telemetry (default: 1.5)")

@@ -100,15 +100,19 @@ def json_bytes(obj: Any) -> bytes:
 class RecorderStats:
     queued: int = 0
     written: int = 0
-    dropped: int = 0
+    dropped: int = 0  # not recorded: full queue, or after the recording stopped
     max_queue: int = 0
     bytes: int = 0
     errors: int = 0
     error: str | None = None
+    lost_after_stop: int = 0  # of ``dropped``: messages after a write error stopped it
+    stopped_at_written: int | None = None  # messages in the file when a write error stopped it
 
     def as_dict(self) -> dict[str, Any]:
         return {"queued": self.queued, "written": self.written, "dropped": self.dropped,
-                "max_queue": self.max_queue, "bytes": self.bytes, "error": self.error}
+                "max_queue": self.max_queue, "bytes": self.bytes, "error": self.error,
+                "stopped": self.stopped_at_written is not None,
+                "lost_after_stop": self.lost_after_stop}
 
 
 class McapRecorder:
@@ -116,12 +120,13 @@ class McapRecorder:
 
     def __init__(self, path: str | Path, *, queue_capacity: int = QUEUE_CAPACITY,
                  chunk_size: int = CHUNK_SIZE, poll_s: float = 0.02,
-                 compression: str = "zstd") -> None:
+                 compression: str = "zstd", label: str = "teleop") -> None:
         self.path = Path(path)
         self.capacity = int(queue_capacity)
         self.chunk_size = chunk_size
         self.poll_s = poll_s
         self.compression = compression
+        self.label = label  # the program named in the one message of a write error
         self.stats = RecorderStats()
         self._q: deque[tuple[int, int, Any]] = deque()
         self._channels: list[tuple[str, str]] = []  # (topic, schema kind)
@@ -178,6 +183,8 @@ class McapRecorder:
         q = self._q
         if len(q) >= self.capacity or self.closed:
             self.stats.dropped += 1
+            if self.stats.stopped_at_written is not None:
+                self.stats.lost_after_stop += 1
             return False
         q.append((channel, log_time_ns, item))
         return True
@@ -199,6 +206,8 @@ class McapRecorder:
                 data = enc(item) if enc is not None else item
                 w.add_message(ids[ch], log_time=t_ns, data=data, publish_time=t_ns,
                               sequence=st.written)
+            except OSError:  # the file, not the item: stop (``_run``)
+                raise
             except Exception as e:  # a bad item must not kill the recording
                 st.errors += 1
                 if st.error is None:
@@ -216,11 +225,28 @@ class McapRecorder:
             try:
                 self._drain()
             except OSError as e:  # disk full ...: stop writing, keep the loop running
-                self.stats.error = f"writing {self.path}: {e.strerror or e}"
-                self.closed = True
+                self._stopped(e)
                 return
         with contextlib.suppress(OSError):
             self._drain()
+
+    def _stopped(self, e: OSError) -> None:
+        """(writer thread) A write failed (disk full, I/O error): stop recording for good, say
+        so once; the loop goes on, what it puts from now is counted (``lost_after_stop``)."""
+        import sys
+
+        st = self.stats
+        st.error = f"writing {self.path}: {e.strerror or e}"
+        st.stopped_at_written = st.written
+        self.closed = True
+        lost = len(self._q)
+        self._q.clear()
+        st.dropped += lost
+        st.lost_after_stop += lost
+        print(f"{self.label}: recording stopped: {st.error}; the control loop goes on, "
+              f"{st.written} messages are in the file (teleop report reads it up to the last "
+              "complete chunk); later ones are counted in recorder.lost_after_stop",
+              file=sys.stderr, flush=True)
 
     def close(self, summary: dict[str, Any] | None = None) -> dict[str, Any]:
         """Stop the thread, write what is queued, the ``summary`` metadata and the MCAP
@@ -231,7 +257,11 @@ class McapRecorder:
         self.closed = True
         self.stats.queued = self.stats.written + len(self._q)
         w = self._writer
-        if w is not None:
+        if w is not None and self.stats.stopped_at_written is not None:  # the disk is full:
+            with contextlib.suppress(OSError, ValueError):  # leave the file as it is
+                self._fh.close()
+            self._writer = None
+        elif w is not None:
             try:
                 if summary is not None:
                     w.add_metadata("summary", {"json": json.dumps(summary,
@@ -256,7 +286,9 @@ class Recording:
     channels: dict[int, tuple[str, int, str]] = field(default_factory=dict)  # topic, schema, enc
     messages: dict[str, list[tuple[int, dict[str, Any]]]] = field(default_factory=dict)
     complete: bool = False  # the footer was read (closed cleanly)
-    truncated_error: str | None = None
+    truncated_error: str | None = None  # why reading stopped early (cut short, or corrupt)
+    corrupt_at: int | None = None  # the byte where a corrupt (not cut short) file failed
+    size: int = 0  # bytes in the file
 
     @property
     def run(self) -> dict[str, Any]:
@@ -274,20 +306,67 @@ class Recording:
         return sorted({t.split("/")[1] for t in self.messages if t.count("/") == 2})
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+_OPCODES = {1: "Header", 2: "Footer", 3: "Schema", 4: "Channel", 5: "Message", 6: "Chunk",
+            7: "MessageIndex", 8: "ChunkIndex", 9: "Attachment", 10: "AttachmentIndex",
+            11: "Statistics", 12: "Metadata", 13: "MetadataIndex", 14: "SummaryOffset",
+            15: "DataEnd"}
+
+
+class CorruptRecording(Exception):
+    """Reading stopped inside a recording, not at a cut-short tail: its bytes are damaged.
+    ``offset``: where the damaged top-level record starts; ``record``: its kind."""
+
+    def __init__(self, offset: int, record: str, cause: BaseException) -> None:
+        super().__init__(f"{record} record: {type(cause).__name__}: {cause}")
+        self.offset = offset
+        self.record = record
+        self.cause = cause
+
+
+def _record_at(f: Any, pos: int, size: int) -> str:
+    """The kind of the top-level record starting at ``pos`` (from its opcode + length)."""
+    f.seek(pos)
+    head = f.read(9)
+    if len(head) < 9:
+        return "last"
+    op, length = head[0], int.from_bytes(head[1:], "little")
+    kind = _OPCODES.get(op)
+    if kind is None:
+        return f"unknown (opcode {op:#04x})"
+    if pos + 9 + length > size:
+        return f"{kind} (its length {length} runs past the end)"
+    return kind
+
+
 def iter_records(path: str | Path) -> Iterator[Any]:
-    """The MCAP records of ``path`` in order, stopping quietly at a truncated tail."""
+    """The MCAP records of ``path`` in order (chunk CRCs checked). A failure is yielded as the
+    last item: the exception itself where the file was cut short (a crash: reading reached the
+    end of the file, which lacks the closing magic), a :class:`CorruptRecording` with the byte
+    offset where the reader was when the bytes of the file are damaged."""
     from mcap.stream_reader import StreamReader
 
+    size = Path(path).stat().st_size
     with open(path, "rb") as f:
-        it = iter(StreamReader(f).records)
-        while True:
+        f.seek(max(0, size - len(MCAP_MAGIC)))
+        closed_cleanly = f.read() == MCAP_MAGIC
+        f.seek(0)
+        it = iter(StreamReader(f, validate_crcs=True).records)
+        start = len(MCAP_MAGIC)  # where the record being read starts: the reader has read
+        while True:  # everything before it when it yields (a chunk's records: the whole chunk)
             try:
                 rec = next(it)
             except StopIteration:
                 return
-            except Exception as e:  # the tail of a file cut by a crash
-                yield e
+            except Exception as e:
+                if f.tell() < size or closed_cleanly:
+                    yield CorruptRecording(start, _record_at(f, start, size), e)
+                else:
+                    yield e
                 return
+            start = f.tell()
             yield rec
 
 
@@ -299,14 +378,18 @@ def read_recording(path: str | Path, topics: set[str] | None = None) -> Recordin
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"{str(p)!r}: no such recording (an .mcap file written with --record)")
-    rec = Recording(p)
+    rec = Recording(p, size=p.stat().st_size)
     first = True
     for r in iter_records(p):
         if isinstance(r, Exception):
             if first:
                 raise ConfigError(f"{str(p)!r} is not an MCAP recording ({type(r).__name__}: "
                                   f"{r})") from None
-            rec.truncated_error = f"{type(r).__name__}: {r}"
+            if isinstance(r, CorruptRecording):
+                rec.corrupt_at = r.offset
+                rec.truncated_error = str(r)
+            else:
+                rec.truncated_error = f"{type(r).__name__}: {r}"
             break
         first = False
         if isinstance(r, Message):

@@ -74,6 +74,7 @@ PLUGINS: list[str] = [
     "teleopnet.table1",      # teleop table1
     "teleopnet.report",      # teleop report
     "teleopnet.dash",        # teleop dash
+    "teleopnet.sweep.cli",   # teleop sweep
 ]
 
 

@@ -1,0 +1,50 @@
+"""The shipped studies: each is one ``teleop sweep --study NAME --out DIR``.
+
+Grid sizes and durations are chosen so that each runs in a few minutes on two shared cores
+(the README gives the measured wall times). A study fixes the scenario, controllers, axes,
+duration and seed; ``--jobs`` / ``--dask`` / ``--out`` / ``--format`` stay the user's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["STUDIES", "Study"]
+
+
+@dataclass(frozen=True)
+class Study:
+    name: str
+    title: str
+    what: str
+    scenario: str
+    controllers: tuple[str, ...]
+    grids: tuple[str, ...]
+    duration_s: float
+    metrics: tuple[str, ...] = ()
+
+
+STUDIES: dict[str, Study] = {s.name: s for s in (
+    Study(
+        "pd-boundary", "P+d and PD+d on planar2",
+        "measured stability boundary in (B = B_l = B_r, constant delay T each way) against "
+        "the printed and the proof-supported condition of Props. 10 and 12",
+        "push-release", ("p+d", "pd+d"),
+        ("B=0.1:10:15:log", "delay_s=0.02:0.5:13"), 6.0),
+    Study(
+        "vtd-energy", "Scattering: constant-delay vs γ-scaled waves",
+        "minimum channel energy over the delay sinusoid's amplitude × frequency (mean 0.1 s): "
+        "where the constant-delay scheme starts creating energy, and that the γ scheme does not",
+        "push-release-vtd", ("scattering", "scattering-vtd"),
+        ("delay_amplitude_s=0:0.09:10", "delay_freq_hz=0.1:1.5:8"), 6.0,
+        ("channel_energy_min",)),
+    Study(
+        "loss", "Lost waves: zero, hold, energy-bounded, hold + TDPA",
+        "minimum channel energy and RMS tracking error over the loss rate × mean burst "
+        "(Gilbert–Elliott, both ways) for each handling of a lost wave, on lossy's variable "
+        "delay with the tracking scattering scheme for variable delays",
+        "lossy", ("scattering-tracking-vtd",),
+        ("loss_rate=0:0.3:7", "loss_burst=1:16:5:log",
+         "wave_loss=zero,hold,energy-bounded,hold+tdpa"), 6.0,
+        ("channel_energy_min", "rms_position_error")),
+)}

@@ -167,8 +167,8 @@ def _draw_pair(rows: list[dict[str, Any]], xa: Axis, ya: Axis, listed: list[Axis
         vals = [float(r[metric]) for r in rows if isinstance(r.get(metric), (int, float))
                 and r.get("outcome") != "diverged" and math.isfinite(float(r[metric]))]
         lo, hi = (min(vals), max(vals)) if vals else (0.0, 1.0)
-        if lo < 0 < hi:
-            norm: Any = TwoSlopeNorm(0.0, lo, hi)
+        if lo < 0 <= hi:  # red: below zero (for the channel energy: energy created)
+            norm: Any = TwoSlopeNorm(0.0, lo, max(hi, -lo * 1e-3))
             cmap: Any = plt.get_cmap("RdBu")
         else:
             norm, cmap = plt.Normalize(lo, hi if hi > lo else lo + 1e-12), plt.get_cmap("viridis")

@@ -1,0 +1,74 @@
+"""Outcomes against real runs, and the maps' findings (conservatism, violations)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from teleopnet.sweep.axes import parse_axis
+from teleopnet.sweep.maps import draw_maps, summarize
+from teleopnet.sweep.outcome import classify
+from teleopnet.sweep.plan import build_plan
+from teleopnet.sweep.runner import run_point
+
+
+def one(controller: str, scenario: str, grids: list[str], duration: float) -> dict[str, Any]:
+    plan = build_plan(scenario, [controller], grids, duration_s=duration)
+    assert len(plan.jobs) == 1
+    return run_point(plan.scenario, plan.jobs[0])
+
+
+@pytest.mark.parametrize(("controller", "scenario", "grids", "outcome"), [
+    ("p+d", "push-release", ["B=0.05", "delay_s=0.2"], "diverged"),  # condition off 160-fold
+    ("p+d", "push-release", ["B=3", "delay_s=0.05"], "converged"),
+    ("scattering", "lossy", ["wave_loss=hold"], "active channel"),  # Remark 5
+])
+def test_outcome_of_known_runs(controller: str, scenario: str, grids: list[str],
+                               outcome: str) -> None:
+    row = one(controller, scenario, grids, 4.0)
+    assert row["outcome"] == outcome, row.get("error")
+    assert row["stable"] == (outcome != "diverged")
+
+
+def test_a_growing_oscillation_is_diverged_a_steady_one_bounded() -> None:
+    m: dict[str, Any] = {"diverged": None, "channel_energy_min": None}
+    assert classify(m, 0.5, 0.2).label == "diverged"
+    assert classify(m, 0.5, 0.45).label == "bounded"
+    assert classify(m, 0.005, 0.02).label == "converged"
+    assert classify({**m, "channel_energy_min": -0.1}, 0.005, 0.02).label == "active channel"
+
+
+def test_conditions_printed_and_supported_columns() -> None:
+    row = one("pd+d", "push-release", ["B=3", "delay_s=0.05"], 0.2)
+    assert row["printed.holds"] is True and row["supported.holds"] is True
+    assert 0 < row["printed.margin"] <= 1 and "4·B_l·B_r" in row["printed.text"]
+    weak = one("pd+d", "push-release", ["B=0.1", "delay_s=0.3"], 0.2)
+    assert weak["printed.holds"] is False and weak["printed.margin"] < 0
+
+
+def rows_with(outcomes: dict[tuple[float, float], str], holds: set[tuple[float, float]]
+              ) -> list[dict[str, Any]]:
+    out = []
+    for i, ((b, t), o) in enumerate(sorted(outcomes.items())):
+        inside = (b, t) in holds
+        out.append({"point": i, "key": f"{b},{t}", "B": b, "delay_s": t, "controller": "p+d",
+                    "outcome": o, "stable": o != "diverged",
+                    "printed.holds": inside, "printed.margin": 0.5 if inside else -0.5,
+                    "printed.text": "c", "supported.holds": inside,
+                    "supported.margin": 0.5 if inside else -0.5, "supported.text": "c"})
+    return out
+
+
+def test_conservatism_and_a_violation_are_counted(tmp_path: Path) -> None:
+    axes = [parse_axis("B=1:2:2"), parse_axis("delay_s=0.1:0.2:2")]
+    outcomes = {(1.0, 0.1): "converged", (1.0, 0.2): "diverged", (2.0, 0.1): "converged",
+                (2.0, 0.2): "bounded"}
+    s = summarize(rows_with(outcomes, holds={(2.0, 0.1), (2.0, 0.2)}), axes)
+    p = s["panels"]["p+d"]["printed"]
+    assert p["stable_outside_fraction"] == 0.25 and p["violations"] == [] and s["violations"] == 0
+    bad = rows_with({**outcomes, (2.0, 0.2): "diverged"}, holds={(2.0, 0.1), (2.0, 0.2)})
+    s = summarize(bad, axes)
+    assert s["panels"]["p+d"]["printed"]["violations"] == ["2.0,0.2"] and s["violations"] == 2
+    assert [p.name for p in draw_maps(bad, axes, tmp_path, summary=s)] == ["map-B-delay_s.png"]

@@ -205,6 +205,32 @@ def _finish(plan: Any, out: Path, rows: list[dict[str, Any]], fmt: str, metrics:
     return 0
 
 
+class _Lines:
+    """The progress without a terminal (a log, CI): a line at every tenth of the points."""
+
+    def __init__(self, total: int, done: int) -> None:
+        self.total, self.done, self.start_done = total, done, done
+        self.t0 = time.perf_counter()
+        self.next = done + max(1, total // 10)
+
+    def start(self) -> None:
+        self.t0 = time.perf_counter()
+
+    def stop(self) -> None:
+        pass
+
+    def update(self, task: Any, advance: int) -> None:
+        self.done += advance
+        if self.done < self.next and self.done < self.total:
+            return
+        self.next = self.done + max(1, self.total // 10)
+        wall = time.perf_counter() - self.t0
+        rate = (self.done - self.start_done) / wall if wall > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+        print(f"sweep: {self.done}/{self.total} points, {rate:.2f} runs/s, ETA {eta:.0f} s",
+              file=sys.stderr, flush=True)
+
+
 def _progress(total: int, done: int) -> tuple[Any, Any]:
     from rich.console import Console
     from rich.progress import (
@@ -225,7 +251,7 @@ def _progress(total: int, done: int) -> tuple[Any, Any]:
 
     console = Console(stderr=True)
     if not console.is_terminal:
-        return None, None
+        return _Lines(total, done), "sweep"
     bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), Rate(),
                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
                    console=console, transient=False)

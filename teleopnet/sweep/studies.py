@@ -44,7 +44,7 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
         "(Gilbert–Elliott, both ways) for each handling of a lost wave, on lossy's variable "
         "delay with the tracking scattering scheme for variable delays",
         "lossy", ("scattering-tracking-vtd",),
-        ("loss_rate=0:0.3:7", "loss_burst=1:16:5:log",
+        ("loss_rate=0:0.15:4", "loss_burst=1:16:5:log",
          "wave_loss=zero,hold,energy-bounded,hold+tdpa"), 6.0,
         ("channel_energy_min", "rms_position_error")),
 )}

@@ -72,3 +72,20 @@ def test_conservatism_and_a_violation_are_counted(tmp_path: Path) -> None:
     s = summarize(bad, axes)
     assert s["panels"]["p+d"]["printed"]["violations"] == ["2.0,0.2"] and s["violations"] == 2
     assert [p.name for p in draw_maps(bad, axes, tmp_path, summary=s)] == ["map-B-delay_s.png"]
+
+
+def test_a_random_design_is_drawn_as_points_with_its_boundary(tmp_path: Path) -> None:
+    axes = [parse_axis("B=0.1:10:log", random=True), parse_axis("delay_s=0.02:0.5",
+                                                                random=True)]
+    from teleopnet.sweep.axes import random_points
+
+    rows = []
+    for i, p in enumerate(random_points(axes, 30, seed=1)):
+        m = (p["B"] - 7.07 * p["delay_s"]) / max(p["B"], 7.07 * p["delay_s"])
+        rows.append({"point": i, "key": str(i), **p, "controller": "p+d",
+                     "outcome": "converged" if m > 0 else "diverged", "stable": m > 0,
+                     "printed.holds": m > 0, "printed.margin": m, "printed.text": "c",
+                     "supported.holds": m > 0, "supported.margin": m, "supported.text": "c"})
+    s = summarize(rows, axes)
+    assert s["violations"] == 0 and s["panels"]["p+d"]["printed"]["stable_outside_fraction"] == 0
+    assert [p.name for p in draw_maps(rows, axes, tmp_path)] == ["map-B-delay_s.png"]

@@ -145,6 +145,12 @@ def run_sweep(plan: Any, out: Path, *, jobs: int, dask: str | None, batch: int, 
 
     interrupted = False
     failed = 0
+    import signal
+
+    def on_term(signum: int, frame: Any) -> None:  # a kill (TERM) stops like Ctrl-C: the
+        raise KeyboardInterrupt  # workers are shut down and what finished is kept
+
+    old_term = signal.signal(signal.SIGTERM, on_term)
     try:
         if bar is not None:
             bar.start()
@@ -156,6 +162,7 @@ def run_sweep(plan: Any, out: Path, *, jobs: int, dask: str | None, batch: int, 
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        signal.signal(signal.SIGTERM, old_term)
         if bar is not None:
             bar.stop()
         journal.close()

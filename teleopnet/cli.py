@@ -75,6 +75,7 @@ PLUGINS: list[str] = [
     "teleopnet.report",      # teleop report
     "teleopnet.dash",        # teleop dash
     "teleopnet.station.cli", # teleop view
+    "teleopnet.sweep.cli",   # teleop sweep
 ]
 
 

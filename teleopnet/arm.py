@@ -234,6 +234,11 @@ class Arm:
         """The generalised gravity torque ``g(q)`` (the torque that holds the arm still)."""
         return np.array(pin.computeGeneralizedGravity(self.model, self.data, self._vec(q, "q")))
 
+    def add_gravity(self, u: Vec, q: Vec) -> None:
+        """``u += g(q)`` in place (the sites' hot path: float64 ``(nq,)`` arrays, no copy of
+        Pinocchio's result and no validation; :meth:`gravity` is the checked form)."""
+        u += pin.computeGeneralizedGravity(self.model, self.data, q)
+
     def forward_dynamics(self, q: npt.ArrayLike, v: npt.ArrayLike, tau: npt.ArrayLike) -> Vec:
         """``q̈ = M⁻¹ (τ − C q̇ − g)`` by the articulated-body algorithm."""
         return np.array(

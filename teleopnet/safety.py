@@ -87,6 +87,10 @@ class SafetyMonitor:
         self.tau_max = _limits(cfg.torque_limit_Nm, arm.effort_limit, n, "torque_limit_Nm")
         self.v_max = _limits(cfg.velocity_limit_rad_s, arm.velocity_limit, n,
                              "velocity_limit_rad_s")
+        # the same limits as plain floats: the per-tick checks run on ``tolist()`` of a 2- or
+        # 6-vector, ~5× cheaper than NumPy's ``(np.abs(x) > lim).any()`` at this size
+        self._tau_max_l: list[float] = self.tau_max.tolist()
+        self._v_max_l: list[float] = self.v_max.tolist()
         self.state = WAITING
         self.reason = "waiting for the peer's first packet"
         self.since_s = 0.0
@@ -112,12 +116,11 @@ class SafetyMonitor:
                 self.state, self.reason, self.since_s = RUNNING, "", t_s
                 self.ramp_start_s = t_s
             return
-        over = np.abs(dq) > self.v_max
-        if over.any():
-            j = int(np.argmax(over))
-            self.enter_hold(t_s, f"joint {j} speed {abs(dq[j]):.3g} rad/s over its limit "
-                                 f"{self.v_max[j]:.3g} rad/s", q, last_arrival_s)
-            return
+        for j, (x, lim) in enumerate(zip(dq.tolist(), self._v_max_l, strict=True)):
+            if abs(x) > lim:  # the first joint over its limit (NaN is never over)
+                self.enter_hold(t_s, f"joint {j} speed {abs(x):.3g} rad/s over its limit "
+                                     f"{lim:.3g} rad/s", q, last_arrival_s)
+                return
         if self.state == RUNNING and age > self.timeout_s:
             self.enter_hold(t_s, f"no valid packet from the peer for {age:.3f} s "
                                  f"(watchdog {self.timeout_s:.3f} s)", q, last_arrival_s)
@@ -143,10 +146,22 @@ class SafetyMonitor:
         return min(1.0, max(0.0, (t_s - self.ramp_start_s) / r))
 
     def clip(self, u: Vec) -> Vec:
-        if (np.abs(u) > self.tau_max).any():
-            self.clipped_ticks += 1
-            return np.clip(u, -self.tau_max, self.tau_max)
+        for x, lim in zip(u.tolist(), self._tau_max_l, strict=True):
+            if abs(x) > lim:
+                self.clipped_ticks += 1
+                return np.clip(u, -self.tau_max, self.tau_max)
         return u
+
+
+def all_finite(a: Vec) -> bool:
+    """``np.isfinite(a).all()`` for a 1-D vector, on plain floats (~5× cheaper for 2–6
+    entries; any other shape takes NumPy's path)."""
+    if a.ndim != 1:
+        return bool(np.isfinite(a).all())
+    return all(map(_isfinite, a.tolist()))
+
+
+_isfinite = math.isfinite
 
 
 def _limits(override: tuple[float, ...], urdf: Vec, n: int, name: str) -> Vec:

@@ -48,7 +48,7 @@ from teleopnet.delay_rate import DelayRateConfig, DelayRateEstimator
 from teleopnet.errors import ConfigError
 from teleopnet.laws.base import Half, Law, Measurement, PeerView, Side
 from teleopnet.packet import Packet, Vec
-from teleopnet.safety import RUNNING, SAFE_HOLD, SafetyConfig, SafetyMonitor
+from teleopnet.safety import RUNNING, SAFE_HOLD, SafetyConfig, SafetyMonitor, all_finite
 from teleopnet.tdpa import FIELD as TDPA_FIELD
 from teleopnet.tdpa import PassivityController
 
@@ -301,7 +301,7 @@ class Site:
     def _supervise(self, sm: SafetyMonitor, t_s: float, tau: Vec,
                    payload: dict[str, Vec]) -> tuple[Vec, dict[str, Vec]]:
         """Safety layer: never apply a non-finite torque; safe hold; resume ramp."""
-        if not (np.isfinite(tau).all() and all(np.isfinite(v).all() for v in payload.values())):
+        if not (all_finite(tau) and all(map(all_finite, payload.values()))):
             sm.nonfinite += 1
             sm.enter_hold(t_s, "the law produced a non-finite torque: not applied, law state "
                                "reset", self.q, self.newest_arrival_s)
@@ -329,10 +329,10 @@ class Site:
             u = tau.copy()
             ext = self.environment.torque(q, dq) if self.environment is not None else None
         if self.gravity_compensated:
-            u += self.arm.gravity(q)  # A2
+            self.arm.add_gravity(u, q)  # A2: u += g(q)
         sm = self.safety
         if sm is not None:
-            if not np.isfinite(u).all():  # e.g. gravity of a corrupted state: never applied
+            if not all_finite(u):  # e.g. gravity of a corrupted state: never applied
                 sm.nonfinite += 1
                 sm.enter_hold(t_s, "non-finite actuator torque: not applied", q,
                               self.newest_arrival_s)

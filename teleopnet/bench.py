@@ -19,31 +19,55 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+#: `teleop bench sim` targets (× real time): the floor and the aim of issue 10
+SIM_TARGETS = {"planar2": (30.0, 50.0), "sample6": (15.0, 25.0)}
 
-def bench_sim(duration_s: float = 5.0) -> list[dict[str, object]]:
+
+def bench_sim(duration_s: float = 5.0, json_out: bool = False) -> list[dict[str, object]]:
     """Lockstep real-time factor for planar2 and sample6 pairs with pd+d and
-    scattering-tracking-vtd on push-release-vtd (median of 3 runs each)."""
+    scattering-tracking-vtd on push-release-vtd (median of 3 runs each), by wall time (the
+    ``realtime_factor`` metric) and by this process's CPU time (steadier on a shared machine:
+    other processes' load does not count); printed as a table, or one JSON object."""
     from teleopnet import lockstep
     from teleopnet.scenario import load_scenario
 
     rows: list[dict[str, object]] = []
+    load0 = os.getloadavg()[0]
     for arm in ("planar2", "sample6"):
         for ctrl in ("pd+d", "scattering-tracking-vtd"):
             sc = load_scenario("push-release-vtd").with_overrides(
                 arm_local=arm, arm_remote=arm, duration_s=duration_s)
-            rfs = []
+            rfs, cpus = [], []
             for _ in range(3):
-                rfs.append(lockstep.run(sc, ctrl).metrics["realtime_factor"])
+                c0 = time.process_time()
+                m = lockstep.run(sc, ctrl).metrics
+                cpus.append(m["sim_s"] / max(time.process_time() - c0, 1e-9))
+                rfs.append(m["realtime_factor"])
             rfs.sort()
+            cpus.sort()
+            floor, aim = SIM_TARGETS[arm]
             rows.append({"arm": arm, "controller": ctrl, "realtime_factor_median": rfs[1],
-                         "realtime_factor_min": rfs[0], "us_per_tick": 1e6 / (1000 * rfs[1])})
+                         "realtime_factor_min": rfs[0], "us_per_tick": 1e6 / (1000 * rfs[1]),
+                         "cpu_realtime_factor_median": cpus[1], "target": floor, "aim": aim,
+                         "met": rfs[1] >= floor})
+    load1 = os.getloadavg()[0]
+    if json_out:
+        print(json.dumps({"date": time.strftime("%Y-%m-%d %H:%M"), "machine": _machine(),
+                          "duration_s": duration_s, "scenario": "push-release-vtd",
+                          "loadavg_1min_before": load0, "loadavg_1min_after": load1,
+                          "rows": rows}))
+        return rows
     t = Table(title=f"lockstep real-time factor ({duration_s:g} s simulated, median of 3; "
-                    f"{platform.processor() or platform.machine()}, {time.strftime('%Y-%m-%d')})")
-    for col in ("arm", "controller", "× real time (median)", "min", "µs per tick (both sites)"):
+                    f"{_machine()}, {time.strftime('%Y-%m-%d %H:%M')}, load {load0:.2f}→"
+                    f"{load1:.2f})")
+    for col in ("arm", "controller", "× real time (median)", "min", "µs per tick (both sites)",
+                "× real time by CPU time", "target (aim)"):
         t.add_column(col)
     for r in rows:
         t.add_row(str(r["arm"]), str(r["controller"]), f"{r['realtime_factor_median']:.1f}",
-                  f"{r['realtime_factor_min']:.1f}", f"{r['us_per_tick']:.1f}")
+                  f"{r['realtime_factor_min']:.1f}", f"{r['us_per_tick']:.1f}",
+                  f"{r['cpu_realtime_factor_median']:.1f}",
+                  f"≥ {r['target']:g} ({r['aim']:g}): {'met' if r['met'] else 'missed'}")
     Console().print(t)
     return rows
 
@@ -178,10 +202,17 @@ def _rt_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0, direct:
         o = DemoOptions(scenario=RT_SCENARIO, duration_s=duration_s, session=session,
                         delay_ms=delay_ms, sched_fifo=sched_fifo, log_dir=tmp,
                         site_args=["--direct"] if direct else [])
+        beside = _SleepBeside(Path(tmp))
+
+        def on_tick(el: float, procs: Any) -> bool:
+            beside.start()  # once every process is ready: the steady state only
+            return True
+
         try:
-            res = run_demo(o, on_endpoint=on_endpoint)
+            res = run_demo(o, on_tick=on_tick, on_endpoint=on_endpoint)
         finally:
             transport.close_quietly(*ents, *zs_box)
+            row["sleep_loop"] = beside.stop()
         t0 = {}
         for side in ("local", "remote"):
             with np.load(Path(tmp) / f"{side}.npz") as f:
@@ -218,6 +249,319 @@ def _rt_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0, direct:
     return row
 
 
+# -- the bare baselines (teleopnet.bench_baselines), in the same run ---------------------------
+
+def _baseline_cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "teleopnet.bench_baselines", *args]
+
+
+class _SleepBeside:
+    """A bare 1 kHz sleep loop (normal scheduler) run beside a case from when it is ready until
+    it stops: the machine's period-jitter floor at that moment."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.tmp = tmp
+        self.proc: Any = None
+
+    def start(self) -> None:
+        if self.proc is None:
+            from teleopnet.demo import Proc
+
+            self.proc = Proc("sleep", _baseline_cmd("sleep", "1e6", "1000", "0.00025", "0"),
+                             self.tmp / "sleep.stderr")
+
+    def stop(self) -> dict[str, Any] | None:
+        from teleopnet.demo import stop_all
+
+        if self.proc is None:
+            return None
+        stop_all([self.proc])
+        return _clock_fields(self.proc.summary)
+
+
+def _clock_fields(v: dict[str, Any] | None) -> dict[str, Any] | None:
+    if v is None:
+        return None
+    ticks = v.get("ticks") or 0
+    out = {k: v.get(k) for k in ("ticks", "late_ticks", "skipped_ticks", "stalls",
+                                 "period_jitter_p50_us", "period_jitter_p99_us",
+                                 "period_jitter_p999_us", "period_jitter_max_us",
+                                 "lateness_p50_us", "lateness_p99_us", "cpu_percent",
+                                 "sched_fifo")}
+    out["late_percent"] = 100.0 * (v.get("late_ticks") or 0) / max(ticks, 1)
+    return out
+
+
+def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
+               direct: bool = False) -> dict[str, Any]:
+    """Two bare ``exchange`` processes (``teleop demo``'s topology: "remote" listens, the
+    ``forwarder`` connects to it and listens, "local" connects to both; ``direct``: no
+    forwarder), a sleep loop beside them, and the probe subscriber of :func:`_rt_case` on the
+    keys the ends receive: CPU, jitter and one-way latency measured as for the sites."""
+    import zenoh
+
+    from teleopnet import transport
+    from teleopnet.bench_baselines import unpack_probe
+    from teleopnet.demo import Proc, free_tcp_port, stop_all
+
+    session = f"bare-{os.getpid()}-{int(sched_fifo)}-{round(delay_ms)}-{int(direct)}"
+    fifo = "1" if sched_fifo else "0"
+    rows: dict[str, list[tuple[int, float, int]]] = {"local": [], "remote": []}
+    now = time.monotonic_ns
+
+    def probe(side: str) -> Callable[[Any], None]:
+        append = rows[side].append
+
+        def cb(sample: Any) -> None:
+            t = now()
+            seq, t_send = unpack_probe(sample.payload.to_bytes())
+            append((seq, t_send, t))
+
+        return cb
+
+    def sub_key(side: str) -> str:
+        return (transport.out_key(session, transport.peer_of(side)) if direct
+                else transport.in_key(session, side))
+
+    load0 = os.getloadavg()
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    procs: list[Any] = []
+    ents: list[Any] = []
+    zs: Any = None
+    with tempfile.TemporaryDirectory(prefix="teleop-bench-bare-") as tmp:
+        beside = _SleepBeside(Path(tmp))
+        long = repr(duration_s + 600.0)  # stopped by SIGINT after duration_s, as run_demo
+        try:
+            remote = Proc("remote", _baseline_cmd(
+                "exchange", "remote", ep, "-", transport.out_key(session, "remote"),
+                sub_key("remote"), long, "1000", "0.0005", fifo, "0"), Path(tmp) / "r.stderr")
+            procs.append(remote)
+            remote.wait_ready()
+            zs = transport.open_session(transport.zenoh_config([], [ep]))
+            for side in ("local", "remote"):
+                ents.append(zs.declare_subscriber(
+                    sub_key(side), zenoh.handlers.Callback(probe(side), indirect=False)))
+            connect = ep
+            if not direct:
+                fep = f"tcp/127.0.0.1:{free_tcp_port()}"
+                fwd = Proc("forwarder", _baseline_cmd(
+                    "forwarder", fep, ep, session, repr(delay_ms / 1e3), long, fifo),
+                    Path(tmp) / "f.stderr")
+                procs.append(fwd)
+                fwd.wait_ready()
+                connect = f"{ep},{fep}"
+            local = Proc("local", _baseline_cmd(
+                "exchange", "local", "-", connect, transport.out_key(session, "local"),
+                sub_key("local"), long, "1000", "0", fifo, "15"), Path(tmp) / "l.stderr")
+            procs.append(local)
+            local.wait_ready()
+            beside.start()
+            time.sleep(duration_s)
+        finally:
+            codes = stop_all(list(reversed(procs)))
+            transport.close_quietly(*ents, zs)
+            sleep_loop = beside.stop()
+    load1 = os.getloadavg()
+    sums = {p.name: p.summary or {} for p in procs}
+    row: dict[str, Any] = {
+        "sched_fifo": sched_fifo, "duration_s": duration_s, "delay_ms": delay_ms,
+        "direct": direct, "exit_codes": codes, "loadavg_1min_before": load0[0],
+        "loadavg_1min_after": load1[0], "sleep_loop": sleep_loop,
+        "ends": {side: _clock_fields(sums.get(side)) for side in ("local", "remote")},
+        "forwarder": None if direct else sums.get("forwarder"), "latency": {}}
+    for src, dst in (("local", "remote"), ("remote", "local")):
+        r = rows[dst]
+        t0 = sums.get(src, {}).get("t0_mono_ns")
+        if not r or t0 is None:
+            continue
+        a = np.array([(ts, tr) for _, ts, tr in r], dtype=np.float64)
+        lat = a[:, 1] - (t0 + a[:, 0] * 1e9) - delay_ms * 1e6
+        lat = lat[a[:, 0] > 0.5]
+        row["latency"][f"{src}_to_{dst}"] = {
+            "samples": int(lat.size), **{f"{k}_us": v for k, v in _pcts(lat, 1e-3).items()}}
+    return row
+
+
+#: issue 10's targets for `teleop bench rt`
+RT_TARGETS = {"site_cpu_ratio": 1.5, "proxy_cpu_ratio": 1.5, "jitter_p99_over_sleep_us": 100.0,
+              "fifo_jitter_p99_us": 150.0, "fifo_late_percent": 0.1, "latency_ratio": 2.0}
+
+
+def _ratio(a: Any, b: Any) -> float | None:
+    return a / b if a is not None and b else None
+
+
+def rt_verdicts(out: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each target of issue 10 against its same-run baseline: one row per (case, what)."""
+    T = RT_TARGETS
+    rows: list[dict[str, Any]] = []
+
+    def add(case: dict[str, Any], what: str, value: float | None, baseline: float | None,
+            target: str, ok: bool | None) -> None:
+        rows.append({"sched": _sched(case), "path": _path(case), "what": what,
+                     "value": value, "baseline": baseline, "target": target, "met": ok})
+
+    for c in out["cases"]:
+        b = c.get("baseline") or {}
+        ends, sl = b.get("ends") or {}, c.get("sleep_loop") or {}
+        for side, v in c["sites"].items():
+            be = ends.get(side) or {}
+            r = _ratio(v.get("cpu_percent"), be.get("cpu_percent"))
+            add(c, f"{side} CPU / bare exchange CPU", r, be.get("cpu_percent"),
+                f"≤ {T['site_cpu_ratio']:g}×", None if r is None else r <= T["site_cpu_ratio"])
+            if c["delay_ms"] or c["direct"]:
+                continue
+            p99 = v.get("period_jitter_p99_us")
+            if not c["sched_fifo"]:
+                s99 = sl.get("period_jitter_p99_us")
+                d = None if p99 is None or s99 is None else p99 - s99
+                add(c, f"{side} jitter p99 − sleep loop p99 (µs)", d, s99,
+                    f"≤ +{T['jitter_p99_over_sleep_us']:g} µs",
+                    None if d is None else d <= T["jitter_p99_over_sleep_us"])
+            elif all(x.get("sched_fifo") for x in c["sites"].values()):
+                add(c, f"{side} jitter p99 (µs), FIFO", p99, sl.get("period_jitter_p99_us"),
+                    f"≤ {T['fifo_jitter_p99_us']:g} µs",
+                    None if p99 is None else p99 <= T["fifo_jitter_p99_us"])
+                lp = v.get("late_percent")
+                add(c, f"{side} late > 1 ms (%), FIFO", lp, sl.get("late_percent"),
+                    f"≤ {T['fifo_late_percent']:g} %", lp <= T["fifo_late_percent"])
+        px, fw = c.get("proxy") or {}, b.get("forwarder") or {}
+        if not c["direct"]:
+            r = _ratio(px.get("cpu_percent"), fw.get("cpu_percent"))
+            add(c, "proxy CPU / bare forwarder CPU", r, fw.get("cpu_percent"),
+                f"≤ {T['proxy_cpu_ratio']:g}×", None if r is None else r <= T["proxy_cpu_ratio"])
+        for name, v in c["latency"].items():
+            bl = (b.get("latency") or {}).get(name) or {}
+            r = _ratio(v.get("p50_us"), bl.get("p50_us"))
+            add(c, f"{name.replace('_', ' ')} latency p50 / bare p50", r, bl.get("p50_us"),
+                f"≤ {T['latency_ratio']:g}×", None if r is None else r <= T["latency_ratio"])
+    return rows
+
+
+def _path(c: dict[str, Any]) -> str:
+    return "direct" if c["direct"] else f"proxy, {c['delay_ms']:g} ms"
+
+
+def _pairs_row(i: int, res: Any) -> dict[str, Any]:
+    s = res.summary
+    row: dict[str, Any] = {"pair": i, "exit_codes": res.exit_codes,
+                           "proxy_cpu_percent": (s.get("proxy") or {}).get("cpu_percent")}
+    for side in ("local", "remote"):
+        v = s["sites"][side]
+        ticks = v.get("ticks") or 0
+        row[side] = {"ticks": ticks, "late_ticks": v.get("late_ticks"),
+                     "late_percent": 100.0 * (v.get("late_ticks") or 0) / max(ticks, 1),
+                     "period_jitter_p99_us": v.get("period_jitter_p99_us"),
+                     "cpu_percent": v.get("cpu_percent")}
+    return row
+
+
+def bench_pairs(n: int, duration_s: float = 20.0, sched_fifo: bool = False,
+                json_out: bool = False) -> dict[str, Any]:
+    """``teleop bench rt --pairs N``: N teleoperator pairs at once (``teleop demo``'s processes:
+    N sessions, each with its own remote, proxy and local; the pairs' remotes join the first
+    pair's, so all are one Zenoh network), with a bare sleep loop beside them; per pair the
+    late ticks and CPU of each process. The pairs start one after another; each runs
+    ``duration_s`` once its processes are ready."""
+    import threading
+
+    from teleopnet.demo import DemoOptions, run_demo
+
+    load0 = os.getloadavg()
+    results: dict[int, Any] = {}
+    errors: dict[int, str] = {}
+    first_ep: list[str] = []
+    ready0 = threading.Event()
+    tmp = tempfile.TemporaryDirectory(prefix="teleop-bench-pairs-")
+    beside = _SleepBeside(Path(tmp.name))
+
+    def one(i: int) -> None:
+        o = DemoOptions(scenario=RT_SCENARIO, duration_s=duration_s,
+                        session=f"pairs-{os.getpid()}-{i}", sched_fifo=sched_fifo,
+                        log_dir=str(Path(tmp.name) / f"pair{i}"),
+                        connect=[] if i == 0 else list(first_ep))
+
+        def on_endpoint(ep: str) -> None:
+            if i == 0:
+                from teleopnet.demo import _connectable
+
+                first_ep.append(_connectable(ep))
+                ready0.set()
+
+        def on_tick(el: float, procs: Any) -> bool:
+            if i == n - 1:
+                beside.start()
+            return True
+
+        try:
+            results[i] = run_demo(o, on_tick=on_tick, on_endpoint=on_endpoint)
+        except Exception as e:  # reported per pair; the other pairs go on
+            errors[i] = f"{type(e).__name__}: {e}"
+        finally:
+            ready0.set()
+
+    threads = [threading.Thread(target=one, args=(i,), name=f"pair-{i}") for i in range(n)]
+    try:
+        threads[0].start()
+        ready0.wait(60.0)
+        for th in threads[1:]:
+            th.start()
+        for th in threads:
+            th.join()
+    finally:
+        sleep_loop = beside.stop()
+        tmp.cleanup()
+    load1 = os.getloadavg()
+    pairs: list[dict[str, Any]] = [
+        _pairs_row(i, results[i]) if i in results else {"pair": i, "error": errors.get(i)}
+        for i in range(n)]
+    worst: float | None = max((float(max(p[s]["late_percent"] for s in ("local", "remote")))
+                               for p in pairs if "error" not in p), default=None)
+    out: dict[str, Any] = {
+        "date": time.strftime("%Y-%m-%d %H:%M"), "machine": _machine(), "pairs": n,
+        "duration_s": duration_s, "sched_fifo": sched_fifo, "proxies": "one per pair",
+        "loadavg_1min_before": load0[0], "loadavg_1min_after": load1[0],
+        "sleep_loop": sleep_loop, "per_pair": pairs, "worst_late_percent": worst,
+        "all_below_1_percent_late": worst is not None and worst < 1.0 and not errors}
+    if json_out:
+        print(json.dumps(out))
+    else:
+        _print_pairs(out)
+    return out
+
+
+def _print_pairs(out: dict[str, Any]) -> None:
+    def f(v: Any, nd: int = 0) -> str:
+        return "—" if v is None else f"{v:.{nd}f}"
+
+    con = Console()
+    if not con.is_terminal:
+        con = Console(width=150)
+    sl = out["sleep_loop"] or {}
+    con.print(f"teleop bench rt --pairs {out['pairs']} — {out['date']}, {out['machine']}; "
+              f"{out['duration_s']:g} s, {'SCHED_FIFO' if out['sched_fifo'] else 'normal'} "
+              f"scheduler, a proxy per pair; load {out['loadavg_1min_before']:.2f}→"
+              f"{out['loadavg_1min_after']:.2f}; bare sleep loop beside: jitter p99 "
+              f"{f(sl.get('period_jitter_p99_us'))} µs, late {f(sl.get('late_percent'), 2)} %")
+    t = Table(title="per pair: ticks > 1 ms late and CPU % of one core")
+    for col in ("pair", "local late", "remote late", "local jitter p99", "remote jitter p99",
+                "local CPU", "remote CPU", "proxy CPU"):
+        t.add_column(col, justify="right")
+    for p in out["per_pair"]:
+        if "error" in p:
+            t.add_row(str(p["pair"]), p["error"] or "failed", "", "", "", "", "", "")
+            continue
+        lo, re_ = p["local"], p["remote"]
+        t.add_row(str(p["pair"]), f"{lo['late_ticks']} ({lo['late_percent']:.2f} %)",
+                  f"{re_['late_ticks']} ({re_['late_percent']:.2f} %)",
+                  f(lo["period_jitter_p99_us"]), f(re_["period_jitter_p99_us"]),
+                  f(lo["cpu_percent"], 1), f(re_["cpu_percent"], 1),
+                  f(p["proxy_cpu_percent"], 1))
+    con.print(t)
+    con.print(f"every pair < 1 % late ticks: {'yes' if out['all_below_1_percent_late'] else 'no'}"
+              f" (worst {f(out['worst_late_percent'], 2)} %)")
+
+
 def bench_rt(duration_s: float = 30.0, modes: Sequence[bool] = (False, True),
              bare_s: float = 5.0, release_delay_ms: float = 20.0, json_out: bool = False,
              short_s: float | None = None) -> dict[str, Any]:
@@ -231,16 +575,24 @@ def bench_rt(duration_s: float = 30.0, modes: Sequence[bool] = (False, True),
         "date": time.strftime("%Y-%m-%d %H:%M"), "machine": _machine(),
         "scenario": RT_SCENARIO, "bare_zenoh": bare_zenoh_latency(bare_s), "cases": []}
     short = short_s if short_s is not None else max(duration_s / 3, 5.0)
+
+    def case(d: float, fifo: bool, delay_ms: float = 0.0, direct: bool = False) -> None:
+        base = _bare_case(d, fifo, delay_ms, direct)  # the same shape, just before
+        c = _rt_case(d, fifo, delay_ms, direct)
+        c["baseline"] = base
+        out["cases"].append(c)
+
     for fifo in modes:
-        out["cases"].append(_rt_case(duration_s, fifo))
+        case(duration_s, fifo)
     for fifo in modes:  # the proxy's timed release path (at zero delay it publishes at once)
         if release_delay_ms > 0:
-            out["cases"].append(_rt_case(short, fifo, release_delay_ms))
-    out["cases"].append(_rt_case(short, modes[-1], direct=True))  # one hop: no proxy
+            case(short, fifo, release_delay_ms)
+    case(short, modes[-1], direct=True)  # one hop: no proxy
     bare = out["bare_zenoh"]["one_way_p50_us"]
     for c in out["cases"]:
         for v in c["latency"].values():
             v["ratio_to_bare_p50"] = (v["p50_us"] / bare) if bare and v["p50_us"] else None
+    out["verdicts"] = rt_verdicts(out)
     if json_out:
         print(json.dumps(out))
     else:
@@ -307,6 +659,37 @@ def _print_rt(out: dict[str, Any]) -> None:
                        f(px.get(f"{name}_release_error_p99_us")), f(px.get("cpu_percent"), 1),
                        f"{c['loadavg_1min_before']:.2f}→{c['loadavg_1min_after']:.2f}")
     con.print(t2)
+    t3 = Table(title="the bare baselines of each case, same run (bench_baselines: two bare "
+                     "exchange processes, through a bare forwarder unless direct; a sleep loop "
+                     "beside every case)")
+    for col in ("sched", "path", "end", "jitter p99", "late > 1 ms", "CPU %", "forwarder CPU %",
+                "latency p50", "sleep loop jitter p99", "sleep late", "load 1 min"):
+        t3.add_column(col, justify="right")
+    for c in out["cases"]:
+        b = c.get("baseline") or {}
+        sl, fw = b.get("sleep_loop") or {}, b.get("forwarder") or {}
+        for side, v in (b.get("ends") or {}).items():
+            v = v or {}
+            peer = "remote" if side == "local" else "local"
+            lat = (b.get("latency") or {}).get(f"{peer}_to_{side}") or {}
+            t3.add_row(_sched(c), _path(c), side, f(v.get("period_jitter_p99_us")),
+                       f"{v.get('late_ticks')} ({f(v.get('late_percent'), 2)} %)",
+                       f(v.get("cpu_percent"), 1), f(fw.get("cpu_percent"), 1),
+                       f(lat.get("p50_us")), f(sl.get("period_jitter_p99_us")),
+                       f"{f(sl.get('late_percent'), 2)} %",
+                       f"{b.get('loadavg_1min_before', 0):.2f}→"
+                       f"{b.get('loadavg_1min_after', 0):.2f}")
+        sl = c.get("sleep_loop") or {}
+        t3.add_row(_sched(c), _path(c), "(teleop case) sleep loop", "", "", "", "", "",
+                   f(sl.get("period_jitter_p99_us")), f"{f(sl.get('late_percent'), 2)} %", "")
+    con.print(t3)
+    t4 = Table(title="issue 10's targets, each against its baseline in the same run")
+    for col in ("sched", "path", "what", "value", "baseline", "target", "met"):
+        t4.add_column(col, justify="right")
+    for v in out.get("verdicts", []):
+        t4.add_row(v["sched"], v["path"], v["what"], f(v["value"], 2), f(v["baseline"], 1),
+                   v["target"], "—" if v["met"] is None else ("yes" if v["met"] else "no"))
+    con.print(t4)
 
 
 if __name__ == "__main__":

@@ -61,8 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 30)")
     b.add_argument("--sched", choices=["both", "normal", "fifo"], default="both",
                    help="rt: which scheduler(s) to run the sites' loops under (default: both)")
-    b.add_argument("--json", action="store_true", help="rt, soak: print the figures as one "
-                                                       "JSON object")
+    b.add_argument("--json", action="store_true", help="sim, rt, soak: print the figures as "
+                                                       "one JSON object")
+    b.add_argument("--pairs", type=int, metavar="N",
+                   help="rt: run N teleoperator pairs at once (N sessions, a proxy each, one "
+                        "Zenoh network) instead of the scheduler cases")
     return p
 
 
@@ -202,14 +205,23 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return cmd_soak(args.minutes, args.json)
     if args.what == "rt":
         modes = {"both": (False, True), "normal": (False,), "fifo": (True,)}[args.sched]
-        out = bench_rt(args.duration or 30.0, modes, json_out=args.json)
+        if args.pairs is not None:
+            from teleopnet.bench import bench_pairs
+
+            if not 1 <= args.pairs <= 8:
+                print(f"teleop bench rt: error: --pairs {args.pairs}: choose 1 to 8",
+                      file=sys.stderr)
+                return 2
+            out = bench_pairs(args.pairs, args.duration or 20.0, modes[0], json_out=args.json)
+        else:
+            out = bench_rt(args.duration or 30.0, modes, json_out=args.json)
         bad = [c["exit_codes"] for c in out["cases"] if set(c["exit_codes"].values()) != {0}]
         if bad:
             print(f"teleop bench rt: warning: not every process exited cleanly: {bad}",
                   file=sys.stderr)
             return 1
         return 0
-    bench_sim(args.duration or 5.0)
+    bench_sim(args.duration or 5.0, json_out=args.json)
     return 0
 
 

@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent / "bench"))
-import golden_sim  # noqa: E402
+import golden_sim
 
 REL = 1e-12
 GOLDEN: dict[str, Any] = json.loads(golden_sim.FIXTURE.read_text(encoding="utf-8"))

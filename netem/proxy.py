@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import json
 import math
 import resource
@@ -425,6 +426,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
             # thread hop); it only parses the header and pushes to the heap
             handler = zenoh.handlers.Callback(cb, indirect=False)
             proxy.subs.append(zs.declare_subscriber(transport.out_key(name, b.src), handler))
+        gc.freeze()  # as the sites: a full collection stays cheap (no ~35 ms pause)
         print(f"READY proxy {name}", flush=True)
         t_end = None if args.duration is None else time.monotonic() + args.duration
         while not stop.set and (t_end is None or time.monotonic() < t_end):

@@ -26,6 +26,7 @@ stopped or at the end of ``--duration``, 1 on a fault (the arm diverged, the ses
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import resource
 import signal
@@ -408,6 +409,10 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         rx_log = rec.rx_seq
         rx_seq, rx_ts, rx_tr = rec.rx_seq.append, rec.rx_t_send.append, rec.rx_t_recv.append
         busy_add, mono_ns = busy.add, time.monotonic_ns
+        # everything built so far (Pinocchio models, Zenoh entities, the modules: ~30 000
+        # objects) leaves the cyclic collector's generations: a full collection, which the
+        # telemetry's or the recorder's allocations can trigger, then costs µs, not ~35 ms
+        gc.freeze()
         clock.start()
         if tap is not None:
             tap.start({"side": side, "session": session_name, "controller": law.name,

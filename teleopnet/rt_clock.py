@@ -94,13 +94,16 @@ class Histogram:
     """Counts of non-negative durations in bins of ``bin_us`` µs up to ``max_us``, an overflow
     bin and the exact maximum. ``add`` allocates nothing but the int it is given."""
 
-    __slots__ = ("_bin_ns", "_bins", "bin_us", "count", "max_ns", "max_us", "overflow", "sum_ns")
+    __slots__ = ("_bin_ns", "_bins", "_half_ns", "_nbins", "bin_us", "count", "max_ns", "max_us",
+                 "overflow", "sum_ns")
 
     def __init__(self, max_us: int = 100_000, bin_us: int = 1) -> None:
         self.max_us = max_us
         self.bin_us = bin_us
         self._bin_ns = bin_us * 1000
         self._bins = array("q", bytes(8 * (max_us // bin_us + 1)))
+        self._nbins = len(self._bins)
+        self._half_ns = self._bin_ns // 2
         self.count = 0
         self.overflow = 0
         self.max_ns = 0
@@ -113,11 +116,11 @@ class Histogram:
         self.sum_ns += ns
         if ns > self.max_ns:
             self.max_ns = ns
-        i = (ns + self._bin_ns // 2) // self._bin_ns
-        if i >= len(self._bins):
-            self.overflow += 1
-        else:
+        i = (ns + self._half_ns) // self._bin_ns
+        if i < self._nbins:
             self._bins[i] += 1
+        else:
+            self.overflow += 1
 
     def percentile_us(self, p: float) -> float | None:
         """The ``p``-th percentile (0–100) in µs, to the bin (overflow: the maximum)."""

@@ -269,6 +269,7 @@ class _SleepBeside:
 
             self.proc = Proc("sleep", _baseline_cmd("sleep", "1e6", "1000", "0.00025", "0"),
                              self.tmp / "sleep.stderr")
+            self.proc.wait_ready()  # its SIGINT handler is in place: the summary is printed
 
     def stop(self) -> dict[str, Any] | None:
         from teleopnet.demo import stop_all

@@ -41,3 +41,24 @@ def test_bench_rt_reports_every_figure(capsys: pytest.CaptureFixture[str]) -> No
             assert px["cpu_percent"] > 0
             for name in ("local_to_remote", "remote_to_local"):
                 assert px[f"{name}_release_error_p50_us"] is not None
+        # the bare baselines of the same shape, run just before (teleopnet.bench_baselines)
+        b = c["baseline"]
+        assert set(b["exit_codes"].values()) == {0}, b["exit_codes"]
+        assert (b["delay_ms"], b["direct"]) == (c["delay_ms"], c["direct"])
+        for side in ("local", "remote"):
+            assert b["ends"][side]["ticks"] > 1000 and b["ends"][side]["cpu_percent"] > 0
+        for name in ("local_to_remote", "remote_to_local"):
+            assert 0 < b["latency"][name]["p50_us"], (name, b["latency"])
+        if c["direct"]:
+            assert b["forwarder"] is None
+        else:  # the forwarder republished what both ends sent
+            assert b["forwarder"]["cpu_percent"] > 0 and b["forwarder"]["forwarded"] > 2000
+        for sl in (c["sleep_loop"], b["sleep_loop"]):  # the sleep loop beside each
+            assert sl["ticks"] > 500 and sl["period_jitter_p99_us"] is not None
+    # every target of issue 10 got a verdict against its baseline, and is printed
+    whats = {v["what"] for v in out["verdicts"]}
+    assert {"local CPU / bare exchange CPU", "proxy CPU / bare forwarder CPU",
+            "local jitter p99 − sleep loop p99 (µs)",
+            "local to remote latency p50 / bare p50"} <= whats, whats
+    assert all(v["value"] is not None and v["met"] is not None for v in out["verdicts"])
+    assert "issue 10's targets" in printed and "bare baselines" in printed

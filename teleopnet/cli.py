@@ -213,8 +213,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
                       file=sys.stderr)
                 return 2
             out = bench_pairs(args.pairs, args.duration or 20.0, modes[0], json_out=args.json)
-        else:
-            out = bench_rt(args.duration or 30.0, modes, json_out=args.json)
+            bad = [p for p in out["per_pair"]
+                   if "error" in p or set(p["exit_codes"].values()) != {0}]
+            if bad:
+                print(f"teleop bench rt: warning: not every pair ran cleanly: {bad}",
+                      file=sys.stderr)
+                return 1
+            return 0
+        out = bench_rt(args.duration or 30.0, modes, json_out=args.json)
         bad = [c["exit_codes"] for c in out["cases"] if set(c["exit_codes"].values()) != {0}]
         if bad:
             print(f"teleop bench rt: warning: not every process exited cleanly: {bad}",

@@ -72,7 +72,10 @@ def main(arm: str = "planar2", controller: str = "pd+d") -> None:
     rows.append(("  actuate (A2 gravity, clip, human, RK4)", best_us(
         lambda k: s2.actuate(k * 1e-3, tau0))))
     u = np.zeros(site.n)
-    rows.append(("    gravity g(q)", best_us(lambda k: s2.arm.add_gravity(u, q))))
+    arm_ = s2.arm
+    grav = ((lambda k: arm_.add_gravity(u, q)) if hasattr(arm_, "add_gravity")
+            else (lambda k: u + arm_.gravity(q)))  # (before the in-place form)
+    rows.append(("    gravity g(q)", best_us(grav)))
     rows.append(("    RK4 (4 ABA)", best_us(lambda k: s2.arm.step(q, dq, tau0, 1e-3))))
     rows.append(("encode", best_us(lambda k: encode(pkts[k], "s", "local"))))
     data = wire[0]

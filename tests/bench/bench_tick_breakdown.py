@@ -38,7 +38,7 @@ def best_us(fn: Callable[[int], Any], n: int = N) -> float:
 
 
 def main(arm: str = "planar2", controller: str = "pd+d") -> None:
-    sc, law, site = build_site("local", "push-release", controller, arm, None)
+    _, _, site = build_site("local", "push-release", controller, arm, None)
     _, _, peer = build_site("remote", "push-release", controller, arm, None)
     total = ROUNDS * N + 10
     pkts = [peer.tick(k * 1e-3, []) for k in range(total)]

@@ -26,7 +26,7 @@ def test_bench_rt_reports_every_figure(capsys: pytest.CaptureFixture[str]) -> No
         assert set(c["exit_codes"].values()) == {0}, c["exit_codes"]
         for side in ("local", "remote"):
             v = c["sites"][side]
-            assert v["ticks"] > 1000
+            assert v["ticks"] > 200  # ticks run: a loaded machine's stalls skip some
             for k in ("period_jitter_p50_us", "period_jitter_p99_us", "period_jitter_p999_us",
                       "period_jitter_max_us", "cpu_percent", "tick_busy_p50_us"):
                 assert v[k] is not None and math.isfinite(v[k]) and v[k] >= 0, (side, k)

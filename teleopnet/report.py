@@ -213,7 +213,9 @@ def compute_metrics(run: Run) -> dict[str, Any]:
         "arms": {s: run.sides[s].meta.get("arm") for s in run.sides},
         "diverged": None, "final_velocity_norm": None, "final_position_error": None,
         "rms_position_error": None, "max_abs_torque": None, "channel_energy_min": None,
-        "lyapunov_increase_max": None, "lyapunov_rise_max": None, "gain_conditions": {},
+        "channel_energy_beyond_flight_min": None, "lyapunov_increase_max": None,
+        "lyapunov_rise_max": None, "dissipation_excess_max": None, "dissipation_rates": None,
+        "gain_conditions": {},
         "tdot_rms_error": None, "packets": {}, "sim_s": None, "wall_s": None,
         "realtime_factor": None,
     }

@@ -222,10 +222,10 @@ def test_outages(netns_pair: NetnsPair, procs: Procs, tmp_path: Path,
 def test_flapping_link(netns_pair: NetnsPair, procs: Procs, tmp_path: Path) -> None:
     outages = [(k * 1.0, k * 1.0 + 0.5) for k in range(10)]  # down 0.5 s, up 0.5 s, 10 s
     r = run_outages(netns_pair, procs, tmp_path, outages)
-    # not asserted here: the port-energy difference went to -0.15 J under the flapping link
-    # (holds that interrupt resume ramps: the hold torque, not the law's, is at the port then;
-    # see the README's Limits); printed
-    common = check_common(r, passive=False)
+    # the channel stays passive through the holds and resumes too: they change the torque, not
+    # the waves (25) is made of (a wave repeated between clumped arrivals after a link-up once
+    # drove it to -0.15 J; teleopnet.site now holds a wave only within the received energy)
+    common = check_common(r)
     t_end = r["events"][-1][1]
     counts = {}
     for side in ("local", "remote"):

@@ -9,8 +9,7 @@ with the packets that arrived since the last tick. A tick is:
    every sequence number is used at most once (a duplicate or a packet too late for the window
    of :data:`SEQ_WINDOW` counts as ignored);
 2. *peer view*: the newest payload; a wave older than ``wave_hold_s`` at the receiver is lost
-   and, with ``wave_loss = "zero"`` (the default, passive), replaced by the zero wave (until
-   then it is held within the received energy, below); with
+   and, with ``wave_loss = "zero"`` (the default, passive), replaced by the zero wave; with
    ``"hold"`` the last wave is repeated (not passive, Remark 5: for comparison only); with
    ``"energy-bounded"`` the last wave is held, or scaled down, only while the wave energy
    received so far covers what it would output (below);
@@ -30,11 +29,6 @@ the γ of (24), which only lowers it). When the fresh wave is missing the last o
 the budget covers it, then scaled so that it uses exactly the rest, then zero. So the energy a
 site takes out of the channel never exceeds the energy that reached it, which never exceeds what
 the peer put in: the channel energy (25) stays ≥ 0 under any loss, reordering or duplication.
-``zero`` keeps the same budget for the ticks within ``wave_hold_s`` and zeroes the wave past
-it. (Without the budget, a wave repeated between clumped arrivals — a loaded host, a TCP link —
-released energy nobody sent: E(t) −5e-4 J with arrivals in threes, −5 mJ beyond the energy in
-flight in a variable-delay lockstep case.) The safety layer's holds and ramps change the torque
-applied, not the waves a port sends or applies, so they never enter (25).
 
 Peer restarts: :meth:`Site.reset_peer` (the real-time loop calls it when the decoder sees a new
 epoch of the peer, or the peer's liveliness token disappears) forgets the peer's packets, the Ṫ
@@ -77,8 +71,7 @@ class ReceivePolicy:
 
     ``wave_hold_s``: how long after its arrival a wave sample stays valid (s). It covers the
     sender period stretched by a growing delay and the jitter between arrivals; past it the
-    sample counts as lost (before that a repeated sample is held within the received wave
-    energy, except with ``hold``). ``wave_loss``: what a lost wave becomes (``zero``: passive;
+    sample counts as lost. ``wave_loss``: what a lost wave becomes (``zero``: passive;
     ``hold``: repeat the last one, not passive; ``energy-bounded``: hold or scale it within
     the received energy, passive). ``tdpa``: run the time-domain passivity controller
     (``teleopnet.tdpa``; both sites must agree, it adds a payload field).
@@ -156,9 +149,6 @@ class Site:
         self._budget = 0.0  # energy-bounded: wave energy received and not yet output
         self._newest_wave_energy = 0.0  # energy-bounded: ½ dt Σ|s|² of the newest's waves
         self._energy_bounded = self.policy.wave_loss == "energy-bounded"
-        # zero and energy-bounded keep the budget: a wave repeated within ``wave_hold_s``
-        # (jitter: no fresh sample at this tick) releases energy only the budget covers
-        self._budgeted = self.policy.wave_loss != "hold"
         # last tick's outputs (telemetry, energy bookkeeping)
         self.tau = np.zeros(self.n)  # the tutorial's τ_i
         self._no_ext = np.zeros(self.n)
@@ -204,7 +194,7 @@ class Site:
         self.received += 1
         self.estimator.update(t_recv_s, packet.t_send_s)
         e = 0.0
-        if self._budgeted:
+        if self._energy_bounded:
             pl = packet.payload
             for k in self.waves:
                 w = pl[k]
@@ -250,7 +240,16 @@ class Site:
     def _peer_view(self, t_s: float) -> PeerView:
         view = self.view
         newest = self.newest
-        if newest is not None and self._budgeted:
+        if newest is not None and self._energy_bounded:
+            if newest is not self._applied:
+                view.values.update(newest.payload)
+                view.received = True
+                self._applied = newest
+            elif self.waves and t_s - self.newest_arrival_s > self.policy.wave_hold_s:
+                self.waves_lost_ticks += 1
+            if self.waves:
+                self._bound_waves(newest)
+        elif newest is not None:
             if newest is not self._applied:
                 view.values.update(newest.payload)
                 view.received = True
@@ -258,19 +257,10 @@ class Site:
                 self._zeroed = False
             elif self.waves and t_s - self.newest_arrival_s > self.policy.wave_hold_s:
                 self.waves_lost_ticks += 1
-                if not self._energy_bounded and not self._zeroed:  # zero: the wave is lost
+                if self.policy.wave_loss == "zero" and not self._zeroed:
                     for k in self.waves:
                         view.values[k] = self._defaults[k]
                     self._zeroed = True
-            if self.waves and not self._zeroed:
-                self._bound_waves(newest)
-        elif newest is not None:  # hold: repeat the last wave (not passive, Remark 5)
-            if newest is not self._applied:
-                view.values.update(newest.payload)
-                view.received = True
-                self._applied = newest
-            elif self.waves and t_s - self.newest_arrival_s > self.policy.wave_hold_s:
-                self.waves_lost_ticks += 1
         if self.law.USES_GAMMA:
             est = self.estimator
             view.tdot = est.tdot()

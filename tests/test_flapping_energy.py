@@ -102,9 +102,20 @@ def test_flapping_link_with_hold_is_not_passive() -> None:
 
 
 @pytest.mark.parametrize("controller", ["scattering", "scattering-tracking"])
-@pytest.mark.parametrize("wave_loss", ["zero", "energy-bounded"])
-def test_clumped_arrivals_keep_the_channel_passive(controller: str, wave_loss: str) -> None:
-    """A wave held between clumps (within ``wave_hold_s``) stays within the received energy:
-    before the zero policy kept a budget, scattering-tracking went to −5e-4 J here."""
-    E, _, _ = run(controller, wave_loss, clumps, 6.0)
+def test_clumped_arrivals_energy_bounded_keeps_the_channel_passive(controller: str) -> None:
+    """``energy-bounded`` repeats a wave between clumps only within the received energy."""
+    E, _, _ = run(controller, "energy-bounded", clumps, 6.0)
     assert E.min() >= -TOL_J, E.min()
+
+
+@pytest.mark.parametrize("controller", ["scattering", "scattering-tracking"])
+def test_clumped_arrivals_with_zero_are_the_sampled_varying_delay(controller: str) -> None:
+    """``zero`` holds the newest wave for up to ``wave_hold_s`` (the receiver's sample-and-hold
+    of ``s(t − T(t))``) and drops the older ones of a clump unapplied: the wave stream is
+    stretched as by a growing delay, which the constant-delay schemes (Props. 4–7) do not cover,
+    so the channel may create a little energy (−5e-4 J for scattering-tracking here). This is the
+    same sampling that shows Prop. 8's point on ``push-release-vtd`` (−0.18 J for ``scattering``);
+    kept as the faithful default, with ``energy-bounded`` (or TDPA) the passive choice for jittery
+    links."""
+    E, _, _ = run(controller, "zero", clumps, 6.0)
+    assert E.min() < -1e-5, E.min()

@@ -34,15 +34,13 @@ def test_newest_sender_time_wins_and_old_packets_are_ignored() -> None:
 @pytest.mark.parametrize(("policy", "expect"), [("zero", 0.0), ("hold", 1.0)])
 def test_a_wave_older_than_wave_hold_s_is_lost(policy: str, expect: float) -> None:
     s = make(wave_loss=policy, wave_hold_s=0.004)
-    # a clump of five: the newest is applied, the four older ones' energy lets ``zero`` repeat
-    # it within the hold window (it holds a wave only within the energy received)
-    s.tick(0.010, [wave(1 + j, -0.001 * (4 - j), 1.0) for j in range(5)])
+    s.tick(0.010, [wave(1, 0.0, 1.0)])
     for k in range(1, 4):
         s.tick(0.010 + k * 1e-3)
         assert s.view.values["s_plus"][0] == 1.0  # within the hold window
     s.tick(0.0151)
     assert s.view.values["s_plus"][0] == expect and s.waves_lost_ticks == 1
-    s.tick(0.016, [wave(6, 0.006, 2.0)])  # the stream resumes
+    s.tick(0.016, [wave(2, 0.006, 2.0)])  # the stream resumes
     assert s.view.values["s_plus"][0] == 2.0
 
 

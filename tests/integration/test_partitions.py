@@ -40,6 +40,11 @@ from .test_two_hosts import NetnsPair, _ip
 pytestmark = pytest.mark.integration
 
 CONTROLLER = "scattering-tracking"  # a wave law (channel energy) with position tracking
+#: the passive reconstruction for a jittery link: after a link-up TCP delivers packets in clumps,
+#: and ``zero`` repeats a wave between them within ``wave_hold_s`` (the receiver's sample-and-
+#: hold of the delayed wave, as the constant-delay schemes see a varying delay: not passive,
+#: tests/test_flapping_energy.py); ``energy-bounded`` repeats it only within the received energy
+WAVE_LOSS = "energy-bounded"
 LEAD_S = 3.0  # coupled before the first outage
 WATCHDOG_S = 0.1  # the scenario's [safety] watchdog_timeout_s
 TAIL_S = 6.0  # after the last link-up (the 30-s outage's reconnect takes up to ~4 s)
@@ -109,7 +114,7 @@ def run_outages(pair: NetnsPair, procs: Procs, tmp: Path, outages: list[tuple[fl
     scenario = tmp / "partition.toml"  # a sine-moving human: torques change all the time
     scenario.write_text(SCENARIO)
     site = ["--session", session, "--scenario", str(scenario), "--controller", CONTROLLER,
-            "--telemetry-hz", "0", "--direct", "--key-file", str(key)]
+            "--telemetry-hz", "0", "--direct", "--key-file", str(key), "--wave-loss", WAVE_LOSS]
     procs.start("teleop-remote", "sites.remote",
                 [*site, "--listen", f"tcp/0.0.0.0:{port}", "--record", str(tmp / "remote.mcap")],
                 prefix=pair.exec_prefix(0))
@@ -223,8 +228,8 @@ def test_flapping_link(netns_pair: NetnsPair, procs: Procs, tmp_path: Path) -> N
     outages = [(k * 1.0, k * 1.0 + 0.5) for k in range(10)]  # down 0.5 s, up 0.5 s, 10 s
     r = run_outages(netns_pair, procs, tmp_path, outages)
     # the channel stays passive through the holds and resumes too: they change the torque, not
-    # the waves (25) is made of (a wave repeated between clumped arrivals after a link-up once
-    # drove it to -0.15 J; teleopnet.site now holds a wave only within the received energy)
+    # the waves (25) is made of (with ``zero`` a wave repeated between the clumped arrivals after
+    # a link-up drove it to -0.15 J at load 23-30: see WAVE_LOSS)
     common = check_common(r)
     t_end = r["events"][-1][1]
     counts = {}

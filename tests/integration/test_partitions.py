@@ -20,10 +20,7 @@ counts per outage are printed.)"""
 from __future__ import annotations
 
 import os
-import shutil
-import subprocess
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +33,7 @@ from teleopnet.recorder import read_recording
 
 from .conftest import Procs, unique_session
 from .test_two_hosts import NetnsPair, _ip
+from .test_two_hosts import netns_pair as netns_pair  # the two namespaces and their veth
 
 pytestmark = pytest.mark.integration
 
@@ -64,24 +62,6 @@ delay = { model = "constant", delay_s = 0.0 }
 [safety]
 watchdog_timeout_s = 0.1
 """
-
-
-@pytest.fixture
-def netns_pair() -> Iterator[NetnsPair]:
-    """Two namespaces joined by a veth (test_two_hosts.py's), deleted afterwards."""
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        pytest.skip("needs root and ip(8) to create network namespaces")
-    pair = NetnsPair()
-    try:
-        try:
-            pair.create()
-        except (RuntimeError, OSError, subprocess.SubprocessError) as e:
-            pytest.skip(f"cannot create network namespaces here: {e}")
-        yield pair
-    finally:
-        pair.delete()
-        left = [ns for ns in pair.ns if ns in _ip("netns", "list").stdout]
-        assert not left, f"network namespaces left behind: {left}"
 
 
 def _side(path: Path) -> dict[str, Any]:

@@ -93,6 +93,17 @@ def nonneg_int(text: str) -> int:
     return int_at_least(0, text)
 
 
+def tcp_port(text: str) -> int:
+    """A TCP port to serve on: 0..65535 (0: any free one)."""
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port (0..65535; 0: any free)")
+    return v
+
+
 def _in_range(text: str, lo: float, hi: float, *, lo_open: bool, unit: str) -> float:
     v = finite_float(text)
     if not ((lo < v) if lo_open else (lo <= v)) or v > hi:

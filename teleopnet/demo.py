@@ -606,7 +606,7 @@ def _tracking(logs: dict[str, Any], t0: dict[str, float | None], has_E: bool) ->
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``teleop demo`` on the ``teleop`` command's subparsers."""
-    from teleopnet.argtypes import nonneg_float, rate_hz, run_seconds
+    from teleopnet.argtypes import nonneg_float, rate_hz, run_seconds, tcp_port
 
     d = subparsers.add_parser(
         "demo", help="run remote, proxy and local on loopback and print a summary",
@@ -649,7 +649,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     d.add_argument("--view", action="store_true",
                    help="also start the operator station (teleop view) and print its URL; "
                         "runs until Ctrl-C unless --duration is given")
-    d.add_argument("--view-port", type=int, default=8080, metavar="PORT",
+    d.add_argument("--view-port", type=tcp_port, default=8080, metavar="PORT",
                    help="port of the station's page with --view (default: 8080 or the next "
                         "free one)")
     d.set_defaults(func=cmd_demo)

@@ -15,20 +15,10 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from teleopnet.argtypes import OneLineParser, positive_float
+from teleopnet.argtypes import OneLineParser, positive_float, tcp_port
 from teleopnet.errors import TeleopError
 
 __all__ = ["add_parser", "cmd_view", "main"]
-
-
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = -1
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port (0..65535; 0: any free)")
-    return v
 
 
 def _fill_parser(p: argparse.ArgumentParser) -> None:
@@ -41,7 +31,7 @@ def _fill_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default="127.0.0.1",
                    help="address the page is served on (default: 127.0.0.1; 0.0.0.0: every "
                         "interface)")
-    p.add_argument("--port", type=_port, default=8080,
+    p.add_argument("--port", type=tcp_port, default=8080,
                    help="port of the page (default: 8080, or the next free one; 0: any free)")
     p.add_argument("--scenario", help="the sites' scenario: arms and environment drawn "
                                       "(live default: operate; replay: the recorded one)")

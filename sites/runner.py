@@ -511,9 +511,11 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         **{f"tick_busy_{k}": v for k, v in busy.summary().items()},
         "sim_s": clock.ticks * dt,
         "sent": sent,
+        "seq_next": site.seq,  # the packets sent were numbered 0 .. seq_next − 1 (one per tick run)
         "received": dec.stats.accepted,
         "rejected": dec.stats.rejected,
         "rejected_by_reason": dict(dec.stats.rejected_by_reason),
+        "rx_seq": dec.seq_summary(),  # the peer's first/newest seq received, missing (wire.py)
         "ignored_old": site.ignored_old,
         "waves_lost_ticks": site.waves_lost_ticks,
         "waves_scaled_ticks": site.waves_scaled_ticks,

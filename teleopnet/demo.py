@@ -498,8 +498,9 @@ def _pct(x: np.ndarray, p: float, scale: float = 1.0) -> float | None:
 SITE_KEYS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p50_us",
              "period_jitter_p99_us", "period_jitter_p999_us", "period_jitter_max_us",
              "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "tick_busy_p50_us",
-             "tick_busy_p99_us", "cpu_percent", "sent",
-             "received", "rejected", "rejected_by_reason", "ignored_old", "waves_lost_ticks",
+             "tick_busy_p99_us", "cpu_percent", "sent", "seq_next",
+             "received", "rejected", "rejected_by_reason", "rx_seq", "ignored_old",
+             "waves_lost_ticks",
              "sched_fifo", "fault", "coupled", "t0_mono_ns", "last_deadline_ns", "rate_hz")
 
 

@@ -19,14 +19,32 @@ each process's resident memory (``VmRSS`` of ``/proc/<pid>/status``) and open fi
   every grid point either ran or was counted as skipped, none lost or counted twice however long
   the run) and where the last deadline lies against the monotonic time the stop was requested
   (a drifting grid would end away from it by an amount growing with the run);
-- **counters** per direction: ``sent`` by the sender = reaching the proxy + not reaching it
-  (sent before the proxy subscribed or after it stopped); at the proxy ``received = dropped
-  (impairment) + released + queued at stop`` (in flight); ``released = delivered (accepted) +
-  rejected + released before the receiver started or after it stopped``; every residual ≥ 0
-  (nothing counted twice), and what their sum leaves beyond the start and stop windows (the
-  time the sender ran before the receiver started, plus :data:`WINDOW_S`, of the sender's
-  packets) is reported as ``unexplained``: packets lost uncounted on the way, e.g. when a
-  stalled receiver's 64-sample ring overflows (Zenoh drops its oldest samples silently);
+- **counters** per direction, exactly. The sender numbers its packets ``0 .. sent − 1`` (+1 per
+  packet, one per tick run: a skipped tick sends nothing and uses no number; its summary's
+  ``seq_next`` = ``sent``); the receiver's decoder records per epoch the lowest (``first``) and
+  highest (``newest``) number it received and the numbers between them that never arrived
+  (``missing``; ``wire.Decoder``, module doc). So every packet sent is in exactly one place:
+
+      sent = first (before the receiver's first: sent before it or the proxy subscribed, or lost
+             then) + delivered + rejected (by the receiver) − uncounted + missing
+             + (sent − 1 − newest) (after its newest: in flight at the stop, or sent after it)
+
+  asserted as an equality (``exact``), where ``uncounted`` are the receiver's packets that
+  carry no number of their own (duplicates, packets older than its 256-number window, foreign or
+  malformed ones: none from a genuine sender through this scenario's proxy, which neither
+  duplicates nor reorders). The losses between the receiver's first and newest are then
+  ``missing − dropped − proxy rejected``: the receive ring's (a site stalled longer than its
+  64-sample Zenoh ring loses the oldest samples silently) and the network's (Zenoh's congestion
+  control *drop*), reported as ``lost_on_the_way``. The edge this leaves: the proxy's impairment
+  drops and rejections are counted over the whole run, not only between the receiver's first and
+  newest, so a drop before the receiver's first packet or after its newest makes
+  ``lost_on_the_way`` undercount the ring's losses by one (the soak's scenario, push-release,
+  drops nothing, so there it is exact). It holds for one sender epoch (no restart in a soak).
+  The proxy's own relations are kept as before: ``sent`` = received by the proxy + rejected by
+  it + not reaching it (sent before it subscribed or after it stopped); ``received = dropped +
+  released + queued at stop`` (in flight); ``released = delivered + rejected (receiver) +
+  released before the receiver started, after it stopped or lost in its ring``; every residual
+  ≥ 0 (``consistent``);
 - **recording size** per file against a prediction: the bytes per second of the warm-up's end
   (from the size samples) extrapolated to the end; the ratio actual / predicted.
 
@@ -46,12 +64,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["WINDOW_S", "analyse", "run_soak"]
+__all__ = ["analyse", "channel_accounting", "run_soak"]
 
-#: seconds of packets the start/stop windows can account for (sent before the receiver or the
-#: proxy subscribed, in flight or released after a stop): a residual beyond this many seconds
-#: of the sender's rate is an inconsistency
-WINDOW_S = 2.0
 SCENARIO = "push-release"
 TARGET_RSS_MB_PER_H = 5.0
 
@@ -169,27 +183,10 @@ def analyse(samples: list[dict[str, Any]], summary: dict[str, Any], mono_stop_ns
             "ticks_plus_skipped": (s.get("ticks") or 0) + (s.get("skipped_ticks") or 0),
             "last_tick_after_stop_ms": (s["last_deadline_ns"] - mono_stop_ns) / 1e6,
         }
-    t_start = {side: (summary["sites"].get(side) or {}).get("t0_mono_ns")
-               for side in ("local", "remote")}
     for d, ch in summary["channel"].items():
         src, dst = d.split("_to_")
-        rate = float((summary["sites"].get(src) or {}).get("rate_hz") or 1000.0)
-        # sent before the receiver started ticking: lost by design (nobody subscribed yet)
-        head = max(0.0, ((t_start[dst] or 0) - (t_start[src] or 0)) / 1e9)
-        window = (head + WINDOW_S) * rate
-        sent, prx = ch.get("sent") or 0, ch.get("proxy_received") or 0
-        dropped, rel = ch.get("dropped") or 0, ch.get("proxy_released") or 0
-        deliv, rej = ch.get("delivered") or 0, ch.get("rejected") or 0
-        res = {"not_reaching_proxy": sent - prx, "queued_at_proxy_stop": prx - dropped - rel,
-               "released_not_delivered": rel - deliv - rej}
-        out["channel"][d] = {"sent": sent, "proxy_received": prx, "dropped": dropped,
-                             "released": rel, "delivered": deliv, "rejected": rej, **res,
-                             "window_packets": window,
-                             # no packet counted twice or made up: every residual >= 0
-                             "consistent": all(0 <= v for v in res.values()),
-                             # beyond the start/stop windows: lost uncounted on the way (the
-                             # receiver's 64-sample ring overflows when its loop stalls)
-                             "unexplained": max(0.0, sum(res.values()) - window)}
+        out["channel"][d] = channel_accounting(ch, summary["sites"].get(src) or {},
+                                               summary["sites"].get(dst) or {})
     if samples:
         files = sorted(samples[-1]["record_bytes"])
         for f in files:
@@ -201,6 +198,44 @@ def analyse(samples: list[dict[str, Any]], summary: dict[str, Any], mono_stop_ns
             out["recording"][f] = {"bytes": int(size[-1]), "predicted_bytes": float(pred),
                                    "ratio": float(size[-1] / pred) if pred > 0 else None,
                                    "bytes_per_s": float(rate_b)}
+    return out
+
+
+def channel_accounting(ch: dict[str, Any], sender: dict[str, Any],
+                       receiver: dict[str, Any]) -> dict[str, Any]:
+    """One direction's counters (module doc): the demo summary's ``channel.<direction>`` and
+    the two sites' entries of its ``sites``."""
+    sent, prx = ch.get("sent") or 0, ch.get("proxy_received") or 0
+    dropped, rel = ch.get("dropped") or 0, ch.get("proxy_released") or 0
+    deliv = ch.get("delivered") or 0
+    rx_rej = receiver.get("rejected") or 0
+    proxy_rej = (ch.get("rejected") or 0) - rx_rej  # the demo sums the proxy's and receiver's
+    # (the proxy's rejections are neither in its received nor in its released)
+    res = {"not_reaching_proxy": sent - prx - proxy_rej,
+           "queued_at_proxy_stop": prx - dropped - rel,
+           "released_not_delivered": rel - deliv - rx_rej}
+    acc = receiver.get("rx_seq") or {}
+    first, newest = acc.get("first"), acc.get("newest")
+    missing, uncounted = acc.get("missing") or 0, acc.get("uncounted") or 0
+    out: dict[str, Any] = {
+        "sent": sent, "seq_next": sender.get("seq_next"), "proxy_received": prx,
+        "dropped": dropped, "proxy_rejected": proxy_rej, "released": rel, "delivered": deliv,
+        "rejected": rx_rej, **res,
+        # no packet counted twice or made up: every residual >= 0
+        "consistent": all(0 <= v for v in res.values()),
+        "first": first, "newest": newest, "missing": missing, "uncounted": uncounted,
+        "earlier_epochs_recorded": acc.get("earlier_epochs_recorded"),
+    }
+    if first is None or newest is None:  # nothing received: every packet is "before"
+        out.update(before_first=sent, after_newest=0, lost_on_the_way=None,
+                   exact=deliv == 0 and rx_rej == uncounted)
+        return out
+    before, after = first, sent - 1 - newest
+    total = before + deliv + rx_rej - uncounted + missing + after
+    out.update(before_first=before, after_newest=after, accounted=total,
+               lost_on_the_way=missing - dropped - proxy_rej,
+               exact=(total == sent and sender.get("seq_next") == sent and after >= 0
+                      and not acc.get("earlier_epochs_recorded")))
     return out
 
 
@@ -257,14 +292,15 @@ def print_soak(out: dict[str, Any]) -> None:
               f"{s['last_tick_after_stop_ms']:.1f} ms after the stop request); late "
               f"{s['late_ticks']}")
     for d, c in out["channel"].items():
-        print(f"  {d:<14} sent {c['sent']} = proxy {c['proxy_received']} + "
-              f"{c['not_reaching_proxy']} (start/stop); proxy = dropped {c['dropped']} + "
-              f"released {c['released']} + queued {c['queued_at_proxy_stop']}; released = "
-              f"delivered {c['delivered']} + rejected {c['rejected']} + "
-              f"{c['released_not_delivered']} (before start/after stop; allowed "
-              f"{c['window_packets']:.0f}): "
-              f"{'consistent' if c['consistent'] else 'INCONSISTENT'}, "
-              f"{c['unexplained']:.0f} lost uncounted")
+        print(f"  {d:<14} sent {c['sent']} = before the first {c['before_first']} + delivered "
+              f"{c['delivered']} + rejected {c['rejected']} − uncounted {c['uncounted']} + "
+              f"missing {c['missing']} + after the newest {c['after_newest']}: "
+              f"{'exact' if c['exact'] else 'NOT EXACT'}; missing = dropped {c['dropped']} + "
+              f"proxy rejected {c['proxy_rejected']} + lost on the way (receive ring, network) "
+              f"{c['lost_on_the_way']}; proxy: received {c['proxy_received']} = dropped + "
+              f"released {c['released']} + queued {c['queued_at_proxy_stop']}, "
+              f"{c['not_reaching_proxy']} sent before it subscribed or after it stopped: "
+              f"{'consistent' if c['consistent'] else 'INCONSISTENT'}")
     for f, r in out["recording"].items():
         if "bytes" in r:
             print(f"  {f:<14} {r['bytes'] / 1e6:.1f} MB, predicted {r['predicted_bytes'] / 1e6:.1f}"

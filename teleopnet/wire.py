@@ -33,6 +33,23 @@ sender time (``time_backwards``) and must not claim that more sender time has pa
 newest packet than receiver time plus ``max_ahead_s`` (``time_future``; after
 :data:`FUTURE_RESYNC` such packets in a row the jump is accepted: the delay really dropped).
 
+Sequence accounting (:meth:`Decoder.seq_summary`; counts only, it decides nothing). The sender
+numbers its packets 0, 1, 2, ... (+1 per packet sent, one per tick run; skipped ticks send
+nothing and use no number). Per peer epoch the decoder *records* the sequence number of every
+packet that passed the stream checks (accepted, or rejected after them: ``time_*``,
+``too_fast``, and in signed mode a body that fails to decode or ``auth_mismatch``), each number
+once, in a bitmask of :data:`REPLAY_WINDOW` numbers of its own, and keeps ``first`` (the lowest
+number recorded) and ``newest`` (the highest). ``missing`` is the count of numbers in
+``[first, newest]`` never recorded: the zero bits that leave the bitmask when it slides
+(``int.bit_count``), plus the zero bits still in it when it is read; a late packet that fills a
+gap while its number is inside the window is not missing. Every accepted or rejected packet that
+is not recorded (a rejection before or by the stream checks: malformed, ``bad_tag``,
+``stale_nonce``, ``replay``, ``old_seq``, ``old_epoch``, ...; or a packet more than the window
+behind the newest number recorded) is counted ``uncounted``. So for one sender epoch whose
+packets were numbered ``0 .. sent − 1``, exactly: ``sent = first + (accepted + rejected −
+uncounted) + missing + (sent − 1 − newest)``; a packet arriving later than the window lets its
+number be counted missing (it was, for the control loop) and the packet itself uncounted.
+
 Signed packets (``teleopnet.auth``, ``--key-file``): ``msgpack map || receiver nonce (16 bytes) ||
 epoch (8 bytes) || seq (8 bytes) || HMAC-SHA256 tag (32 bytes)``. With a key the :class:`Decoder`
 verifies the tag over everything before it *before* msgpack sees a byte (``unsigned``/
@@ -117,14 +134,17 @@ class WireError(DecodeError):
 
 
 class WireStats:
-    """Decoded and rejected packet counts, rejections by reason; the last message per reason."""
+    """Decoded and rejected packet counts, rejections by reason; the last message per reason;
+    the packets left out of the sequence accounting (``uncounted``, see :class:`Decoder`)."""
 
-    __slots__ = ("accepted", "last_message", "rejected", "rejected_by_reason", "restarts")
+    __slots__ = ("accepted", "last_message", "rejected", "rejected_by_reason", "restarts",
+                 "uncounted")
 
     def __init__(self) -> None:
         self.accepted = 0
         self.restarts = 0
         self.rejected = 0
+        self.uncounted = 0
         self.rejected_by_reason: dict[str, int] = {}
         self.last_message: dict[str, str] = {}
 
@@ -307,8 +327,9 @@ class Decoder:
     peer restarted: the caller drops what it buffered from the old run and resets its view).
     """
 
-    __slots__ = ("_ep", "_future_run", "_max_seq", "_seen", "_t_recv", "_t_send", "auth",
-                 "expect_side",
+    __slots__ = ("_a_first", "_a_got", "_a_missing", "_a_newest", "_a_recorded", "_counted",
+                 "_ep", "_future_run", "_mask", "_max_seq", "_seen", "_t_recv", "_t_send",
+                 "auth", "earlier_missing", "earlier_recorded", "expect_side",
                  "fields", "max_ahead_s", "min_interval_s", "n", "new_epoch", "nonce",
                  "session", "stats", "window")
 
@@ -338,22 +359,61 @@ class Decoder:
         self._t_send = -math.inf
         self._t_recv = -math.inf
         self._future_run = 0
+        # sequence accounting of the current epoch (module doc): bit i of _a_got: number
+        # _a_newest − i was recorded (bits for numbers below _a_first are set: not missing)
+        self._mask = (1 << window) - 1
+        self._a_first = -1
+        self._a_newest = -1
+        self._a_got = self._mask
+        self._a_missing = 0  # zero bits that left _a_got
+        self._a_recorded = 0
+        self._counted = False  # the packet being decoded was recorded
+        #: missing and recorded numbers of the peer's earlier epochs (before its restarts)
+        self.earlier_missing = 0
+        self.earlier_recorded = 0
 
     def decode(self, data: Any, t_recv_s: float | None = None) -> Packet:
         """Validate ``data`` (received at ``t_recv_s`` on this site's clock, if known) and
         count the outcome. Raises :class:`WireError`; nothing else escapes."""
         self.new_epoch = False
+        self._counted = False
         try:
             pkt = self._decode(data, t_recv_s)
         except WireError as e:
             self.stats.count(e)
+            if not self._counted:
+                self.stats.uncounted += 1
             raise
         except Exception as e:  # defence in depth: a bug must not stop the loop
             err = WireError("not_msgpack", f"undecodable packet ({type(e).__name__})")
             self.stats.count(err)
+            if not self._counted:
+                self.stats.uncounted += 1
             raise err from None
         self.stats.accepted += 1
+        if not self._counted:
+            self.stats.uncounted += 1
         return pkt
+
+    def seq_summary(self) -> dict[str, Any]:
+        """The sequence accounting of the peer's current epoch (module doc): ``first``,
+        ``newest`` (None before any packet), ``missing``, ``recorded`` (= newest − first + 1 −
+        missing), ``uncounted`` (all epochs), and the earlier epochs' missing and recorded."""
+        started = self._a_first >= 0
+        return {"epoch": self._ep if started else None,
+                "first": self._a_first if started else None,
+                "newest": self._a_newest if started else None,
+                "missing": self.missing, "recorded": self._a_recorded,
+                "uncounted": self.stats.uncounted,
+                "earlier_epochs_missing": self.earlier_missing,
+                "earlier_epochs_recorded": self.earlier_recorded}
+
+    @property
+    def missing(self) -> int:
+        """Numbers in [first, newest] of the current epoch never recorded (module doc)."""
+        if self._a_first < 0:
+            return 0
+        return self._a_missing + self.window - self._a_got.bit_count()
 
     def _decode(self, data: Any, t_recv_s: float | None) -> Packet:
         if self.auth is not None:
@@ -369,18 +429,58 @@ class Decoder:
                                                "replayed recording, or a sender that has not "
                                                "yet seen this site's new nonce)")
             self._check_stream(t_ep, t_seq)
-            ep, pkt = decode_full(body, session=self.session, expect_side=self.expect_side,
-                                  fields=self.fields, n=self.n)
-            if ep != t_ep or pkt.seq != t_seq:
-                raise WireError("auth_mismatch", f"header epoch/seq {ep}/{pkt.seq} differ from "
-                                                 f"the signed {t_ep}/{t_seq}")
+            try:  # the signed (epoch, seq) passed the stream checks: a rejection is recorded
+                ep, pkt = decode_full(body, session=self.session, expect_side=self.expect_side,
+                                      fields=self.fields, n=self.n)
+                if ep != t_ep or pkt.seq != t_seq:
+                    raise WireError("auth_mismatch", f"header epoch/seq {ep}/{pkt.seq} differ "
+                                                     f"from the signed {t_ep}/{t_seq}")
+                self._check_time(ep, pkt, t_recv_s)
+            except WireError:
+                if t_ep == self._ep:
+                    self._record(t_seq)
+                raise
         else:
             ep, pkt = decode_full(data, session=self.session, expect_side=self.expect_side,
                                   fields=self.fields, n=self.n)
             self._check_stream(ep, pkt.seq)
-        self._check_time(ep, pkt, t_recv_s)
+            try:
+                self._check_time(ep, pkt, t_recv_s)
+            except WireError:
+                if ep == self._ep:
+                    self._record(pkt.seq)
+                raise
         self._commit(ep, pkt, t_recv_s)
         return pkt
+
+    def _record(self, seq: int) -> None:
+        """Sequence accounting: record ``seq`` of the current epoch (module doc); a number
+        already recorded, or one more than the window behind the newest, stays uncounted."""
+        d = self._a_newest - seq
+        if d < 0:  # newer: slide, counting the zero bits that leave
+            s, got, w = -d, self._a_got, self.window
+            if s < w:
+                self._a_missing += s - (got >> (w - s)).bit_count()
+                self._a_got = ((got << s) | 1) & self._mask
+            else:  # the whole window leaves, and s − w numbers never entered it
+                self._a_missing += w - got.bit_count() + s - w
+                self._a_got = 1
+            self._a_newest = seq
+        elif d >= self.window:
+            return  # too late to tell whether it was counted missing or recorded: uncounted
+        elif seq < self._a_first:  # below the lowest so far (reordered at the epoch's start):
+            # the numbers between it and the old first become countable (their bits, set as
+            # "below first", are cleared: missing unless they arrive), its own bit stays set
+            d0 = self._a_newest - self._a_first
+            self._a_got &= ~(((1 << (d - d0 - 1)) - 1) << (d0 + 1))
+            self._a_first = seq
+        else:
+            bit = 1 << d
+            if self._a_got & bit:
+                return  # recorded already (a repeat of a rejected packet): uncounted
+            self._a_got |= bit  # a late packet fills its gap
+        self._a_recorded += 1
+        self._counted = True
 
     def _diagnose_unsigned(self, data: Any) -> None:
         """A packet that failed the tag check but is a whole valid unsigned packet: the peer
@@ -438,15 +538,31 @@ class Decoder:
             if self._ep >= 0:
                 self.new_epoch = True
                 self.stats.restarts += 1
+                self.earlier_missing += self.missing
+                self.earlier_recorded += self._a_recorded
             self._ep, self._max_seq, self._seen, self._future_run = ep, seq, 1, 0
+            # the accounting starts over at this number (the bits below it: "below first")
+            self._a_first = self._a_newest = seq
+            self._a_got, self._a_missing, self._a_recorded = self._mask, 0, 1
+            self._counted = True
         elif seq > self._max_seq:
             shift = seq - self._max_seq
             self._seen = ((self._seen << shift) | 1) & ((1 << self.window) - 1) \
                 if shift < self.window else 1
             self._max_seq = seq
             self._future_run = 0
+            if seq == self._a_newest + 1:  # the accounting's common case, inline: the bit
+                got = self._a_got  # leaving is the top one
+                self._a_missing += 1 - (got >> (self.window - 1))
+                self._a_got = ((got << 1) | 1) & self._mask
+                self._a_newest = seq
+                self._a_recorded += 1
+                self._counted = True
+            else:
+                self._record(seq)
         else:
             self._seen |= 1 << (self._max_seq - seq)
+            self._record(seq)
             return  # a late packet: the newest's times stay
         self._t_send = pkt.t_send_s
         self._t_recv = t_recv_s if t_recv_s is not None else -math.inf

@@ -119,7 +119,8 @@ def add_safety_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tdpa", action="store_true",
                    help="time-domain passivity controller on the channel (both sites)")
     p.add_argument("--wave-loss", choices=("zero", "hold", "energy-bounded"),
-                   help="what a lost wave becomes (default: the scenario's, else zero)")
+                   help="what a lost wave becomes (default: the scenario's, else "
+                        "energy-bounded in the real-time sites, zero in teleop sim)")
 
 
 # -- the site -------------------------------------------------------------------------------
@@ -185,7 +186,8 @@ def build_site(side: str, scenario: str, controller: str | None, arm_spec: str |
                ) -> tuple[Any, Any, Any]:
     """(scenario, law, Site) of one side, as ``lockstep.build_sites`` builds them. The safety
     layer is always on here (``SafetyConfig()`` defaults when the scenario has no [safety]:
-    watchdog = the delay bound + 100 ms)."""
+    watchdog = the delay bound + 100 ms), and a scenario without ``[site] wave_loss`` runs
+    ``energy-bounded`` (``site.REALTIME_WAVE_LOSS``; the simulator's default is ``zero``)."""
     from dataclasses import replace
 
     from teleopnet import lockstep
@@ -197,7 +199,7 @@ def build_site(side: str, scenario: str, controller: str | None, arm_spec: str |
     sc = load_scenario(scenario)
     if sc.safety is None:
         sc = replace(sc, safety=SafetyConfig())
-    sc = sc.with_site_policy(tdpa=tdpa, wave_loss=wave_loss)
+    sc = sc.with_site_policy(tdpa=tdpa, wave_loss=wave_loss, realtime=True)
     if arm_spec:
         sc = sc.with_overrides(**{f"arm_{side}": arm_spec})
     if rate_hz is not None:
@@ -394,6 +396,10 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         if not _matched(pub) and not wait_note:  # nobody receives our packets: say it once
             print(f"{prog}: waiting for the {peer} (no subscriber of {link.pub_key} yet); "
                   f"the arms stay uncoupled until its first packet arrives", file=sys.stderr)
+        if site.waves and sc.wave_loss_source == "real-time default":  # not the simulator's
+            print(f"{prog}: wave_loss {site.policy.wave_loss} (the real-time sites' default; "
+                  "the scenario does not set [site] wave_loss; --wave-loss chooses)",
+                  file=sys.stderr)
         print(f"READY {side} {session_name}", flush=True)
         wall0 = time.monotonic()
         ru0 = resource.getrusage(resource.RUSAGE_SELF)
@@ -520,6 +526,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         "waves_lost_ticks": site.waves_lost_ticks,
         "waves_scaled_ticks": site.waves_scaled_ticks,
         "wave_loss": site.policy.wave_loss,
+        "wave_loss_source": sc.wave_loss_source,  # scenario, flag or real-time default
         "authenticated": auth is not None,
         "peer_restarts": dec.stats.restarts,
         "peer_resets": site.peer_resets,

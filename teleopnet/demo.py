@@ -500,7 +500,7 @@ SITE_KEYS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p5
              "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "tick_busy_p50_us",
              "tick_busy_p99_us", "cpu_percent", "sent", "seq_next",
              "received", "rejected", "rejected_by_reason", "rx_seq", "ignored_old",
-             "waves_lost_ticks",
+             "waves_lost_ticks", "wave_loss", "wave_loss_source",
              "sched_fifo", "fault", "coupled", "t0_mono_ns", "last_deadline_ns", "rate_hz")
 
 

@@ -37,7 +37,9 @@ key, the value and what is allowed. Layout::
     delay = { model = "constant", delay_s = 0.1 }
 
     [site]                    # receive policy, see teleopnet.site.ReceivePolicy
-    wave_loss = "zero"        # zero | hold | energy-bounded (lost scattering waves)
+    wave_loss = "zero"        # zero | hold | energy-bounded (lost scattering waves); when
+                              # absent: zero in the simulator, energy-bounded in the
+                              # real-time sites; --wave-loss wins over both
     tdpa = false              # time-domain passivity controller (teleopnet.tdpa)
 
     [safety]                  # limits, watchdog, safe hold: see teleopnet.safety (optional in
@@ -60,7 +62,7 @@ from teleopnet.errors import ConfigError, ScenarioError
 from teleopnet.human import HumanSpec
 from teleopnet.operator.hand import OperatorSpec
 from teleopnet.safety import SafetyConfig
-from teleopnet.site import ReceivePolicy
+from teleopnet.site import REALTIME_WAVE_LOSS, ReceivePolicy
 
 TOP_KEYS = {
     "name", "description", "duration_s", "seed", "rate_hz", "controller", "arms", "initial",
@@ -91,6 +93,10 @@ class Scenario:
     safety: SafetyConfig | None = None
     #: the ``[operator]`` table: the operator hand's coupling (``human.profile = "operator"``)
     operator: OperatorSpec = field(default_factory=OperatorSpec)
+    #: where ``policy.wave_loss`` comes from: ``"default"`` (the file does not set it: the
+    #: simulator's ``zero``), ``"scenario"`` (``[site] wave_loss``), ``"flag"`` (``--wave-loss``)
+    #: or ``"real-time default"`` (``with_site_policy(realtime=True)`` on a scenario without it)
+    wave_loss_source: str = "default"
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
@@ -108,16 +114,26 @@ class Scenario:
         return replace(self, q_local=fit_dof(self.q_local, n), q_remote=fit_dof(self.q_remote, n),
                        human=human)
 
-    def with_site_policy(self, *, tdpa: bool = False, wave_loss: str | None = None) -> Scenario:
+    def with_site_policy(self, *, tdpa: bool = False, wave_loss: str | None = None,
+                         realtime: bool = False) -> Scenario:
         """A copy with TDPA switched on (``tdpa``) and/or another wave-loss handling (the
-        ``--tdpa`` / ``--wave-loss`` flags); ``ReceivePolicy`` validates the choice."""
+        ``--tdpa`` / ``--wave-loss`` flags); ``ReceivePolicy`` validates the choice.
+
+        ``realtime``: for the real-time sites, which run ``site.REALTIME_WAVE_LOSS``
+        (``energy-bounded``) when neither the scenario nor ``wave_loss`` sets it (the
+        simulator keeps ``zero``). The choice made is in ``wave_loss_source``."""
         from dataclasses import replace
 
-        if not (tdpa or wave_loss):
+        wl: Any = self.policy.wave_loss
+        src = self.wave_loss_source
+        if wave_loss:
+            wl, src = wave_loss, "flag"
+        elif realtime and src == "default":
+            wl, src = REALTIME_WAVE_LOSS, "real-time default"
+        if not tdpa and src == self.wave_loss_source:
             return self
-        wl: Any = wave_loss or self.policy.wave_loss
         return replace(self, policy=replace(self.policy, tdpa=tdpa or self.policy.tdpa,
-                                            wave_loss=wl))
+                                            wave_loss=wl), wave_loss_source=src)
 
     def with_overrides(self, **changes: Any) -> Scenario:
         """A copy with some fields replaced (CLI flags); values are validated again."""
@@ -239,6 +255,7 @@ def _build(doc: dict[str, Any], source: str, base_dir: Path | None) -> Scenario:
         policy=policy,
         safety=safety,
         operator=operator,
+        wave_loss_source="scenario" if "wave_loss" in site else "default",
         source=source,
         raw=doc,
     )

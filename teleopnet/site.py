@@ -9,7 +9,9 @@ with the packets that arrived since the last tick. A tick is:
    every sequence number is used at most once (a duplicate or a packet too late for the window
    of :data:`SEQ_WINDOW` counts as ignored);
 2. *peer view*: the newest payload; a wave older than ``wave_hold_s`` at the receiver is lost
-   and, with ``wave_loss = "zero"`` (the default, passive), replaced by the zero wave; with
+   and, with ``wave_loss = "zero"`` (the simulator's default, passive under loss; the
+   real-time sites default to ``energy-bounded``, see :data:`REALTIME_WAVE_LOSS`), replaced by
+   the zero wave; with
    ``"hold"`` the last wave is repeated (not passive, Remark 5: for comparison only); with
    ``"energy-bounded"`` the last wave is held, or scaled down, only while the wave energy
    received so far covers what it would output (below);
@@ -61,6 +63,16 @@ if TYPE_CHECKING:
 
 WaveLoss = Literal["zero", "hold", "energy-bounded"]
 WAVE_LOSSES = ("zero", "hold", "energy-bounded")
+#: ``wave_loss`` when the scenario does not set it, in the lockstep simulator (``teleop sim``,
+#: Table 1, sweeps): ``zero`` holds the newest wave within ``wave_hold_s``, the receiver's
+#: sample-and-hold of the tutorial's ``s(t − T(t))``, so a varying delay shows Prop. 8's effect
+DEFAULT_WAVE_LOSS: WaveLoss = "zero"
+#: ``wave_loss`` of the real-time sites (``teleop-local``/``-remote``, ``teleop demo``) when the
+#: scenario does not set it: a real link's jitter and clumped arrivals are a local Ṫ, under which
+#: ``zero`` with the constant-delay schemes (Props. 4–7) creates energy; ``energy-bounded`` stays
+#: passive under any arrival pattern (``Scenario.with_site_policy(realtime=True)`` applies it;
+#: an explicit ``[site] wave_loss`` or ``--wave-loss`` wins everywhere)
+REALTIME_WAVE_LOSS: WaveLoss = "energy-bounded"
 #: sequence numbers a site remembers to use each packet at most once
 SEQ_WINDOW = 256
 
@@ -73,11 +85,12 @@ class ReceivePolicy:
     sender period stretched by a growing delay and the jitter between arrivals; past it the
     sample counts as lost. ``wave_loss``: what a lost wave becomes (``zero``: passive;
     ``hold``: repeat the last one, not passive; ``energy-bounded``: hold or scale it within
-    the received energy, passive). ``tdpa``: run the time-domain passivity controller
+    the received energy, passive; default :data:`DEFAULT_WAVE_LOSS`, the real-time sites'
+    :data:`REALTIME_WAVE_LOSS`). ``tdpa``: run the time-domain passivity controller
     (``teleopnet.tdpa``; both sites must agree, it adds a payload field).
     """
 
-    wave_loss: WaveLoss = "zero"
+    wave_loss: WaveLoss = DEFAULT_WAVE_LOSS
     wave_hold_s: float = 0.004
     delay_rate: DelayRateConfig = field(default_factory=DelayRateConfig)
     tdpa: bool = False

@@ -15,9 +15,12 @@ every method returns fresh arrays that never alias Pinocchio's workspace.
 
 from __future__ import annotations
 
+import importlib
 import math
+import os
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -46,6 +49,32 @@ _ACCEPTED_JOINTS = frozenset(
     }
 )
 _N_DYN = 10  # dynamic parameters per body: m, m·c (3), I at the joint origin (6)
+
+
+def _native_module() -> Any | None:
+    """``teleopnet._rk4``, the optional C++ RK4 step (teleopnet/_rk4.cpp), or None: when it was
+    not built (no compiler at install time), when ``TELEOPNET_NATIVE=0``, or when it was compiled
+    against another Pinocchio than the one imported (it passes its Model to that library's ABA).
+    """
+    if os.environ.get("TELEOPNET_NATIVE", "1") == "0":
+        return None
+    try:  # after `import pinocchio`: the loader reuses its libraries (no rpath needed)
+        native = importlib.import_module("teleopnet._rk4")
+    except ImportError:
+        return None
+    return native if native.PINOCCHIO_VERSION == pin.__version__ else None
+
+
+def _native_rk4(model: pin.Model) -> Any | None:
+    """A ``teleopnet._rk4.Rk4`` holding a copy of ``model`` and its own Data, or None (see
+    :func:`_native_module`)."""
+    native = _native_module()
+    if native is None:
+        return None
+    try:
+        return native.Rk4(model.saveToString())
+    except (RuntimeError, ValueError):  # a model it cannot take: the Python step does
+        return None
 
 
 def _one_line(text: object, limit: int = 200) -> str:
@@ -124,6 +153,23 @@ class Arm:
         self.velocity_limit = np.array(model.velocityLimit, dtype=np.float64)
         self.ee_frame_id = int(ee_frame_id)
         self._zero = np.zeros(self.nq)  # read-only use: Pinocchio never writes its inputs
+        # The C++ RK4 (same operations as _rk4, same bits; a copy of the model taken now) or None
+        self._native = _native_rk4(model)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_native"]  # not picklable; rebuilt from the model
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._native = _native_rk4(self.model)
+
+    @property
+    def native(self) -> bool:
+        """Whether :meth:`step` runs the compiled RK4 (``teleopnet._rk4``) rather than
+        :meth:`_rk4`, its Python reference (``TELEOPNET_NATIVE=0`` forces Python)."""
+        return self._native is not None
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -267,17 +313,22 @@ class Arm:
         side for a passivity test bed; RK4 is slightly dissipative for small ωh. Semi-implicit
         Euler (~3 µs) misses the bound by ~60x (6e-2), 4 sub-steps (~10-14 µs) still 1.4e-2.
         The cost is dominated by the per-call overhead of NumPy and the bindings (one ABA call is
-        ~0.8 µs on planar2), so the step reuses its temporaries in place.
+        ~0.8 µs on planar2), so the step reuses its temporaries in place. The compiled step
+        (:attr:`native`, teleopnet/_rk4.cpp: the same operations in C++, the same bits) takes
+        ~2.6 µs on planar2 and ~7 µs on sample6.
         """
         if not dt_s > 0.0:
             raise ArmError(f"arm '{self.name}': dt_s must be > 0, got {dt_s}")
+        rk4 = self._rk4 if self._native is None else self._native.step
         try:
-            return self._rk4(q, v, tau, dt_s)
+            return rk4(q, v, tau, dt_s)
         except (TypeError, ValueError, AttributeError):
             # Lists, wrong shapes or dtypes: validate (raises ArmError on a wrong shape) and retry.
-            return self._rk4(self._vec(q, "q"), self._vec(v, "v"), self._vec(tau, "tau"), dt_s)
+            return rk4(self._vec(q, "q"), self._vec(v, "v"), self._vec(tau, "tau"), dt_s)
 
     def _rk4(self, q: Vec, v: Vec, tau: Vec, dt: float) -> tuple[Vec, Vec]:
+        """One RK4 step in Python: the reference of teleopnet/_rk4.cpp, which repeats these
+        operations in this order (tests/test_native_rk4.py holds both to the same bits)."""
         model, data, aba = self.model, self.data, pin.aba
         if q.shape != v.shape:  # would broadcast silently in the in-place arithmetic below
             raise ValueError("shape mismatch")

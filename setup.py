@@ -4,7 +4,8 @@ pyproject.toml).
 The extension compiles against the Pinocchio headers and libraries that the ``pin`` wheel ships
 under ``site-packages/cmeel.prefix`` and the Eigen headers of ``cmeel-eigen`` (both are in
 [build-system] requires). It is optional: without a compiler, Python headers or those packages the
-build only warns and ``teleopnet.arm`` uses its Python RK4.
+build only warns and ``teleopnet.arm`` uses its Python RK4. ``pip install -e .`` builds it in place
+(``teleopnet/_rk4.*.so``); re-run it after editing ``teleopnet/_rk4.cpp``.
 """
 
 from __future__ import annotations

@@ -1,12 +1,14 @@
 // teleopnet._rk4: the RK4 step of teleopnet.arm.Arm in C++, an optional speed-up.
 //
-// teleopnet/arm.py (Arm._rk4_py) is the reference and the readable source of the integrator; this
+// teleopnet/arm.py (Arm._rk4) is the reference and the readable source of the integrator; this
 // file repeats its float operations one for one, in the same order, so that both give the same
 // bits (tests/test_native_rk4.py checks it). Compiled with -ffp-contract=off (no fused
 // multiply-add) and calling the aba instantiation exported by libpinocchio_default.so (the
 // extern template declarations that PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION enables), not a copy
-// compiled here. The pin.Model reaches C++ through model.saveToString() (Boost text archive,
-// doubles printed with 17 digits: exact); the extension holds its own Model and Data.
+// compiled here (pin.aba's Python binding runs its own copy of that code, instantiated for VectorXd
+// in the same pin build; the test shows the two give the same bits). The pin.Model reaches C++
+// through model.saveToString() (Boost text archive, doubles printed with 17 digits: exact); the
+// extension holds its own Model and Data.
 //
 // ABI: the Model built here is passed to libpinocchio_default.so's aba, so this file must be
 // compiled against the headers of the same pin release that is imported at run time (arm.py
@@ -55,7 +57,7 @@ namespace
 
     int nq() const { return static_cast<int>(n_); }
 
-    // One classical RK4 step of M q̈ + C q̇ + g = τ with τ held; see Arm._rk4_py for the stages
+    // One classical RK4 step of M q̈ + C q̇ + g = τ with τ held; see Arm._rk4 for the stages
     // and the combination (the same operations, element by element, in the same order).
     py::tuple step(const Array & q_in, const Array & v_in, const Array & tau_in, double dt)
     {

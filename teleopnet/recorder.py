@@ -8,8 +8,8 @@ queued (the per-tick channel with a ``%`` template, :func:`teleopnet.channels.ti
 and adds it to the ``mcap`` writer, yielding the interpreter lock between small batches so the
 loop is never held up for long.
 
-Crash safety: the file is chunked (``chunk_size``, 64 KiB ≈ 0.15 s of one site at 1 kHz) and
-zstd-compressed per chunk; the stream is flushed to the kernel after every batch, so a process
+Crash safety: the file is chunked (``chunk_size``, 256 KiB ≈ 0.9 s of one planar2 site at 1 kHz)
+and zstd-compressed per chunk; the stream is flushed to the kernel after every batch, so a process
 killed with SIGKILL leaves a file whose complete chunks are readable (:func:`read_recording`
 reads a file without its summary section, up to its last complete record). A clean
 :meth:`~McapRecorder.close` writes the summary (indexes, statistics) and the ``summary``
@@ -40,7 +40,11 @@ from teleopnet.errors import ConfigError
 
 __all__ = ["McapRecorder", "Recording", "read_recording", "tick_encoder"]
 
-CHUNK_SIZE = 64 * 1024
+#: 256 KiB, not smaller: the ``mcap`` writer keeps one chunk index per chunk in memory until the
+#: summary is written at close (the format's random access); at 64 KiB that was ~16 000 chunks
+#: and ~10 MB of RSS per hour of a 1 kHz site (the 60-minute soak's 17 MB/h), at 256 KiB it is
+#: ~2.6 MB/h, at 1 MiB ~0.5 MB/h but a SIGKILL would then lose up to ~4 s instead of ~0.9 s
+CHUNK_SIZE = 256 * 1024
 QUEUE_CAPACITY = 1 << 14  # ~16 s of one site at 1 kHz
 BATCH = 32  # messages formatted between two yields of the interpreter lock
 

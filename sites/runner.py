@@ -479,7 +479,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                 rec.row(t, site)
             k += 1
             dq = site.dq
-            if not float(np.dot(dq, dq)) < vmax2:
+            if not float(dq.dot(dq)) < vmax2:
                 fault = (f"diverged at t={t:.3f} s: joint speed exceeds "
                          f"{DIVERGED_SPEED_RAD_S:g} rad/s; stopping")
                 break

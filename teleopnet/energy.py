@@ -90,8 +90,8 @@ class EnergyMonitor:
                 j_r = self._applied(loc, k)
                 self.E_flight = float(self.sent_l[k + 1] - self.sent_l[j_l]
                                       + self.sent_r[k + 1] - self.sent_r[j_r])
-        s_l = float(np.dot(dq_l_prev, dq_l_prev))
-        s_r = float(np.dot(dq_r_prev, dq_r_prev))
+        s_l = float(dq_l_prev.dot(dq_l_prev))
+        s_r = float(dq_r_prev.dot(dq_r_prev))
         self.cum_l[k + 1] = self.cum_l[k] + dt * s_l
         self.cum_r[k + 1] = self.cum_r[k] + dt * s_r
         return s_l, s_r
@@ -137,4 +137,4 @@ def _half_sq(pkt: Any, name: str, dt: float) -> float:
     if pkt is None:
         return 0.0
     s = pkt.payload[name]
-    return 0.5 * dt * float(np.dot(s, s))
+    return 0.5 * dt * float(s.dot(s))

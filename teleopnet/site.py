@@ -211,7 +211,7 @@ class Site:
             pl = packet.payload
             for k in self.waves:
                 w = pl[k]
-                e += 0.5 * self.dt_s * float(np.dot(w, w))
+                e += 0.5 * self.dt_s * float(w.dot(w))
             self._budget += e
         if self.newest is None or packet.t_send_s > self.newest.t_send_s:
             self.newest = packet
@@ -361,5 +361,5 @@ class Site:
             total = u + ext if self.side == "local" else u - ext  # +τ_h, or −τ_e (eq. 1)
         self.q, self.dq = self.arm.step(q, dq, total, self.dt_s)
         if ext is not None:
-            self.E_ext_J += self._ext_sign * float(np.dot(ext, self.q - q))
+            self.E_ext_J += self._ext_sign * float(ext.dot(self.q - q))
         self.E_port_J += self.dt_s * self.half.port_power

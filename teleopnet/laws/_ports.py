@@ -4,6 +4,10 @@
 Sampling: solved algebraically at each tick with the newest received wave (already scaled by γ
 for the variable-delay laws, (24)); the integrator ``q̃ = ∫(q̇ − q̇_s)`` is forward Euler at the
 tick (the value used at ``t_k`` integrates up to ``t_k``).
+
+With ``K = 0`` (the tracking laws' D coupling (23), adaptive scattering) q̃ enters nowhere, so it is
+neither integrated nor multiplied in: the K q̃ terms would add ±0 to the same numbers (the golden
+lockstep runs, ``tests/test_bench_golden.py``, are unchanged), and the step is ~40 % cheaper.
 """
 
 from __future__ import annotations
@@ -37,13 +41,16 @@ class LocalPort:
         if self.K_d is None:
             dq_s = dq
             tau_s = r2b * s_minus + b * dq  # (11) with (13)
-        else:
+        elif self.K:
             dq_s = (self.K * self.q_tilde + self.K_d * dq - r2b * s_minus) / (b + self.K_d)  # (15)
             tau_s = self.K * self.q_tilde + self.K_d * (dq - dq_s)  # (16) / (23)
             self.q_tilde += self.dt_s * (dq - dq_s)
+        else:  # K = 0, the D coupling (23): the same numbers without the K q̃ terms
+            dq_s = (self.K_d * dq - r2b * s_minus) / (b + self.K_d)  # (15)
+            tau_s = self.K_d * (dq - dq_s)  # (23)
         self.tau_s, self.dq_s = tau_s, dq_s
         s_plus = (tau_s + b * dq_s) / r2b  # (13)
-        return tau_s, s_plus, float(np.dot(dq_s, tau_s))
+        return tau_s, s_plus, float(dq_s.dot(tau_s))
 
 
 class RemotePort:
@@ -64,9 +71,13 @@ class RemotePort:
     def step(self, dq: Vec, s_plus: Vec) -> tuple[Vec, Vec, float]:
         """→ (τ_rs, s_r⁻ to send, port power q̇_rsᵀτ_rs)."""
         b, r2b, K, K_d = self.b, self.r2b, self.K, self.K_d
-        dq_s = (r2b * s_plus + K * self.q_tilde + K_d * dq) / (b + K_d)  # (10) solved
-        tau_s = -K * self.q_tilde - K_d * (dq - dq_s)
-        self.q_tilde += self.dt_s * (dq - dq_s)
+        if K:
+            dq_s = (r2b * s_plus + K * self.q_tilde + K_d * dq) / (b + K_d)  # (10) solved
+            tau_s = -K * self.q_tilde - K_d * (dq - dq_s)
+            self.q_tilde += self.dt_s * (dq - dq_s)
+        else:  # K = 0 (18)/(23): the same numbers without the K q̃ terms
+            dq_s = (r2b * s_plus + K_d * dq) / (b + K_d)  # (10) solved
+            tau_s = -K_d * (dq - dq_s)
         self.tau_s, self.dq_s = tau_s, dq_s
         s_minus = (tau_s - b * dq_s) / r2b  # (13)
-        return tau_s, s_minus, float(np.dot(dq_s, tau_s))
+        return tau_s, s_minus, float(dq_s.dot(tau_s))

@@ -103,15 +103,15 @@ class OperatorSpec:
 
 def _sat(f: Vec, m: float) -> Vec:
     """``f`` scaled down to norm ``m`` (kept when shorter)."""
-    nf = math.sqrt(float(np.dot(f, f)))
+    nf = math.sqrt(float(f.dot(f)))
     return f * (m / nf) if nf > m else f
 
 
 def _with_damping(f_s: Vec, f_d: Vec, m: float) -> Vec:
     """``f_s + c f_d`` with the largest ``c ∈ [0, 1]`` of the triangle bound within norm ``m``
     (``|f_s| ≤ m`` already)."""
-    nd = math.sqrt(float(np.dot(f_d, f_d)))
-    room = m - math.sqrt(float(np.dot(f_s, f_s)))
+    nd = math.sqrt(float(f_d.dot(f_d)))
+    room = m - math.sqrt(float(f_s.dot(f_s)))
     if nd <= room:
         return f_s + f_d
     if room <= 0.0:  # the spring uses the whole cap (or rounds just above it)

@@ -48,6 +48,7 @@ from teleopnet.argtypes import (
     wait_seconds,
 )
 from teleopnet.errors import ConfigError, TeleopError
+from teleopnet.site import WAVE_LOSSES
 
 SIDES = ("local", "remote")
 DIVERGED_SPEED_RAD_S = 100.0  # as the lockstep simulator
@@ -118,7 +119,7 @@ def add_safety_arguments(p: argparse.ArgumentParser) -> None:
                         "`openssl rand -hex 32 > teleop.key`)")
     p.add_argument("--tdpa", action="store_true",
                    help="time-domain passivity controller on the channel (both sites)")
-    p.add_argument("--wave-loss", choices=("zero", "hold", "energy-bounded"),
+    p.add_argument("--wave-loss", choices=WAVE_LOSSES,
                    help="what a lost wave becomes (default: the scenario's, else "
                         "energy-bounded in the real-time sites, zero in teleop sim)")
 

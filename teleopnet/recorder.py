@@ -42,8 +42,10 @@ __all__ = ["McapRecorder", "Recording", "read_recording", "tick_encoder"]
 
 #: 256 KiB, not smaller: the ``mcap`` writer keeps one chunk index per chunk in memory until the
 #: summary is written at close (the format's random access); at 64 KiB that was ~16 000 chunks
-#: and ~10 MB of RSS per hour of a 1 kHz site (the 60-minute soak's 17 MB/h), at 256 KiB it is
-#: ~2.6 MB/h, at 1 MiB ~0.5 MB/h but a SIGKILL would then lose up to ~4 s instead of ~0.9 s
+#: and ~10 MB of RSS per hour of a 1 kHz site's ticks in-process (most of the proxy's 14.6 MB/h
+#: in the 60-minute soak; not all of the sites' 17 MB/h, see the README's Reliability), at
+#: 256 KiB it is ~2.6 MB/h, at 1 MiB ~0.5 MB/h but a SIGKILL would then lose up to ~4 s
+#: instead of ~0.9 s
 CHUNK_SIZE = 256 * 1024
 QUEUE_CAPACITY = 1 << 14  # ~16 s of one site at 1 kHz
 BATCH = 32  # messages formatted between two yields of the interpreter lock

@@ -11,10 +11,9 @@ with the packets that arrived since the last tick. A tick is:
 2. *peer view*: the newest payload; a wave older than ``wave_hold_s`` at the receiver is lost
    and, with ``wave_loss = "zero"`` (the simulator's default, passive under loss; the
    real-time sites default to ``energy-bounded``, see :data:`REALTIME_WAVE_LOSS`), replaced by
-   the zero wave; with
-   ``"hold"`` the last wave is repeated (not passive, Remark 5: for comparison only); with
-   ``"energy-bounded"`` the last wave is held, or scaled down, only while the wave energy
-   received so far covers what it would output (below);
+   the zero wave; with ``"hold"`` the last wave is repeated (not passive, Remark 5: for
+   comparison only); with ``"energy-bounded"`` the last wave is held, or scaled down, only
+   while the wave energy received so far covers what it would output (below);
 3. *control*: the law half's pure ``step`` → torque τ_i and the payload to send; with
    ``tdpa = true`` the time-domain passivity controller (``teleopnet.tdpa``) then adds just the
    damping that keeps the two-port's observed energy ≥ 0;

@@ -16,6 +16,17 @@ reads a file without its summary section, up to its last complete record). A cle
 metadata record (the process's exit summary), so ``mcap.reader.make_reader`` and Foxglove open it
 with random access.
 
+Memory over long runs: the ``mcap`` writer keeps every chunk's index until the summary is
+written at close (the format's random access). It holds them as ``ChunkIndex`` objects, ~1.4 KB
+of Python objects a chunk, ~5 MB per hour of a site; :func:`compact_chunk_index` keeps each as
+the bytes of its summary record instead (~0.1 KB) and the summary is the same bytes. The writer
+also compresses each chunk with ``zstandard.compress``, which builds and frees a compression
+context (~1 MB of buffers) per call; glibc re-used that space badly beside the loop's small
+allocations (the sites' malloc arenas grew 2.0–2.4 MB/h of free bytes in a 20-minute soak, 0.5
+with one context). :func:`reuse_zstd_context` gives the writer one context per thread, which
+makes the same bytes. Both are checked against the stock writer, byte for byte, in
+``tests/test_recorder.py``.
+
 Metadata: a ``run`` record written first (side, session, controller, scenario, rate, clock
 origins, ...; values are JSON-encoded strings, as MCAP metadata is ``str → str``).
 """
@@ -40,17 +51,99 @@ from teleopnet.errors import ConfigError
 
 __all__ = ["McapRecorder", "Recording", "read_recording", "tick_encoder"]
 
-#: 256 KiB, not smaller: the ``mcap`` writer keeps one chunk index per chunk in memory until the
-#: summary is written at close (the format's random access); at 64 KiB that was ~16 000 chunks
-#: and ~10 MB of RSS per hour of a 1 kHz site's ticks in-process (most of the proxy's 14.6 MB/h
-#: in the 60-minute soak; not all of the sites' 17 MB/h, see the README's Reliability), at
-#: 256 KiB it is ~2.6 MB/h, at 1 MiB ~0.5 MB/h but a SIGKILL would then lose up to ~4 s
-#: instead of ~0.9 s
+#: 256 KiB ≈ 0.9 s of a site: what a SIGKILL can lose. Each chunk leaves its index in memory
+#: until close (module doc): ~0.1 KB as record bytes (:func:`compact_chunk_index`), ~1.4 KB as
+#: the writer's own objects; at 64 KiB the latter were ~10 MB/h of a site's RSS (the 60-minute
+#: soak of 2026-12-17, README's Reliability)
 CHUNK_SIZE = 256 * 1024
 QUEUE_CAPACITY = 1 << 14  # ~16 s of one site at 1 kHz
 BATCH = 32  # messages formatted between two yields of the interpreter lock
 
 Encoder = Callable[[Any], bytes]
+
+_CHUNK_INDEX_ATTR = "_Writer__chunk_indices"  # mcap.writer.Writer's list of ChunkIndex (1.x)
+
+
+class _ChunkIndexRecords:
+    """Stands in for the ``mcap`` writer's list of chunk indexes: it serialises each
+    ``ChunkIndex`` on ``append`` (as the writer would at ``finish``) into one ``bytearray`` and
+    hands ``finish`` one object whose ``write`` puts those bytes into the summary."""
+
+    def __init__(self) -> None:
+        self._raw = bytearray()
+        self._n = 0
+
+    def append(self, index: Any) -> None:
+        from mcap.data_stream import RecordBuilder
+
+        b = RecordBuilder()
+        index.write(b)
+        self._raw += b.end()
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def nbytes(self) -> int:
+        return len(self._raw)
+
+    def __iter__(self) -> Iterator[Any]:
+        if self._n:
+            yield _RawRecords(bytes(self._raw))
+
+
+class _RawRecords:
+    def __init__(self, raw: bytes) -> None:
+        self.raw = raw
+
+    def write(self, builder: Any) -> None:
+        builder.write(self.raw)
+
+
+def compact_chunk_index(writer: Any) -> bool:
+    """Make a fresh ``mcap.writer.Writer`` keep its chunk indexes as record bytes (module doc).
+    False (and the writer left as it is) if this ``mcap`` keeps them some other way."""
+    held = getattr(writer, _CHUNK_INDEX_ATTR, None)
+    if type(held) is not list or held:
+        return False
+    setattr(writer, _CHUNK_INDEX_ATTR, _ChunkIndexRecords())
+    return True
+
+
+class _ZstdOneContext:
+    """``mcap.writer``'s ``zstandard`` module with ``compress`` on one ``ZstdCompressor`` per
+    thread and level (a compressor is not thread-safe; ``compress`` resets it per frame, so
+    the bytes are those of ``zstandard.compress``); everything else is the module's."""
+
+    def __init__(self, module: Any) -> None:
+        self._module = module
+        self._local = threading.local()
+
+    def compress(self, data: bytes, level: int = 3) -> bytes:
+        per_level = self._local.__dict__.setdefault("by_level", {})
+        c = per_level.get(level)
+        if c is None:
+            c = per_level[level] = self._module.ZstdCompressor(level=level)
+        return bytes(c.compress(data))
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._module, name)
+
+
+def reuse_zstd_context() -> bool:
+    """Give ``mcap``'s writer one zstd context per thread (module doc). Idempotent; False if
+    this ``mcap`` does not compress through a module-level ``zstandard``."""
+    import mcap.writer as mw
+
+    z = getattr(mw, "zstandard", None)
+    if isinstance(z, _ZstdOneContext):
+        return True
+    if z is None or not callable(getattr(z, "compress", None)) \
+            or not hasattr(z, "ZstdCompressor"):
+        return False
+    setattr(mw, "zstandard", _ZstdOneContext(z))  # noqa: B010 (the module is typed as one)
+    return True
 
 
 def check_record_path(path: str, flag: str = "--record") -> Path:
@@ -143,6 +236,8 @@ class McapRecorder:
         self._writer: Any = None
         self._fh: Any = None
         self.closed = False
+        self.compact_index = False  # the writer's chunk index kept as bytes (module doc)
+        self.zstd_one_context = False  # its chunks compressed on one context (module doc)
 
     def add_channel(self, topic: str, kind: str, encoder: Encoder | None = None) -> int:
         """Declare a channel (``kind``: a :data:`teleopnet.channels.SCHEMAS` key); returns the
@@ -166,7 +261,10 @@ class McapRecorder:
         except OSError as e:
             raise ConfigError(f"cannot write the recording {str(self.path)!r}: "
                               f"{e.strerror or e}") from None
+        if comp == CompressionType.ZSTD:
+            self.zstd_one_context = reuse_zstd_context()
         w = Writer(self._fh, chunk_size=self.chunk_size, compression=comp)
+        self.compact_index = compact_chunk_index(w)
         w.start(profile="teleopnet", library="teleopnet")
         w.add_metadata("run", {k: json.dumps(v, default=_json_default)
                                for k, v in run_meta.items()})

@@ -166,3 +166,91 @@ def test_lockstep_trace_records_the_same_tick_channels(sim, tmp_path: Path) -> N
         assert len(msgs) == n
         assert set(msgs[0]) == set(channels.TICK_FIELDS)
     assert got.topic("/remote/tick")[10]["tau"] == pytest.approx(res.trace.tau_r[10].tolist())
+
+
+def _write_stock_and_ours(path_stock: Path, path_ours: Path, n_msgs: int,
+                          monkeypatch: pytest.MonkeyPatch) -> tuple[int, int]:
+    """The same messages through a stock ``mcap`` Writer and through one with the recorder's
+    two memory changes; returns the chunk counts."""
+    import mcap.writer as mw
+    import zstandard
+
+    from teleopnet import recorder
+
+    enc = tick_encoder(2)
+    msgs = [enc(_tick(k)) for k in range(n_msgs)]
+
+    def write(path: Path, ours: bool) -> int:
+        if ours:
+            assert recorder.reuse_zstd_context()
+        else:
+            monkeypatch.setattr(mw, "zstandard", zstandard)
+        with path.open("wb") as fh:
+            w = mw.Writer(fh, chunk_size=16 * 1024, compression=mw.CompressionType.ZSTD)
+            if ours:
+                assert recorder.compact_chunk_index(w)
+            w.start(profile="teleopnet", library="teleopnet")
+            sid = w.register_schema("tick", "jsonschema", b"{}")
+            chans = [w.register_channel(t, "json", sid) for t in ("/local/tick", "/local/ev")]
+            for k, m in enumerate(msgs):
+                w.add_message(chans[k % 7 == 0], log_time=k * 10**6, data=m,
+                              publish_time=k * 10**6, sequence=k)
+            w.finish()
+        with path.open("rb") as fh:
+            return len(make_reader(fh).get_summary().chunk_indexes)  # type: ignore[union-attr]
+
+    return write(path_stock, False), write(path_ours, True)
+
+
+def test_compact_chunk_index_and_one_zstd_context_write_the_stock_writers_bytes(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    stock, ours = tmp_path / "stock.mcap", tmp_path / "ours.mcap"
+    n_chunks, n_ours = _write_stock_and_ours(stock, ours, 3000, monkeypatch)
+    assert n_chunks == n_ours > 20
+    assert ours.read_bytes() == stock.read_bytes()
+    with ours.open("rb") as fh:  # random access through the summary's chunk indexes
+        r = make_reader(fh)
+        got = [m.sequence for _, _, m in r.iter_messages(topics=["/local/ev"],
+                                                          starting_at=1000 * 10**6)]
+    assert got == [k for k in range(1000, 3000) if k % 7 == 0]
+
+
+def test_the_recorder_keeps_about_a_tenth_of_a_kilobyte_per_chunk(tmp_path: Path) -> None:
+    """What an hour of recording leaves in memory until close: the chunk indexes (module doc).
+    The stock writer's objects are ~1.4 KB a chunk; the recorder's record bytes ~0.1 KB."""
+    import tracemalloc
+
+    from teleopnet import recorder
+
+    enc = tick_encoder(2)
+    msgs = [enc(_tick(k)) for k in range(300)]
+    rec = McapRecorder(tmp_path / "r.mcap", chunk_size=4096)
+    rec.add_channel("/local/tick", "tick")
+    rec.add_channel("/local/ev", "tick")
+    rec.start({"side": "local"})
+    rec._stop.set()  # this test drives the writer itself, without the thread
+    assert rec._thread is not None
+    rec._thread.join()
+    assert rec.compact_index and rec.zstd_one_context
+    w = rec._writer
+    held = getattr(w, recorder._CHUNK_INDEX_ATTR)
+
+    def chunks_and_memory(n_rounds: int) -> tuple[int, int]:
+        for _ in range(n_rounds):
+            for k, m in enumerate(msgs):
+                w.add_message(1 + (k % 7 == 0), log_time=k, data=m, publish_time=k,
+                              sequence=k)
+        w.flush()  # ends the chunk in progress: no builder buffer in the figure
+        return len(held), tracemalloc.get_traced_memory()[0]
+
+    tracemalloc.start()
+    try:
+        c0, m0 = chunks_and_memory(2)
+        c1, m1 = chunks_and_memory(20)
+    finally:
+        tracemalloc.stop()
+    per_chunk = (m1 - m0) / (c1 - c0)
+    assert c1 - c0 > 200
+    assert per_chunk < 300, f"{per_chunk:.0f} B per chunk"
+    rec.close()
+    assert len(read_recording(tmp_path / "r.mcap").topic("/local/tick")) > 0

@@ -500,7 +500,7 @@ SITE_KEYS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p5
              "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "tick_busy_p50_us",
              "tick_busy_p99_us", "cpu_percent", "sent", "seq_next",
              "received", "rejected", "rejected_by_reason", "rx_seq", "ignored_old",
-             "waves_lost_ticks", "wave_loss", "wave_loss_source",
+             "waves_lost_ticks", "waves_scaled_ticks", "wave_loss", "wave_loss_source",
              "sched_fifo", "fault", "coupled", "t0_mono_ns", "last_deadline_ns", "rate_hz")
 
 
@@ -851,6 +851,17 @@ def _print_summary(console: Any, s: dict[str, Any]) -> None:
     console.print(f"final position error {f(s['final_position_error'])} rad, RMS "
                   f"{f(s['rms_position_error'])} rad, min channel energy "
                   f"{f(s['channel_energy_min'])} J", overflow="fold")
+    sides = s["sites"]
+    modes = {v.get("wave_loss") for v in sides.values()}
+    if s.get("channel_energy_min") is not None and len(modes) == 1 and None not in modes:
+        # a wave law: what the sites did with lost waves (site.py), as both ran it
+        src = {v.get("wave_loss_source") for v in sides.values()}
+        lost = " / ".join(f(v.get("waves_lost_ticks")) for v in sides.values())
+        scaled = " / ".join(f(v.get("waves_scaled_ticks")) for v in sides.values())
+        console.print(f"lost waves: {modes.pop()} ({', '.join(sorted(map(str, src)))})",
+                      overflow="fold")
+        console.print(f"  {' / '.join(sides)}: {lost} ticks past the wave hold, {scaled} "
+                      "scaled down", overflow="fold")
     console.print(f"proxy CPU {f((s.get('proxy') or {}).get('cpu_percent'), 3)} %")
 
 

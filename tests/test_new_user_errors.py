@@ -240,3 +240,32 @@ def test_demo_summary_fits_80_columns() -> None:
     rows = [ln for ln in lines if ln.startswith(("local ", "remote ", "local→", "remote→"))]
     assert len(rows) == 4  # one line per row: nothing wrapped
     assert all("3600000" in r for r in rows)
+
+
+def test_demo_summary_says_what_the_sites_did_with_lost_waves() -> None:
+    """A wave law's summary names the wave-loss mode, where it came from and its counts (the
+    ``--json`` had them; the text did not); a law without waves prints no such line."""
+    from rich.console import Console
+
+    from teleopnet.demo import _print_summary
+
+    def site(lost: int, scaled: int) -> dict[str, object]:
+        return {"ticks": 1000, "late_ticks": 0, "skipped_ticks": 0, "period_jitter_p50_us": 1.0,
+                "period_jitter_p99_us": 2.0, "period_jitter_max_us": 3.0, "cpu_percent": 30.0,
+                "wave_loss": "energy-bounded", "wave_loss_source": "real-time default",
+                "waves_lost_ticks": lost, "waves_scaled_ticks": scaled}
+
+    def text(energy: float | None) -> str:
+        s = {"controller": "scattering", "scenario": "lossy", "session": "demo",
+             "sites": {"local": site(17, 4), "remote": site(23, 6)}, "channel": {},
+             "final_position_error": 0.01, "rms_position_error": 0.02,
+             "channel_energy_min": energy, "proxy": {"cpu_percent": 40.0}}
+        buf = io.StringIO()
+        _print_summary(Console(file=buf, width=80), s)
+        return buf.getvalue()
+
+    out = text(0.5)
+    assert "lost waves: energy-bounded (real-time default)" in out
+    assert "17 / 23" in out and "4 / 6" in out
+    assert max(len(ln) for ln in out.splitlines()) <= 80
+    assert "lost waves" not in text(None)

@@ -57,19 +57,33 @@ def bench_sim(duration_s: float = 5.0, json_out: bool = False) -> list[dict[str,
                           "loadavg_1min_before": load0, "loadavg_1min_after": load1,
                           "rows": rows}))
         return rows
-    t = Table(title=f"lockstep real-time factor ({duration_s:g} s simulated, median of 3; "
-                    f"{_machine()}, {time.strftime('%Y-%m-%d %H:%M')}, load {load0:.2f}→"
-                    f"{load1:.2f})")
-    for col in ("arm", "controller", "× real time (median)", "min", "µs per tick (both sites)",
-                "× real time by CPU time", "target (aim)"):
-        t.add_column(col)
+    title = (f"lockstep real-time factor ({duration_s:g} s simulated, median of 3; "
+             f"{_machine()}, {time.strftime('%Y-%m-%d %H:%M')}, load {load0:.2f}→{load1:.2f})")
+    print_sim_table(Console(), title, rows)
+    return rows
+
+
+def print_sim_table(console: Any, title: str, rows: list[dict[str, Any]]) -> None:
+    """``teleop bench sim``'s table; it fits 80 columns (a pipe, a default terminal): the
+    title on its own lines, units in the headings, no vertical rules."""
+    from rich import box
+
+    console.print(title, overflow="fold")
+    t = Table(box=box.SIMPLE_HEAD, show_edge=False, padding=(0, 1, 0, 0), pad_edge=False)
+    t.add_column("\narm", no_wrap=True)
+    t.add_column("\ncontroller", no_wrap=True)
+    for col in ("× real\ntime", "\nmin", "µs per\ntick", "× by\nCPU", "target\n(aim)",
+                "\n"):
+        t.add_column(col, justify="right", no_wrap=True)
     for r in rows:
         t.add_row(str(r["arm"]), str(r["controller"]), f"{r['realtime_factor_median']:.1f}",
                   f"{r['realtime_factor_min']:.1f}", f"{r['us_per_tick']:.1f}",
                   f"{r['cpu_realtime_factor_median']:.1f}",
-                  f"≥ {r['target']:g} ({r['aim']:g}): {'met' if r['met'] else 'missed'}")
-    Console().print(t)
-    return rows
+                  f"≥ {r['target']:g} ({r['aim']:g})", "met" if r["met"] else "missed")
+    console.print(t)
+    console.print("× real time: the median of 3 runs by wall time, min: the slowest; µs per "
+                  "tick: the whole lockstep tick (both sites, both directions); × by CPU: "
+                  "simulated time over this process's CPU time", overflow="fold")
 
 
 # -- teleop bench rt ---------------------------------------------------------------------------

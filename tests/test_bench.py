@@ -30,3 +30,31 @@ def test_bare_exchange_packet_is_teleop_sized_and_round_trips() -> None:
     data = PACKET.pack(12345, 6.789)
     assert len(data) == 60  # a teleop packet of two 2-vectors is ~60-70 bytes of msgpack
     assert unpack_probe(data) == (12345, 6.789)
+
+
+def test_bench_sim_table_fits_80_columns() -> None:
+    """A pipe or a default terminal: nothing truncated or wrapped (the controller's name and the
+    verdict were cut to ``scatteri…`` and ``missed`` wrapped onto a second line)."""
+    import io
+
+    from rich.console import Console
+
+    from teleopnet.bench import print_sim_table
+
+    rows = [{"arm": arm, "controller": c, "realtime_factor_median": 123.4,
+             "realtime_factor_min": 100.2, "us_per_tick": 1234.5,
+             "cpu_realtime_factor_median": 99.9, "target": 30.0, "aim": 50.0, "met": c == "pd+d"}
+            for arm in ("planar2", "sample6") for c in ("pd+d", "scattering-tracking-vtd")]
+    buf = io.StringIO()
+    print_sim_table(Console(file=buf, width=80), "lockstep real-time factor (a long title "
+                    "that folds onto the next line rather than being cut, as the machine's "
+                    "description does)", rows)
+    lines = buf.getvalue().splitlines()
+    assert max(len(ln) for ln in lines) <= 80
+    assert "…" not in buf.getvalue()
+    body = [ln for ln in lines if ln.startswith(("planar2 ", "sample6 "))]
+    assert len(body) == 4
+    for ln in body:
+        assert "123.4" in ln and "1234.5" in ln and "≥ 30 (50)" in ln
+        assert ln.rstrip().endswith("met") or ln.rstrip().endswith("missed")
+    assert sum("scattering-tracking-vtd" in ln for ln in body) == 2

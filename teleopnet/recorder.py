@@ -22,10 +22,10 @@ of Python objects a chunk, ~5 MB per hour of a site; :func:`compact_chunk_index`
 the bytes of its summary record instead (~0.1 KB) and the summary is the same bytes. The writer
 also compresses each chunk with ``zstandard.compress``, which builds and frees a compression
 context (~1 MB of buffers) per call; glibc re-used that space badly beside the loop's small
-allocations (the sites' malloc arenas grew 2.0–2.4 MB/h of free bytes in a 20-minute soak, 0.5
-with one context). :func:`reuse_zstd_context` gives the writer one context per thread, which
-makes the same bytes. Both are checked against the stock writer, byte for byte, in
-``tests/test_recorder.py``.
+allocations (in a 20-minute soak the sites' malloc arenas grew 2.3–2.4 MB/h, nearly all of it
+free bytes; 0.5–0.7 MB/h with one context). :func:`reuse_zstd_context` gives the writer one
+context per thread, which makes the same bytes. Both are checked against the stock writer, byte
+for byte, in ``tests/test_recorder.py``.
 
 Metadata: a ``run`` record written first (side, session, controller, scenario, rate, clock
 origins, ...; values are JSON-encoded strings, as MCAP metadata is ``str → str``).

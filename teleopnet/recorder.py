@@ -16,16 +16,16 @@ reads a file without its summary section, up to its last complete record). A cle
 metadata record (the process's exit summary), so ``mcap.reader.make_reader`` and Foxglove open it
 with random access.
 
-Memory over long runs: the ``mcap`` writer keeps every chunk's index until the summary is
-written at close (the format's random access). It holds them as ``ChunkIndex`` objects, ~1.4 KB
-of Python objects a chunk, ~5 MB per hour of a site; :func:`compact_chunk_index` keeps each as
-the bytes of its summary record instead (~0.1 KB) and the summary is the same bytes. The writer
-also compresses each chunk with ``zstandard.compress``, which builds and frees a compression
-context (~1 MB of buffers) per call; glibc re-used that space badly beside the loop's small
-allocations (in a 20-minute soak the sites' malloc arenas grew 2.3–2.4 MB/h, nearly all of it
-free bytes; 0.5–0.7 MB/h with one context). :func:`reuse_zstd_context` gives the writer one
-context per thread, which makes the same bytes. Both are checked against the stock writer, byte
-for byte, in ``tests/test_recorder.py``.
+Memory over long runs: the ``mcap`` writer keeps every chunk's index until the summary is written
+at close (the format's random access). It holds them as ``ChunkIndex`` objects, ~1.4 KB of Python
+objects a chunk (~6 000 chunks an hour of a site); :func:`compact_chunk_index` keeps each as the
+bytes of its summary record instead (~0.1 KB) and the summary is the same bytes. The writer also
+compresses each chunk with ``zstandard.compress``, which builds and frees a compression context (~1
+MB of buffers) per call; glibc re-used that space badly beside the loop's small allocations (in a
+20-minute soak the sites' malloc arenas grew 2.3–2.4 MB/h, nearly all of it free bytes; 0.5–0.7
+MB/h with one context). :func:`reuse_zstd_context` gives the writer one context per thread, which
+makes the same bytes. Both are checked against the stock writer, byte for byte, in
+``tests/test_recorder.py``.
 
 Metadata: a ``run`` record written first (side, session, controller, scenario, rate, clock
 origins, ...; values are JSON-encoded strings, as MCAP metadata is ``str → str``).

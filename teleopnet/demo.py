@@ -563,6 +563,7 @@ def analyze(local_log: Path, remote_log: Path, ground_truth: Path | None,
                                                specs.get(name) if specs else None)
         out["channel"][name] = ch
     out.update(_tracking(logs, t0, has_channel_energy))
+    out["has_channel_energy"] = has_channel_energy  # a wave law (its channel holds energy)
     return out
 
 
@@ -853,7 +854,7 @@ def _print_summary(console: Any, s: dict[str, Any]) -> None:
                   f"{f(s['channel_energy_min'])} J", overflow="fold")
     sides = s["sites"]
     modes = {v.get("wave_loss") for v in sides.values()}
-    if s.get("channel_energy_min") is not None and len(modes) == 1 and None not in modes:
+    if s.get("has_channel_energy") and len(modes) == 1 and None not in modes:
         # a wave law: what the sites did with lost waves (site.py), as both ran it
         src = {v.get("wave_loss_source") for v in sides.values()}
         lost = " / ".join(f(v.get("waves_lost_ticks")) for v in sides.values())

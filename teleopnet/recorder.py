@@ -84,10 +84,6 @@ class _ChunkIndexRecords:
     def __len__(self) -> int:
         return self._n
 
-    @property
-    def nbytes(self) -> int:
-        return len(self._raw)
-
     def __iter__(self) -> Iterator[Any]:
         if self._n:
             yield _RawRecords(bytes(self._raw))
@@ -125,7 +121,7 @@ class _ZstdOneContext:
         c = per_level.get(level)
         if c is None:
             c = per_level[level] = self._module.ZstdCompressor(level=level)
-        return bytes(c.compress(data))
+        return c.compress(data)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._module, name)

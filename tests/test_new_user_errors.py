@@ -255,17 +255,18 @@ def test_demo_summary_says_what_the_sites_did_with_lost_waves() -> None:
                 "wave_loss": "energy-bounded", "wave_loss_source": "real-time default",
                 "waves_lost_ticks": lost, "waves_scaled_ticks": scaled}
 
-    def text(energy: float | None) -> str:
+    def text(waves: bool) -> str:  # a wave law's summary has no channel energy without logs
         s = {"controller": "scattering", "scenario": "lossy", "session": "demo",
              "sites": {"local": site(17, 4), "remote": site(23, 6)}, "channel": {},
              "final_position_error": 0.01, "rms_position_error": 0.02,
-             "channel_energy_min": energy, "proxy": {"cpu_percent": 40.0}}
+             "channel_energy_min": None, "has_channel_energy": waves,
+             "proxy": {"cpu_percent": 40.0}}
         buf = io.StringIO()
         _print_summary(Console(file=buf, width=80), s)
         return buf.getvalue()
 
-    out = text(0.5)
+    out = text(True)
     assert "lost waves: energy-bounded (real-time default)" in out
     assert "17 / 23" in out and "4 / 6" in out
     assert max(len(ln) for ln in out.splitlines()) <= 80
-    assert "lost waves" not in text(None)
+    assert "lost waves" not in text(False)

@@ -49,6 +49,17 @@ def running_now(hub: Hub, side: str, timeout_s: float = 10.0) -> bool:
     return False
 
 
+def has_a_chunk(path: Path, timeout_s: float = 10.0) -> bool:
+    """Wait until the recording at ``path`` holds a complete chunk (256 KiB ≈ 0.9 s of a
+    site): what a SIGKILL cannot take away. Killed sooner, the file has no message to read."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if read_recording(path).sides():
+            return True
+        time.sleep(0.05)
+    return False
+
+
 @pytest.mark.parametrize("victim", ["remote", "proxy", "local"])
 def test_kill_9_then_restart(victim: str, procs: Any, tmp_path: Path) -> None:
     session = f"restart-{victim}-{os.getpid()}"
@@ -69,6 +80,8 @@ def test_kill_9_then_restart(victim: str, procs: Any, tmp_path: Path) -> None:
             early = {r for _, st, r in hub.states(side) if st == "safe-hold"}
             if early:
                 print(f"{side} held before the kill (machine stall?): {early}")
+        # the victim's recording is cut by the kill; it has recorded something first
+        assert has_a_chunk(tmp_path / f"{victim}-0.mcap"), victim
         t_kill = time.time()
         os.killpg(ps[victim].popen.pid, signal.SIGKILL)
         ps[victim].popen.wait(10)

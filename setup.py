@@ -1,5 +1,8 @@
-"""Build glue for the optional C++ RK4 step ``teleopnet._rk4`` (everything else is in
-pyproject.toml).
+"""Build glue for the two optional compiled parts (everything else is in pyproject.toml).
+
+1. The C++ RK4 step ``teleopnet._rk4`` (below).
+2. The per-tick modules (``COMPILED``) compiled by mypyc from their unchanged Python source:
+   ``teleopnet.native`` decides at import whether they run compiled (see its docstring).
 
 The extension compiles against the Pinocchio headers and libraries that the ``pin`` wheel ships
 under ``site-packages/cmeel.prefix`` and the Eigen headers of ``cmeel-eigen`` (both are in
@@ -10,10 +13,37 @@ build only warns and ``teleopnet.arm`` uses its Python RK4. ``pip install -e .``
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+#: The modules of the 1 kHz tick that mypyc compiles (their source stays the reference and is
+#: what runs when ``TELEOPNET_NATIVE=0`` or when a source no longer matches the build).
+COMPILED = (
+    "teleopnet/delay_rate.py",
+    "teleopnet/site.py",
+    "teleopnet/energy.py",
+    "teleopnet/lockstep.py",
+    "teleopnet/packet.py",
+    "teleopnet/human.py",
+    "teleopnet/environment.py",
+    "teleopnet/safety.py",
+    "teleopnet/tdpa.py",
+    "teleopnet/waves.py",
+    "netem/channel.py",
+    "teleopnet/wire.py",
+    "teleopnet/rt_clock.py",
+)
+#: one shared library for all of them (calls between them stay native)
+GROUP = "teleopnet.compiled"
+#: written beside it after a complete build: the sha256 of each compiled source
+MANIFEST = "teleopnet/compiled.json"
 
 
 def _cmeel_dir(relative: str) -> str | None:
@@ -65,4 +95,51 @@ def _extensions() -> list[Extension]:
     ]
 
 
-setup(ext_modules=_extensions())
+def _mypyc_extensions() -> list[Any]:
+    try:
+        from mypyc.build import mypycify
+    except ImportError:
+        print("teleopnet: mypy (mypyc) missing, the tick's modules stay Python", file=sys.stderr)
+        return []
+    try:
+        exts = mypycify(["--ignore-missing-imports", *COMPILED], opt_level="3",
+                        debug_level="0", group_name=GROUP)
+    except BaseException as e:  # mypycify exits on a type error: never fail the install
+        print(f"teleopnet: mypyc failed ({e}), the tick's modules stay Python", file=sys.stderr)
+        return []
+    for ext in exts:
+        ext.optional = True
+        ext.extra_compile_args = [*ext.extra_compile_args, "-ffp-contract=off"]
+    return exts
+
+
+class BuildExt(build_ext):  # type: ignore[misc]
+    """Adds the mypyc extensions when the extensions are built (not for metadata) and writes
+    the manifest once every one of them was built; builds them in parallel."""
+
+    def finalize_options(self) -> None:
+        self._mypyc = _mypyc_extensions()
+        self.distribution.ext_modules = [*(self.distribution.ext_modules or []), *self._mypyc]
+        super().finalize_options()
+        if self.parallel is None:
+            self.parallel = os.cpu_count() or 1
+
+    def build_extension(self, ext: Any) -> None:
+        super().build_extension(ext)  # raises if it failed (an optional one is then skipped)
+        self._built.add(ext.name)
+
+    def run(self) -> None:
+        self._built: set[str] = set()
+        mypyc = self._mypyc
+        super().run()
+        manifest = Path(self.get_ext_fullpath(GROUP + "__mypyc")).parent / Path(MANIFEST).name
+        built = bool(mypyc) and all(e.name in self._built for e in mypyc)
+        if built:
+            sources = {path: hashlib.sha256(Path(path).read_bytes()).hexdigest()
+                       for path in COMPILED}
+            manifest.write_text(json.dumps({"group": GROUP, "sources": sources}, indent=1))
+        elif manifest.exists():
+            manifest.unlink()  # a partial build: the sources run
+
+
+setup(ext_modules=_extensions(), cmdclass={"build_ext": BuildExt})

@@ -7,6 +7,7 @@ Pure logic, shared by the lockstep simulator (simulated time) and the Zenoh prox
 - ``channel``  :class:`Direction`, one impaired direction, and its spec :class:`DirectionSpec`
 """
 
+import teleopnet.native  # noqa: F401  (first: compiled or source, see it)
 from netem.channel import Direction, DirectionSpec, DirectionStats, GroundTruth
 from netem.delay import (
     EXAMPLE_TRACE,

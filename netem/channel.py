@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any, Generic, Literal, TypeVar, cast
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 from numpy.typing import NDArray
 
 from netem.delay import (
@@ -56,6 +57,7 @@ ORDERS: tuple[str, ...] = ("fifo", "arrival")
 _SPEC_KEYS = ("delay", "loss", "duplicate_p", "order")
 
 
+@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
 @dataclass(frozen=True)
 class DirectionSpec:
     """What one direction does to its packets. See the module doc for the spec table."""
@@ -102,6 +104,7 @@ class DirectionSpec:
         return DirectionSpec(delay, loss, dup, cast(Order, order))
 
 
+@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
 @dataclass(frozen=True)
 class GroundTruth:
     """Per submitted packet (index = submission order), as numpy arrays of one length."""

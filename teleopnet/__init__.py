@@ -14,4 +14,6 @@ Layout (one concept per module):
 - ``scenario``     TOML scenarios, validated
 """
 
+from teleopnet import native as _native  # noqa: F401  (first: compiled or source, see it)
+
 __version__ = "0.1.0"

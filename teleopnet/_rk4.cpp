@@ -24,6 +24,7 @@
 #endif
 
 #include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/serialization.hpp>
 
@@ -103,6 +104,23 @@ namespace
       return py::make_tuple(std::move(q_out), std::move(v_out));
     }
 
+    // u += g(q) in place: Arm.add_gravity's Python path (the same Pinocchio function, then one
+    // addition per element as NumPy's in-place +=), without the bindings' copy of g into a
+    // new array. u must be the caller's own float64 (nq,) array: a converted copy would be
+    // updated instead, so anything else is refused (the caller then takes the Python path).
+    void add_gravity(py::array & u_in, const Array & q_in)
+    {
+      if (!py::isinstance<py::array_t<double>>(u_in) || u_in.ndim() != 1 || u_in.shape(0) != n_
+          || !(u_in.flags() & py::array::c_style) || !u_in.writeable())
+        throw py::value_error("u must be a writable float64 array of shape (nq,)");
+      double * u = static_cast<double *>(u_in.mutable_data());
+      const CRef Q(Eigen::Map<const Vec>(vec(q_in, "q"), n_));
+      const Vec & g = pinocchio::computeGeneralizedGravity<
+        double, 0, pinocchio::JointCollectionDefaultTpl, CRef>(model_, data_, Q);
+      for (Eigen::Index i = 0; i < n_; ++i)
+        u[i] += g[i];
+    }
+
   private:
     const Vec & aba(const CRef & q, const CRef & v, const CRef & tau)
     {
@@ -127,7 +145,7 @@ namespace
 
 PYBIND11_MODULE(_rk4, m)
 {
-  m.doc() = "RK4 step of teleopnet.arm.Arm over libpinocchio_default's aba (optional, see arm.py)";
+  m.doc() = "RK4 step and gravity of teleopnet.arm.Arm over libpinocchio_default (optional, see arm.py)";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   m.attr("EIGEN_VERSION") = std::to_string(EIGEN_WORLD_VERSION) + "."
                             + std::to_string(EIGEN_MAJOR_VERSION) + "."
@@ -135,5 +153,6 @@ PYBIND11_MODULE(_rk4, m)
   py::class_<Rk4>(m, "Rk4")
     .def(py::init<const std::string &>(), py::arg("archive"))
     .def_property_readonly("nq", &Rk4::nq)
-    .def("step", &Rk4::step, py::arg("q"), py::arg("v"), py::arg("tau"), py::arg("dt"));
+    .def("step", &Rk4::step, py::arg("q"), py::arg("v"), py::arg("tau"), py::arg("dt"))
+    .def("add_gravity", &Rk4::add_gravity, py::arg("u"), py::arg("q"));
 }

@@ -282,7 +282,16 @@ class Arm:
 
     def add_gravity(self, u: Vec, q: Vec) -> None:
         """``u += g(q)`` in place (the sites' hot path: float64 ``(nq,)`` arrays, no copy of
-        Pinocchio's result and no validation; :meth:`gravity` is the checked form)."""
+        Pinocchio's result and no validation; :meth:`gravity` is the checked form). The
+        compiled step's copy of the model does it when it runs (:attr:`native`: the same
+        Pinocchio function and the same addition, the same bits, ~3× cheaper)."""
+        nat = self._native
+        if nat is not None:
+            try:
+                nat.add_gravity(u, q)
+                return
+            except (TypeError, ValueError):
+                pass  # not a float64 (nq,) array of the caller's: the Python path below
         u += pin.computeGeneralizedGravity(self.model, self.data, q)
 
     def forward_dynamics(self, q: npt.ArrayLike, v: npt.ArrayLike, tau: npt.ArrayLike) -> Vec:

@@ -107,6 +107,9 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, fields
+from functools import partial
+
+from mypy_extensions import mypyc_attr
 
 from teleopnet.errors import ConfigError
 
@@ -116,6 +119,12 @@ __all__ = ["DelayRateConfig", "DelayRateEstimator"]
 _T_ABS_MAX = 1e10
 
 
+def _need(cfg: DelayRateConfig, ok: bool, name: str, rule: str) -> None:
+    if not ok:
+        raise ConfigError(f"DelayRateConfig.{name} must be {rule}, got {getattr(cfg, name)!r}")
+
+
+@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
 @dataclass(frozen=True, slots=True)
 class DelayRateConfig:
     """Parameters of :class:`DelayRateEstimator` (times in seconds of the receiver's clock)."""
@@ -161,12 +170,7 @@ class DelayRateConfig:
             if not math.isfinite(v):
                 raise ConfigError(f"DelayRateConfig.{f.name} must be finite, got {v!r}")
 
-        def need(ok: bool, name: str, rule: str) -> None:
-            if not ok:
-                raise ConfigError(
-                    f"DelayRateConfig.{name} must be {rule}, got {getattr(self, name)!r}"
-                )
-
+        need = partial(_need, self)  # (not a closure: mypyc compiles this module)
         need(self.window_s > 0, "window_s", "> 0")
         need(0 < self.tdot_max < 1, "tdot_max", "in (0, 1)")
         need(0 <= self.gamma_margin < 1, "gamma_margin", "in [0, 1)")

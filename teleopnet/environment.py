@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from teleopnet.errors import ConfigError
 from teleopnet.packet import Vec
@@ -31,6 +32,7 @@ Kind = Literal["free", "joint-wall", "plane"]
 KINDS: tuple[str, ...] = ("free", "joint-wall", "plane")
 
 
+@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
 @dataclass(frozen=True, slots=True)
 class EnvironmentSpec:
     kind: Kind = "free"

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from teleopnet.errors import ConfigError
 from teleopnet.packet import Vec
@@ -41,6 +42,7 @@ class Hand(Protocol):
     def torque(self, t_s: float, q: Vec, dq: Vec) -> Vec | None: ...
 
 
+@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
 @dataclass(frozen=True, slots=True)
 class HumanSpec:
     profile: Profile = "none"

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from netem.channel import Direction
 from netem.loss import GilbertElliottLoss, LossModel
@@ -41,6 +42,7 @@ WARMUP_S = 1.0
 RELEASE_EPS_S = 1e-9  # Ṫ error is scored after this
 
 
+@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
 @dataclass
 class Trace:
     """Per-tick arrays of a run (``t`` in s; angles rad; torques N·m; energies J)."""
@@ -63,6 +65,7 @@ class Trace:
     hold_r: np.ndarray
 
 
+@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
 @dataclass
 class SimResult:
     controller: str

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from teleopnet.errors import ConfigError
 from teleopnet.packet import Vec
@@ -44,6 +45,7 @@ if TYPE_CHECKING:
 WAITING, RUNNING, SAFE_HOLD = "waiting", "running", "safe-hold"
 
 
+@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
 @dataclass(frozen=True, slots=True)
 class SafetyConfig:
     """Limits and watchdog of a site (times in s, torques N·m, dampings N·m·s/rad).

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from teleopnet.delay_rate import DelayRateConfig, DelayRateEstimator
 from teleopnet.errors import ConfigError
@@ -76,6 +77,7 @@ REALTIME_WAVE_LOSS: WaveLoss = "energy-bounded"
 SEQ_WINDOW = 256
 
 
+@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
 @dataclass(frozen=True, slots=True)
 class ReceivePolicy:
     """How a site treats the peer's packets.

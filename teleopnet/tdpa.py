@@ -97,4 +97,4 @@ class PassivityController:
 
     def observed_J(self) -> float:
         """This port's share of the observed energy: ``Σ(E_in − E_out)``."""
-        return float(sum(self._ein) - sum(self._eout))
+        return float(sum(self._ein, 0.0) - sum(self._eout, 0.0))  # (a float start: mypyc)

@@ -69,6 +69,7 @@ from typing import Any
 
 import msgpack
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from teleopnet.errors import DecodeError
 from teleopnet.packet import Packet, Vec
@@ -125,6 +126,7 @@ REASONS = (
 )
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)  # teleopnet.operator.messages subclasses it
 class WireError(DecodeError):
     """A packet failed validation. ``reason`` is a short code (one of :data:`REASONS`)."""
 

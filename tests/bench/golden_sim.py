@@ -53,7 +53,7 @@ def case_id(case: tuple[str, str, str, str | None, bool, bool]) -> str:
                      "safety" if safety else "-"])
 
 
-def run_case(case: tuple[str, str, str, str | None, bool, bool]) -> dict[str, Any]:
+def _run(case: tuple[str, str, str, str | None, bool, bool]) -> Any:
     from dataclasses import replace
 
     from teleopnet import lockstep
@@ -65,7 +65,24 @@ def run_case(case: tuple[str, str, str, str | None, bool, bool]) -> dict[str, An
     sc = sc.with_site_policy(tdpa=tdpa, wave_loss=wl)
     if safety and sc.safety is None:
         sc = replace(sc, safety=SafetyConfig())
-    res = lockstep.run(sc, ctrl)
+    return lockstep.run(sc, ctrl)
+
+
+def fingerprint(case: tuple[str, str, str, str | None, bool, bool]) -> dict[str, Any]:
+    """Every metric and the sha256 of every trace array's bytes: the run bit for bit (for
+    ``tests/test_compiled.py``: compiled against Python)."""
+    import hashlib
+
+    res = _run(case)
+    metrics = {k: v for k, v in res.metrics.items() if k not in VOLATILE}
+    arrays = {name: hashlib.sha256(np.ascontiguousarray(getattr(res.trace, name)).tobytes())
+              .hexdigest() for name in res.trace.__dataclass_fields__}
+    out: dict[str, Any] = json.loads(json.dumps({"metrics": metrics, "arrays": arrays}))
+    return out
+
+
+def run_case(case: tuple[str, str, str, str | None, bool, bool]) -> dict[str, Any]:
+    res = _run(case)
     metrics = {k: v for k, v in res.metrics.items() if k not in VOLATILE}
     traj: dict[str, Any] = {}
     for name in res.trace.__dataclass_fields__:

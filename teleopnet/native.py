@@ -1,0 +1,124 @@
+"""Which compiled parts run: the mypyc-compiled tick modules and the C++ RK4 step.
+
+``pip install -e .`` compiles the modules of the 1 kHz tick listed in ``setup.py``'s ``COMPILED``
+(the Ṫ estimator, the site, the arm, the channel, the simulator loop, …) with mypyc, from their
+unchanged source, into one shared library (``teleopnet/compiled__mypyc.*.so``, one shim ``.so``
+per module beside its ``.py``), and writes ``teleopnet/compiled.json``: the sha256 of every
+source it compiled. The source stays the readable reference; the compiled code does the same
+operations in the same order (C doubles are IEEE doubles, built with ``-ffp-contract=off``), so
+results are the same bits (``tests/test_compiled.py`` runs the golden lockstep cases both ways).
+
+At the first import of ``teleopnet``, ``netem`` or ``sites`` this module decides, for the whole
+group at once (compiled modules call each other natively, so a mix would run stale code):
+
+- the compiled modules run when the manifest exists, every listed source still has the hash it
+  was compiled from, and ``TELEOPNET_NATIVE`` is not ``0``;
+- otherwise every module of the three packages is imported from its ``.py`` (a finder placed
+  first on ``sys.meta_path``; it also keeps a shim of an earlier or a partial build, or of a
+  module no longer compiled, from being imported). An edited source therefore runs as edited,
+  with one line on stderr saying that it is not compiled and how to recompile
+  (``pip install -e .``). ``TELEOPNET_NATIVE=0``
+  also turns off the C++ RK4 step (``teleopnet.arm``): the whole Python reference runs.
+
+Nothing here is on the tick: it runs once per process, before any compiled module is imported.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.abc
+import importlib.machinery
+import importlib.util
+import json
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+#: the installed tree's root (the directory holding ``teleopnet/``, ``netem/``, ``sites/``)
+ROOT = Path(__file__).resolve().parent.parent
+MANIFEST = ROOT / "teleopnet" / "compiled.json"
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What :func:`decide` found: ``compiled`` (the group runs compiled), ``modules`` (the
+    names the build compiled), ``why`` (a reason when not compiled; empty when it is)."""
+
+    compiled: bool
+    modules: dict[str, Path]
+    why: str
+    warn: bool = False  # an edited source: say so on stderr
+
+
+def _module_name(rel: str) -> str:
+    return rel.removesuffix(".py").replace("/", ".")
+
+
+def decide(manifest: Path = MANIFEST, root: Path = ROOT,
+           env: dict[str, str] | None = None) -> Decision:
+    """Decide from the manifest, the sources' hashes and the environment (pure: no import)."""
+    env = dict(os.environ) if env is None else env
+    try:
+        data = json.loads(manifest.read_text(encoding="utf-8"))
+        sources: dict[str, str] = dict(data["sources"])
+    except FileNotFoundError:
+        return Decision(False, {}, "not compiled (no build manifest)")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        return Decision(False, {}, f"build manifest unreadable ({e})")
+    modules = {_module_name(rel): root / rel for rel in sources}
+    if env.get("TELEOPNET_NATIVE", "1") == "0":
+        return Decision(False, modules, "TELEOPNET_NATIVE=0")
+    for rel, digest in sources.items():
+        try:
+            now = hashlib.sha256((root / rel).read_bytes()).hexdigest()
+        except OSError:
+            now = ""
+        if now != digest:
+            return Decision(False, modules, f"{rel} changed since it was compiled", warn=True)
+    return Decision(True, modules, "")
+
+
+class _SourceFinder(importlib.abc.MetaPathFinder):
+    """Imports every module of our packages from its ``.py``, whatever compiled file sits
+    beside it (a shim left by an earlier or a partial build included), except the ones the
+    manifest validated (``keep``)."""
+
+    PACKAGES = ("teleopnet", "netem", "sites")
+
+    def __init__(self, keep: frozenset[str]) -> None:
+        self.keep = keep
+
+    def find_spec(self, fullname: str, path: object = None,
+                  target: object = None) -> importlib.machinery.ModuleSpec | None:
+        top, _, rest = fullname.partition(".")
+        if not rest or top not in self.PACKAGES or fullname in self.keep:
+            return None
+        src = ROOT.joinpath(*fullname.split(".")).with_suffix(".py")
+        if not src.is_file():
+            return None  # an extension without a source (teleopnet._rk4, the mypyc library)
+        return importlib.util.spec_from_file_location(fullname, src)
+
+
+def _install() -> Decision:
+    d = decide()
+    early = sorted(m for m in d.modules if m in sys.modules)
+    if early:  # cannot happen through the packages' __init__; say it rather than mix silently
+        print(f"teleopnet: {', '.join(early)} imported before teleopnet.native", file=sys.stderr)
+    sys.meta_path.insert(0, _SourceFinder(frozenset(d.modules) if d.compiled else frozenset()))
+    if d.warn:
+        print(f"teleopnet: {d.why}: the tick's modules run as Python (slower); "
+              "`pip install -e .` compiles them again", file=sys.stderr)
+    return d
+
+
+#: the decision of this process
+DECISION = _install()
+#: True when the mypyc-compiled modules run
+COMPILED = DECISION.compiled
+
+
+def is_compiled(module: object) -> bool:
+    """True if ``module`` (a module object) was loaded from a compiled extension."""
+    f = getattr(module, "__file__", "") or ""
+    return f.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES))

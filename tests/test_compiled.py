@@ -1,0 +1,160 @@
+"""The mypyc-compiled tick modules (``teleopnet.native``): they run in the installed tree, they
+give the same bits as their Python source, and an edited source runs as edited."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent / "bench"))
+import golden_sim
+
+from teleopnet import native
+
+#: modules that must run compiled after `pip install -e .` (the tick's hot path)
+HOT = ("teleopnet.site", "teleopnet.delay_rate", "teleopnet.lockstep",
+       "teleopnet.wire", "netem.channel")
+
+#: run in a subprocess with TELEOPNET_NATIVE=0: the Python reference's fingerprints
+REFERENCE = """
+import json, sys
+sys.path.insert(0, {bench!r})
+import golden_sim
+import teleopnet.site
+from teleopnet import native
+from teleopnet.arm import Arm
+print(json.dumps({{"compiled": native.COMPILED, "site": teleopnet.site.__file__,
+                  "rk4": Arm.load("planar2").native,
+                  "cases": {{golden_sim.case_id(c): golden_sim.fingerprint(c)
+                            for c in golden_sim.CASES}}}}))
+"""
+
+
+def _python_reference() -> dict[str, Any]:
+    code = REFERENCE.format(bench=str(Path(__file__).parent / "bench"))
+    env = {**os.environ, "TELEOPNET_NATIVE": "0"}
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       timeout=240, check=False)
+    assert p.returncode == 0, p.stderr[-2000:]
+    result: dict[str, Any] = json.loads(p.stdout)
+    return result
+
+
+def test_the_tick_modules_run_compiled() -> None:
+    assert native.COMPILED, f"the compiled tick modules do not run: {native.DECISION.why}"
+    for name in HOT:
+        mod = sys.modules.get(name) or __import__(name, fromlist=["_"])
+        assert native.is_compiled(mod), f"{name} runs from {mod.__file__}"
+    assert not native.is_compiled(sys.modules["teleopnet.native"])
+
+
+def test_compiled_and_python_give_the_same_bits() -> None:
+    """The 19 golden lockstep cases, compiled here and as Python (``TELEOPNET_NATIVE=0``, the
+    C++ RK4 step off too) in a subprocess: every metric equal, every trace array the same
+    bytes."""
+    ref = _python_reference()
+    assert ref["compiled"] is False and ref["site"].endswith(".py") and ref["rk4"] is False
+    assert native.COMPILED
+    mismatched = []
+    for case in golden_sim.CASES:
+        cid = golden_sim.case_id(case)
+        got = golden_sim.fingerprint(case)
+        if got != ref["cases"][cid]:
+            bad = [k for k in got["arrays"] if got["arrays"][k] != ref["cases"][cid]["arrays"][k]]
+            mismatched.append(f"{cid}: arrays {bad}, metrics equal: "
+                              f"{got['metrics'] == ref['cases'][cid]['metrics']}")
+    assert not mismatched, "\n".join(mismatched)
+
+
+def _tree(tmp_path: Path) -> Path:
+    """A copy of the installed packages (sources, extensions, the manifest)."""
+    keep = shutil.ignore_patterns("__pycache__", "*.pyc")
+    for pkg in ("teleopnet", "netem", "sites"):
+        shutil.copytree(native.ROOT / pkg, tmp_path / pkg, ignore=keep)
+    return tmp_path
+
+
+def _probe(root: Path, env: dict[str, str] | None = None) -> tuple[dict[str, Any], str]:
+    code = ("import json, teleopnet.native as n, teleopnet.site as s, netem.channel as c\n"
+            "print(json.dumps({'compiled': n.COMPILED, 'why': n.DECISION.why, "
+            "'site': s.__file__, 'channel': c.__file__}))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root,
+                       env={**os.environ, "PYTHONPATH": str(root), **(env or {})}, timeout=60,
+                       check=False)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out: dict[str, Any] = json.loads(p.stdout)
+    assert out["site"].startswith(str(root)), "the copy was not the tree imported"
+    return out, p.stderr
+
+
+def test_an_edited_source_runs_as_edited(tmp_path: Path) -> None:
+    root = _tree(tmp_path)
+    out, err = _probe(root)
+    assert out["compiled"] and out["site"].endswith(".so") and err == ""
+    with open(root / "teleopnet" / "delay_rate.py", "a", encoding="utf-8") as f:
+        f.write("\n# an edit after the build\n")
+    out, err = _probe(root)
+    assert not out["compiled"]
+    # the whole group runs from source (compiled modules call each other natively)
+    assert out["site"].endswith("site.py") and out["channel"].endswith("channel.py")
+    assert "teleopnet/delay_rate.py changed since it was compiled" in err
+    assert "pip install -e ." in err and err.count("\n") == 1
+
+
+def test_without_a_manifest_no_shim_is_imported(tmp_path: Path) -> None:
+    """A partial or an old build: the extensions beside the sources are never used unvalidated."""
+    root = _tree(tmp_path)
+    (root / "teleopnet" / "compiled.json").unlink()
+    out, err = _probe(root)
+    assert not out["compiled"] and out["site"].endswith("site.py") and err == ""
+    out, err = _probe(_tree(tmp_path / "b"), {"TELEOPNET_NATIVE": "0"})
+    assert not out["compiled"] and out["why"] == "TELEOPNET_NATIVE=0" and err == ""
+    assert out["channel"].endswith("channel.py")
+
+
+def _manifest(root: Path, sources: dict[str, str]) -> Path:
+    m = root / "compiled.json"
+    m.write_text(json.dumps({"group": "g", "sources": sources}), encoding="utf-8")
+    return m
+
+
+def test_decide(tmp_path: Path) -> None:
+    (tmp_path / "pkg").mkdir()
+    src = tmp_path / "pkg" / "mod.py"
+    src.write_text("x = 1\n", encoding="utf-8")
+    digest = hashlib.sha256(src.read_bytes()).hexdigest()
+    m = _manifest(tmp_path, {"pkg/mod.py": digest})
+    d = native.decide(m, tmp_path, {})
+    assert d.compiled and d.why == "" and d.modules == {"pkg.mod": src}
+    assert not native.decide(m, tmp_path, {"TELEOPNET_NATIVE": "0"}).compiled
+    assert native.decide(m, tmp_path, {"TELEOPNET_NATIVE": "1"}).compiled
+    src.write_text("x = 2\n", encoding="utf-8")
+    d = native.decide(m, tmp_path, {})
+    assert not d.compiled and d.warn and d.why == "pkg/mod.py changed since it was compiled"
+    src.unlink()
+    assert not native.decide(m, tmp_path, {}).compiled
+    assert native.decide(tmp_path / "missing.json", tmp_path, {}).why == \
+        "not compiled (no build manifest)"
+    m.write_text("{not json", encoding="utf-8")
+    d = native.decide(m, tmp_path, {})
+    assert not d.compiled and d.why.startswith("build manifest unreadable")
+
+
+def test_the_manifest_lists_what_setup_compiles() -> None:
+    """setup.py's COMPILED and the installed manifest agree (a module added to one only would
+    silently stay Python, or be checked against nothing)."""
+    text = (native.ROOT / "setup.py").read_text(encoding="utf-8")
+    block = text.split("COMPILED = (", 1)[1].split(")", 1)[0]
+    listed = sorted(line.strip().strip('",') for line in block.splitlines()
+                    if line.strip().startswith('"'))
+    data = json.loads(native.MANIFEST.read_text(encoding="utf-8"))
+    assert sorted(data["sources"]) == listed
+    assert np.all([(native.ROOT / rel).is_file() for rel in listed])

@@ -162,3 +162,33 @@ def test_pickled_arm_keeps_the_native_step() -> None:
     # with_parameters' model, not the original one, reached the C++ copy
     assert not np.array_equal(copy.step(q, v, tau, 1e-3)[1],
                               Arm.load("sample6").step(q, v, tau, 1e-3)[1])
+
+
+@pytest.mark.parametrize("name", ["planar2", "sample6"])
+def test_native_gravity_is_the_python_sum(name: str) -> None:
+    """``Arm.add_gravity`` through the extension: the same bits as ``u += g(q)`` by the bindings;
+    anything but the caller's own writable float64 (nq,) array takes the Python path."""
+    import pinocchio as pin
+
+    arm = Arm.load(name)
+    assert arm.native
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        q = rng.uniform(-3, 3, arm.nq)
+        u = rng.normal(size=arm.nq)
+        want = u.copy()
+        want += pin.computeGeneralizedGravity(arm.model, arm.data, q)
+        arm.add_gravity(u, q)
+        assert np.array_equal(u, want)
+    q = np.full(arm.nq, 0.4)
+    g = arm.gravity(q)
+    strided = np.zeros(2 * arm.nq)[::2]  # not contiguous: the extension refuses, Python adds
+    arm.add_gravity(strided, q)
+    assert np.array_equal(strided, g)
+    with pytest.raises(ValueError, match="read-only"):
+        ro = np.zeros(arm.nq)
+        ro.flags.writeable = False
+        arm.add_gravity(ro, q)  # never a silent no-op on a copy
+    ints = np.zeros(arm.nq, dtype=np.int64)
+    with pytest.raises(TypeError):  # NumPy refuses to add floats into ints in place
+        arm.add_gravity(ints, q)

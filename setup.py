@@ -42,8 +42,9 @@ COMPILED = (
 )
 #: one shared library for all of them (calls between them stay native)
 GROUP = "teleopnet.compiled"
-#: written beside it after a complete build: the sha256 of each compiled source
-MANIFEST = "teleopnet/compiled.json"
+#: written beside it after a complete build: the sha256 of each compiled source (what
+#: ``teleopnet.native.MANIFEST`` reads)
+MANIFEST_NAME = "compiled.json"
 
 
 def _cmeel_dir(relative: str) -> str | None:
@@ -132,7 +133,7 @@ class BuildExt(build_ext):  # type: ignore[misc]
         self._built: set[str] = set()
         mypyc = self._mypyc
         super().run()
-        manifest = Path(self.get_ext_fullpath(GROUP + "__mypyc")).parent / Path(MANIFEST).name
+        manifest = Path(self.get_ext_fullpath(GROUP + "__mypyc")).parent / MANIFEST_NAME
         built = bool(mypyc) and all(e.name in self._built for e in mypyc)
         if built:
             sources = {path: hashlib.sha256(Path(path).read_bytes()).hexdigest()

@@ -20,6 +20,12 @@ group at once (compiled modules call each other natively, so a mix would run sta
   (``pip install -e .``). ``TELEOPNET_NATIVE=0``
   also turns off the C++ RK4 step (``teleopnet.arm``): the whole Python reference runs.
 
+The classes marked ``@mypyc_attr(native_class=False)`` in the compiled modules (the configs and
+specs, ``Trace``, ``SimResult``) stay plain Python classes with compiled methods: mypyc's native
+classes check argument types in their constructor (a TypeError instead of the one-line
+``ConfigError``), have no ``__dict__`` and do not pickle as they were. ``WireError`` is native with
+``allow_interpreted_subclasses=True`` (the operator messages' error subclasses it).
+
 Nothing here is on the tick: it runs once per process, before any compiled module is imported.
 """
 

@@ -12,8 +12,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).parent / "bench"))
 import golden_sim
 
@@ -157,4 +155,4 @@ def test_the_manifest_lists_what_setup_compiles() -> None:
                     if line.strip().startswith('"'))
     data = json.loads(native.MANIFEST.read_text(encoding="utf-8"))
     assert sorted(data["sources"]) == listed
-    assert np.all([(native.ROOT / rel).is_file() for rel in listed])
+    assert all((native.ROOT / rel).is_file() for rel in listed)

@@ -53,7 +53,8 @@ def case_id(case: tuple[str, str, str, str | None, bool, bool]) -> str:
                      "safety" if safety else "-"])
 
 
-def _run(case: tuple[str, str, str, str | None, bool, bool]) -> Any:
+def _run(case: tuple[str, str, str, str | None, bool, bool]) -> tuple[Any, dict[str, Any]]:
+    """The case's lockstep run and its metrics without the wall-clock ones."""
     from dataclasses import replace
 
     from teleopnet import lockstep
@@ -65,7 +66,8 @@ def _run(case: tuple[str, str, str, str | None, bool, bool]) -> Any:
     sc = sc.with_site_policy(tdpa=tdpa, wave_loss=wl)
     if safety and sc.safety is None:
         sc = replace(sc, safety=SafetyConfig())
-    return lockstep.run(sc, ctrl)
+    res = lockstep.run(sc, ctrl)
+    return res, {k: v for k, v in res.metrics.items() if k not in VOLATILE}
 
 
 def fingerprint(case: tuple[str, str, str, str | None, bool, bool]) -> dict[str, Any]:
@@ -73,8 +75,7 @@ def fingerprint(case: tuple[str, str, str, str | None, bool, bool]) -> dict[str,
     ``tests/test_compiled.py``: compiled against Python)."""
     import hashlib
 
-    res = _run(case)
-    metrics = {k: v for k, v in res.metrics.items() if k not in VOLATILE}
+    res, metrics = _run(case)
     arrays = {name: hashlib.sha256(np.ascontiguousarray(getattr(res.trace, name)).tobytes())
               .hexdigest() for name in res.trace.__dataclass_fields__}
     out: dict[str, Any] = json.loads(json.dumps({"metrics": metrics, "arrays": arrays}))
@@ -82,8 +83,7 @@ def fingerprint(case: tuple[str, str, str, str | None, bool, bool]) -> dict[str,
 
 
 def run_case(case: tuple[str, str, str, str | None, bool, bool]) -> dict[str, Any]:
-    res = _run(case)
-    metrics = {k: v for k, v in res.metrics.items() if k not in VOLATILE}
+    res, metrics = _run(case)
     traj: dict[str, Any] = {}
     for name in res.trace.__dataclass_fields__:
         a = np.asarray(getattr(res.trace, name), dtype=np.float64)

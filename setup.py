@@ -1,7 +1,8 @@
-"""Build glue for the two optional compiled parts (everything else is in pyproject.toml).
+"""Build glue for the optional compiled parts (everything else is in pyproject.toml).
 
 1. The C++ RK4 step ``teleopnet._rk4`` (below).
-2. The per-tick modules (``COMPILED``) compiled by mypyc from their unchanged Python source:
+2. The scattering ports' algebra in C, ``teleopnet.laws._ports_c`` (against NumPy's C API only).
+3. The per-tick modules (``COMPILED``) compiled by mypyc from their unchanged Python source:
    ``teleopnet.native`` decides at import whether they run compiled (see its docstring).
 
 The extension compiles against the Pinocchio headers and libraries that the ``pin`` wheel ships
@@ -54,6 +55,24 @@ def _cmeel_dir(relative: str) -> str | None:
         if candidate.is_dir():
             return str(candidate)
     return None
+
+
+def _ports_extension() -> list[Extension]:
+    try:
+        import numpy
+    except ImportError:
+        print("teleopnet: numpy missing at build time, the ports stay Python", file=sys.stderr)
+        return []
+    return [
+        Extension(
+            "teleopnet.laws._ports_c",
+            sources=["teleopnet/laws/_ports_c.c"],
+            include_dirs=[numpy.get_include()],
+            # -ffp-contract=off: no fused multiply-add, the same roundings as NumPy's
+            extra_compile_args=["-O2", "-ffp-contract=off", "-g0"],
+            optional=True,
+        )
+    ]
 
 
 def _extensions() -> list[Extension]:
@@ -143,4 +162,4 @@ class BuildExt(build_ext):  # type: ignore[misc]
             manifest.unlink()  # a partial build: the sources run
 
 
-setup(ext_modules=_extensions(), cmdclass={"build_ext": BuildExt})
+setup(ext_modules=[*_extensions(), *_ports_extension()], cmdclass={"build_ext": BuildExt})

@@ -15,9 +15,7 @@ every method returns fresh arrays that never alias Pinocchio's workspace.
 
 from __future__ import annotations
 
-import importlib
 import math
-import os
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -27,6 +25,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from teleopnet.errors import ArmError
+from teleopnet.native import extension
 
 Vec = npt.NDArray[np.float64]
 
@@ -53,14 +52,13 @@ _N_DYN = 10  # dynamic parameters per body: m, m·c (3), I at the joint origin (
 
 def _native_module() -> Any | None:
     """``teleopnet._rk4``, the optional C++ RK4 step (teleopnet/_rk4.cpp), or None: when it was
-    not built (no compiler at install time), when ``TELEOPNET_NATIVE=0``, or when it was compiled
-    against another Pinocchio than the one imported (it passes its Model to that library's ABA).
+    not built (no compiler at install time), when ``TELEOPNET_NATIVE=0`` (``native.extension``),
+    or when it was compiled against another Pinocchio than the one imported (it passes its Model
+    to that library's ABA). Imported after `import pinocchio`: the loader reuses its libraries
+    (no rpath needed).
     """
-    if os.environ.get("TELEOPNET_NATIVE", "1") == "0":
-        return None
-    try:  # after `import pinocchio`: the loader reuses its libraries (no rpath needed)
-        native = importlib.import_module("teleopnet._rk4")
-    except ImportError:
+    native = extension("teleopnet._rk4")
+    if native is None:
         return None
     return native if native.PINOCCHIO_VERSION == pin.__version__ else None
 

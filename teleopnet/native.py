@@ -1,4 +1,5 @@
-"""Which compiled parts run: the mypyc-compiled tick modules and the C++ RK4 step.
+"""Which compiled parts run: the mypyc-compiled tick modules and the C/C++ twins (the RK4 step,
+the scattering ports).
 
 ``pip install -e .`` compiles the modules of the 1 kHz tick listed in ``setup.py``'s ``COMPILED``
 (the Ṫ estimator, the site, the arm, the channel, the simulator loop, …) with mypyc, from their
@@ -18,7 +19,8 @@ group at once (compiled modules call each other natively, so a mix would run sta
   module no longer compiled, from being imported). An edited source therefore runs as edited,
   with one line on stderr saying that it is not compiled and how to recompile
   (``pip install -e .``). ``TELEOPNET_NATIVE=0``
-  also turns off the C++ RK4 step (``teleopnet.arm``): the whole Python reference runs.
+  also turns off the C/C++ twins (:func:`extension`: the RK4 step of ``teleopnet.arm``, the
+  ports of ``teleopnet.laws._ports``): the whole Python reference runs.
 
 The classes marked ``@mypyc_attr(native_class=False)`` in the compiled modules (the configs and
 specs, ``Trace``, ``SimResult``) stay plain Python classes with compiled methods: mypyc's native
@@ -32,6 +34,7 @@ Nothing here is on the tick: it runs once per process, before any compiled modul
 from __future__ import annotations
 
 import hashlib
+import importlib
 import importlib.abc
 import importlib.machinery
 import importlib.util
@@ -40,6 +43,7 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 #: the installed tree's root (the directory holding ``teleopnet/``, ``netem/``, ``sites/``)
 ROOT = Path(__file__).resolve().parent.parent
@@ -122,6 +126,19 @@ def _install() -> Decision:
 DECISION = _install()
 #: True when the mypyc-compiled modules run
 COMPILED = DECISION.compiled
+
+
+def extension(name: str) -> Any | None:
+    """The optional C/C++ extension module ``name`` (``teleopnet._rk4``,
+    ``teleopnet.laws._ports_c``: twins of a Python reference, built by ``pip install -e .``), or
+    None when it was not built (no compiler at install time), cannot load, or
+    ``TELEOPNET_NATIVE=0`` asks for the Python reference."""
+    if os.environ.get("TELEOPNET_NATIVE", "1") == "0":
+        return None
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        return None
 
 
 def is_compiled(module: object) -> bool:

@@ -146,7 +146,7 @@ def test_falls_back_when_the_extension_is_missing(monkeypatch: pytest.MonkeyPatc
     def missing(name: str) -> Any:
         raise ImportError(f"No module named {name!r}")
 
-    monkeypatch.setattr(arm_module.importlib, "import_module", missing)
+    monkeypatch.setattr(importlib, "import_module", missing)
     arm = Arm.load("sample6")
     assert not arm.native
     q, v = arm.step(np.zeros(6), np.zeros(6), np.zeros(6), 1e-3)

@@ -8,15 +8,24 @@ tick (the value used at ``t_k`` integrates up to ``t_k``).
 With ``K = 0`` (the tracking laws' D coupling (23), adaptive scattering) q̃ enters nowhere, so it is
 neither integrated nor multiplied in: the K q̃ terms would add ±0 to the same numbers (the golden
 lockstep runs, ``tests/test_bench_golden.py``, are unchanged), and the step is ~40 % cheaper.
+
+Compiled twin: ``_solve`` is the reference of each termination's algebra; ``_ports_c.c`` repeats
+its element-wise operations in C, in the same order (the same bits: ``tests/test_native_ports.py``),
+and runs instead when it was built, ~0.4 µs a step against ~3.7 µs of NumPy calls on 2- and
+6-vectors (``TELEOPNET_NATIVE=0``, or an input it does not take, runs ``_solve``).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
+from teleopnet.native import extension
 from teleopnet.packet import Vec
+
+_C: Any = extension("teleopnet.laws._ports_c")  # the C twin of ``_solve``, or None
 
 
 class LocalPort:
@@ -37,6 +46,19 @@ class LocalPort:
 
     def step(self, dq: Vec, s_minus: Vec) -> tuple[Vec, Vec, float]:
         """→ (τ_ls, s_l⁺ to send, port power q̇_lsᵀτ_ls)."""
+        if _C is None:
+            tau_s, s_plus, dq_s = self._solve(dq, s_minus)
+        else:
+            try:
+                tau_s, s_plus, dq_s = _C.local(dq, s_minus, self.q_tilde, self.b, self.r2b,
+                                               self.K, self.K_d, self.dt_s)
+            except TypeError:  # an input it does not take (not float64, not contiguous, …)
+                tau_s, s_plus, dq_s = self._solve(dq, s_minus)
+        self.tau_s, self.dq_s = tau_s, dq_s
+        return tau_s, s_plus, float(dq_s.dot(tau_s))
+
+    def _solve(self, dq: Vec, s_minus: Vec) -> tuple[Vec, Vec, Vec]:
+        """→ (τ_ls, s_l⁺, q̇_ls); integrates q̃_l. The reference of ``_ports_c.local``."""
         b, r2b = self.b, self.r2b
         if self.K_d is None:
             dq_s = dq
@@ -48,9 +70,8 @@ class LocalPort:
         else:  # K = 0, the D coupling (23): the same numbers without the K q̃ terms
             dq_s = (self.K_d * dq - r2b * s_minus) / (b + self.K_d)  # (15)
             tau_s = self.K_d * (dq - dq_s)  # (23)
-        self.tau_s, self.dq_s = tau_s, dq_s
         s_plus = (tau_s + b * dq_s) / r2b  # (13)
-        return tau_s, s_plus, float(dq_s.dot(tau_s))
+        return tau_s, s_plus, dq_s
 
 
 class RemotePort:
@@ -70,6 +91,19 @@ class RemotePort:
 
     def step(self, dq: Vec, s_plus: Vec) -> tuple[Vec, Vec, float]:
         """→ (τ_rs, s_r⁻ to send, port power q̇_rsᵀτ_rs)."""
+        if _C is None:
+            tau_s, s_minus, dq_s = self._solve(dq, s_plus)
+        else:
+            try:
+                tau_s, s_minus, dq_s = _C.remote(dq, s_plus, self.q_tilde, self.b, self.r2b,
+                                                 self.K, self.K_d, self.dt_s)
+            except TypeError:  # an input it does not take (not float64, not contiguous, …)
+                tau_s, s_minus, dq_s = self._solve(dq, s_plus)
+        self.tau_s, self.dq_s = tau_s, dq_s
+        return tau_s, s_minus, float(dq_s.dot(tau_s))
+
+    def _solve(self, dq: Vec, s_plus: Vec) -> tuple[Vec, Vec, Vec]:
+        """→ (τ_rs, s_r⁻, q̇_rs); integrates q̃_r. The reference of ``_ports_c.remote``."""
         b, r2b, K, K_d = self.b, self.r2b, self.K, self.K_d
         if K:
             dq_s = (r2b * s_plus + K * self.q_tilde + K_d * dq) / (b + K_d)  # (10) solved
@@ -78,6 +112,5 @@ class RemotePort:
         else:  # K = 0 (18)/(23): the same numbers without the K q̃ terms
             dq_s = (r2b * s_plus + K_d * dq) / (b + K_d)  # (10) solved
             tau_s = -K_d * (dq - dq_s)
-        self.tau_s, self.dq_s = tau_s, dq_s
         s_minus = (tau_s - b * dq_s) / r2b  # (13)
-        return tau_s, s_minus, float(dq_s.dot(tau_s))
+        return tau_s, s_minus, dq_s

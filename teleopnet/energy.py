@@ -24,8 +24,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from teleopnet.laws.base import CouplingState
 
 if TYPE_CHECKING:
@@ -45,14 +43,16 @@ class EnergyMonitor:
         waves = law.WAVE_FIELDS
         self.wave_l = next((f for f in law.LOCAL_SENDS if f in waves), None)
         self.wave_r = next((f for f in law.REMOTE_SENDS if f in waves), None)
-        # cumulative ½∫|s|² of the waves each side sent, indexed by tick (the in-flight energy)
-        self.sent_l = np.zeros(n_ticks + 2)
-        self.sent_r = np.zeros(n_ticks + 2)
+        # cumulative ½∫|s|² of the waves each side sent, indexed by tick (the in-flight energy);
+        # lists of floats, not arrays: read and written one element a tick, where a NumPy
+        # scalar's indexing and arithmetic cost ~0.1 µs each (the same IEEE additions)
+        self.sent_l: list[float] = [0.0] * (n_ticks + 2)
+        self.sent_r: list[float] = [0.0] * (n_ticks + 2)
         #: the last tick on which the hand or the wall acted (-1: never): free motion after it
         self.k_ext_last = -1
         # cumulative ∫|q̇|² per side, indexed by tick, for the windows of (28)
-        self.cum_l = np.zeros(n_ticks + 2)
-        self.cum_r = np.zeros(n_ticks + 2)
+        self.cum_l: list[float] = [0.0] * (n_ticks + 2)
+        self.cum_r: list[float] = [0.0] * (n_ticks + 2)
         self.V0: float | None = None
         self.V = 0.0
         self.V1 = 0.0
@@ -88,8 +88,8 @@ class EnergyMonitor:
                 self.sent_r[k + 1] = self.sent_r[k] + _half_sq(sent_r, self.wave_r, dt)
                 j_l = self._applied(rem, k)  # what the remote applied of the local's waves
                 j_r = self._applied(loc, k)
-                self.E_flight = float(self.sent_l[k + 1] - self.sent_l[j_l]
-                                      + self.sent_r[k + 1] - self.sent_r[j_r])
+                self.E_flight = (self.sent_l[k + 1] - self.sent_l[j_l]
+                                 + self.sent_r[k + 1] - self.sent_r[j_r])
         s_l = float(dq_l_prev.dot(dq_l_prev))
         s_r = float(dq_r_prev.dot(dq_r_prev))
         self.cum_l[k + 1] = self.cum_l[k] + dt * s_l
@@ -126,8 +126,8 @@ class EnergyMonitor:
         # the remote holds q̇_l(t − T_l(t)): the window is what is still in flight
         j_l = 0 if rem.newest is None else min(k + 1, max(0, round(rem.newest.t_send_s / dt) + 1))
         j_r = 0 if loc.newest is None else min(k + 1, max(0, round(loc.newest.t_send_s / dt) + 1))
-        w_l = float(self.cum_l[k + 1] - self.cum_l[j_l])
-        w_r = float(self.cum_r[k + 1] - self.cum_r[j_r])
+        w_l = self.cum_l[k + 1] - self.cum_l[j_l]
+        w_r = self.cum_r[k + 1] - self.cum_r[j_r]
         return CouplingState(q_l=loc.q, q_r=rem.q, E=self.E, local=loc.half, remote=rem.half,
                              window_l=w_l, window_r=w_r)
 

@@ -58,3 +58,20 @@ def test_bench_sim_table_fits_80_columns() -> None:
         assert "123.4" in ln and "1234.5" in ln and "≥ 30 (50)" in ln
         assert ln.rstrip().endswith("met") or ln.rstrip().endswith("missed")
     assert sum("scattering-tracking-vtd" in ln for ln in body) == 2
+
+
+def test_wake_cost_bench_runs_every_mode_on_fresh_packets() -> None:
+    """tests/bench/bench_wake_cost.py (the README's in-loop costs): every mode ran, each part's
+    site received every packet it was given (none ignored as a replay or as old)."""
+    r = subprocess.run([sys.executable, "tests/bench/bench_wake_cost.py", "--ticks", "30",
+                        "--rounds", "1", "planar2", "scattering-tracking-vtd"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("planar2 scattering-tracking-vtd: a bare 1 kHz RtClock loop")
+    assert lines[-1] == "every packet was decoded and used"
+    rows = {ln[:12].strip(): ln[12:].split() for ln in lines[2:-1]}
+    assert list(rows) == ["sleep only", "decode", "Site.tick", "encode", "all three"]
+    assert rows["sleep only"][2] == "—"
+    for mode in ("decode", "Site.tick", "encode", "all three"):  # every part has a warm cost
+        assert float(rows[mode][2]) > 0.0, rows[mode]

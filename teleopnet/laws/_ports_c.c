@@ -45,87 +45,95 @@ static PyObject *refuse(void)
     return NULL;
 }
 
-/* 8 arguments: dq, s_in, q_tilde, b, r2b, K, K_d (None allowed for the local), dt */
-static int parse(PyObject *const *args, Py_ssize_t nargs, int local, npy_intp *n,
-                 const double **dq, const double **s, double **qt, double *c, int *vel)
+/* One call: its inputs (8 arguments: dq, s_in, q_tilde, b, r2b, K, K_d — None allowed for
+ * the local —, dt) and its three new output arrays. */
+typedef struct {
+    npy_intp n;
+    const double *dq, *s;
+    double *qt;
+    double b, r2b, K, K_d, dt;
+    int vel; /* the velocity-driven local termination */
+    PyObject *tau, *out, *dqs;
+    double *t, *o, *d;
+} Step;
+
+#define DATA(o) ((double *)PyArray_DATA((PyArrayObject *)(o)))
+
+static void release(Step *st)
 {
+    Py_XDECREF(st->tau);
+    Py_XDECREF(st->out);
+    Py_XDECREF(st->dqs);
+}
+
+/* parse the arguments and allocate the outputs; -1 with an exception set (nothing written) */
+static int begin(Step *st, PyObject *const *args, Py_ssize_t nargs, int local)
+{
+    double c[5];
     int i;
     if (nargs != 8) {
         PyErr_SetString(PyExc_TypeError, "teleopnet.laws._ports_c: 8 arguments expected");
         return -1;
     }
-    *n = -1;
-    *dq = vec(args[0], n, 0);
-    if (*dq == NULL || (*s = vec(args[1], n, 0)) == NULL || (*qt = vec(args[2], n, 1)) == NULL) {
+    st->n = -1;
+    st->tau = st->out = st->dqs = NULL;
+    if ((st->dq = vec(args[0], &st->n, 0)) == NULL || (st->s = vec(args[1], &st->n, 0)) == NULL
+        || (st->qt = vec(args[2], &st->n, 1)) == NULL) {
         refuse();
         return -1;
     }
-    *vel = local && args[6] == Py_None;
+    st->vel = local && args[6] == Py_None;
     for (i = 3; i < 8; ++i) {
-        if (i == 6 && *vel) {
-            c[i - 3] = 0.0;
-            continue;
-        }
-        c[i - 3] = PyFloat_AsDouble(args[i]);
+        c[i - 3] = (i == 6 && st->vel) ? 0.0 : PyFloat_AsDouble(args[i]);
         if (c[i - 3] == -1.0 && PyErr_Occurred())
             return -1;
     }
+    st->b = c[0], st->r2b = c[1], st->K = c[2], st->K_d = c[3], st->dt = c[4];
+    st->tau = PyArray_SimpleNew(1, &st->n, NPY_DOUBLE);
+    st->out = PyArray_SimpleNew(1, &st->n, NPY_DOUBLE);
+    if (st->vel) {
+        st->dqs = args[0]; /* dq_s = dq */
+        Py_INCREF(st->dqs);
+    } else
+        st->dqs = PyArray_SimpleNew(1, &st->n, NPY_DOUBLE);
+    if (st->tau == NULL || st->out == NULL || st->dqs == NULL) {
+        release(st);
+        return -1;
+    }
+    st->t = DATA(st->tau), st->o = DATA(st->out), st->d = DATA(st->dqs);
     return 0;
 }
 
-static PyObject *result(PyObject *tau, PyObject *out, PyObject *dqs)
+/* the tuple (tau_s, the wave to send, dq_s), which takes the references */
+static PyObject *result(Step *st)
 {
-    PyObject *t;
-    if (tau == NULL || out == NULL || dqs == NULL) {
-        Py_XDECREF(tau);
-        Py_XDECREF(out);
-        Py_XDECREF(dqs);
-        return NULL;
-    }
-    t = PyTuple_New(3);
+    PyObject *t = PyTuple_New(3);
     if (t == NULL) {
-        Py_DECREF(tau);
-        Py_DECREF(out);
-        Py_DECREF(dqs);
+        release(st);
         return NULL;
     }
-    PyTuple_SET_ITEM(t, 0, tau); /* steals the references */
-    PyTuple_SET_ITEM(t, 1, out);
-    PyTuple_SET_ITEM(t, 2, dqs);
+    PyTuple_SET_ITEM(t, 0, st->tau);
+    PyTuple_SET_ITEM(t, 1, st->out);
+    PyTuple_SET_ITEM(t, 2, st->dqs);
     return t;
 }
-
-#define NEW(n) PyArray_SimpleNew(1, &(n), NPY_DOUBLE)
-#define DATA(o) ((double *)PyArray_DATA((PyArrayObject *)(o)))
 
 /* LocalPort._solve */
 static PyObject *local(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    npy_intp n, i;
-    const double *dq, *s;
-    double *qt, c[5];
-    int vel;
-    PyObject *tau, *out, *dqs;
-    double *t, *o, *d;
+    Step st;
+    npy_intp i;
     (void)self;
-    if (parse(args, nargs, 1, &n, &dq, &s, &qt, c, &vel) < 0)
+    if (begin(&st, args, nargs, 1) < 0)
         return NULL;
     {
-        const double b = c[0], r2b = c[1], K = c[2], K_d = c[3], dt = c[4];
-        const double den = b + K_d;
-        tau = NEW(n);
-        out = NEW(n);
-        if (vel) {
-            dqs = args[0]; /* dq_s = dq */
-            Py_INCREF(dqs);
-        } else
-            dqs = NEW(n);
-        if (tau == NULL || out == NULL || dqs == NULL)
-            return result(tau, out, dqs);
-        t = DATA(tau), o = DATA(out), d = DATA(dqs);
-        if (vel)
+        const npy_intp n = st.n;
+        const double *dq = st.dq, *s = st.s, b = st.b, r2b = st.r2b, K = st.K, K_d = st.K_d;
+        const double dt = st.dt, den = b + K_d;
+        double *qt = st.qt, *t = st.t, *o = st.o, *d = st.d;
+        if (st.vel)
             for (i = 0; i < n; ++i)
-                t[i] = r2b * s[i] + b * dq[i]; /* (11) with (13) */
+                t[i] = r2b * s[i] + b * dq[i]; /* (11) with (13); d is dq */
         else if (K != 0.0)
             for (i = 0; i < n; ++i) {
                 d[i] = ((K * qt[i] + K_d * dq[i]) - r2b * s[i]) / den; /* (15) */
@@ -140,30 +148,22 @@ static PyObject *local(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         for (i = 0; i < n; ++i)
             o[i] = (t[i] + b * d[i]) / r2b; /* (13) */
     }
-    return result(tau, out, dqs);
+    return result(&st);
 }
 
 /* RemotePort._solve */
 static PyObject *remote(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    npy_intp n, i;
-    const double *dq, *s;
-    double *qt, c[5];
-    int vel;
-    PyObject *tau, *out, *dqs;
-    double *t, *o, *d;
+    Step st;
+    npy_intp i;
     (void)self;
-    if (parse(args, nargs, 0, &n, &dq, &s, &qt, c, &vel) < 0)
+    if (begin(&st, args, nargs, 0) < 0)
         return NULL;
     {
-        const double b = c[0], r2b = c[1], K = c[2], K_d = c[3], dt = c[4];
-        const double den = b + K_d, mK = -K, mK_d = -K_d;
-        tau = NEW(n);
-        out = NEW(n);
-        dqs = NEW(n);
-        if (tau == NULL || out == NULL || dqs == NULL)
-            return result(tau, out, dqs);
-        t = DATA(tau), o = DATA(out), d = DATA(dqs);
+        const npy_intp n = st.n;
+        const double *dq = st.dq, *s = st.s, b = st.b, r2b = st.r2b, K = st.K, K_d = st.K_d;
+        const double dt = st.dt, den = b + K_d, mK = -K, mK_d = -K_d;
+        double *qt = st.qt, *t = st.t, *o = st.o, *d = st.d;
         if (K != 0.0)
             for (i = 0; i < n; ++i) {
                 d[i] = ((r2b * s[i] + K * qt[i]) + K_d * dq[i]) / den; /* (10) solved */
@@ -178,7 +178,7 @@ static PyObject *remote(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         for (i = 0; i < n; ++i)
             o[i] = (t[i] - b * d[i]) / r2b; /* (13) */
     }
-    return result(tau, out, dqs);
+    return result(&st);
 }
 
 static PyMethodDef methods[] = {
@@ -190,8 +190,11 @@ static PyMethodDef methods[] = {
 };
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_ports_c",
-    "The scattering terminations' algebra of teleopnet.laws._ports in C (optional)", -1, methods,
+    PyModuleDef_HEAD_INIT,
+    .m_name = "_ports_c",
+    .m_doc = "The scattering terminations' algebra of teleopnet.laws._ports in C (optional)",
+    .m_size = -1,
+    .m_methods = methods,
 };
 
 PyMODINIT_FUNC PyInit__ports_c(void)

@@ -130,3 +130,28 @@ def test_env_zero_runs_the_reference() -> None:
                           "print(_ports._C is None)"], env=env, capture_output=True, text=True,
                          timeout=120, check=True)
     assert out.stdout.strip() == "True"
+
+
+def test_a_port_pickles_and_its_copy_runs_the_twin() -> None:
+    import pickle
+
+    port = RemotePort(2, 1.0, 5.0, 1.0, 1e-3)
+    port.q_tilde[:] = (0.25, -0.5)
+    copy = pickle.loads(pickle.dumps(port))
+    dq, s = np.array([0.1, -0.2]), np.array([0.3, 0.4])
+    assert copy._twin is _ports._C.remote
+    assert [x.tobytes() for x in copy.step(dq, s)[:2]] == \
+        [x.tobytes() for x in port.step(dq, s)[:2]]
+
+
+@pytest.mark.parametrize("cls", [LocalPort, RemotePort])
+def test_step_runs_the_twin_for_a_float64_vector(cls: type, monkeypatch: pytest.MonkeyPatch
+                                                  ) -> None:
+    def reference(*_: object) -> None:
+        raise AssertionError("the Python reference ran")
+
+    monkeypatch.setattr(cls, "_solve", reference)
+    port = cls(2, 1.0, 5.0, 1.0, 1e-3)
+    port.step(np.array([0.1, -0.2]), np.array([0.3, 0.4]))  # the C twin: _solve not called
+    with pytest.raises(AssertionError, match="reference ran"):
+        port.step(np.array([0.1, -0.2], dtype=np.float32), np.array([0.3, 0.4]))

@@ -28,14 +28,12 @@ from teleopnet.packet import Vec
 _C: Any = extension("teleopnet.laws._ports_c")  # the C twin of ``_solve``, or None
 
 
-class LocalPort:
-    """Local termination. Receives ``s_l⁻``, sends ``s_l⁺``.
+class _Termination:
+    """What both terminations share: the state, and a step that runs the C twin of ``_solve``
+    (``_twin``: ``_C.local`` or ``_C.remote``, a class attribute, so never pickled) when it can
+    and ``_solve`` otherwise."""
 
-    - ``K_d is None``: velocity-driven (Prop. 4, 6): ``q̇_ls = q̇_l`` and, from (13) and (11),
-      ``τ_ls = √(2b) s_l⁻ + b q̇_l``.
-    - otherwise a PI/D coupling (16)/(23): ``τ_ls = K q̃_l + K_d (q̇_l − q̇_ls)`` with (15)
-      ``q̇_ls = (τ_ls − √(2b) s_l⁻)/b``, solved: ``q̇_ls = (K q̃_l + K_d q̇_l − √(2b) s_l⁻)/(b + K_d)``.
-    """
+    _twin: Any = None
 
     def __init__(self, n: int, b: float, K: float, K_d: float | None, dt_s: float) -> None:
         self.b, self.K, self.K_d, self.dt_s = b, K, K_d, dt_s
@@ -44,18 +42,34 @@ class LocalPort:
         self.tau_s = np.zeros(n)
         self.dq_s = np.zeros(n)
 
-    def step(self, dq: Vec, s_minus: Vec) -> tuple[Vec, Vec, float]:
-        """→ (τ_ls, s_l⁺ to send, port power q̇_lsᵀτ_ls)."""
-        if _C is None:
-            tau_s, s_plus, dq_s = self._solve(dq, s_minus)
+    def step(self, dq: Vec, s_in: Vec) -> tuple[Vec, Vec, float]:
+        """→ (τ_s, the wave to send, port power q̇_sᵀτ_s) for the received wave ``s_in``."""
+        twin = self._twin
+        if twin is None:
+            tau_s, s_out, dq_s = self._solve(dq, s_in)
         else:
             try:
-                tau_s, s_plus, dq_s = _C.local(dq, s_minus, self.q_tilde, self.b, self.r2b,
-                                               self.K, self.K_d, self.dt_s)
+                tau_s, s_out, dq_s = twin(dq, s_in, self.q_tilde, self.b, self.r2b, self.K,
+                                          self.K_d, self.dt_s)
             except TypeError:  # an input it does not take (not float64, not contiguous, …)
-                tau_s, s_plus, dq_s = self._solve(dq, s_minus)
+                tau_s, s_out, dq_s = self._solve(dq, s_in)
         self.tau_s, self.dq_s = tau_s, dq_s
-        return tau_s, s_plus, float(dq_s.dot(tau_s))
+        return tau_s, s_out, float(dq_s.dot(tau_s))
+
+    def _solve(self, dq: Vec, s_in: Vec) -> tuple[Vec, Vec, Vec]:
+        raise NotImplementedError
+
+
+class LocalPort(_Termination):
+    """Local termination. Receives ``s_l⁻``, sends ``s_l⁺``.
+
+    - ``K_d is None``: velocity-driven (Prop. 4, 6): ``q̇_ls = q̇_l`` and, from (13) and (11),
+      ``τ_ls = √(2b) s_l⁻ + b q̇_l``.
+    - otherwise a PI/D coupling (16)/(23): ``τ_ls = K q̃_l + K_d (q̇_l − q̇_ls)`` with (15)
+      ``q̇_ls = (τ_ls − √(2b) s_l⁻)/b``, solved: ``q̇_ls = (K q̃_l + K_d q̇_l − √(2b) s_l⁻)/(b + K_d)``.
+    """
+
+    _twin = None if _C is None else _C.local  # step() → (τ_ls, s_l⁺ to send, port power)
 
     def _solve(self, dq: Vec, s_minus: Vec) -> tuple[Vec, Vec, Vec]:
         """→ (τ_ls, s_l⁺, q̇_ls); integrates q̃_l. The reference of ``_ports_c.local``."""
@@ -74,7 +88,7 @@ class LocalPort:
         return tau_s, s_plus, dq_s
 
 
-class RemotePort:
+class RemotePort(_Termination):
     """Remote termination. Receives ``s_r⁺``, sends ``s_r⁻``.
 
     ``τ_rs = −K q̃_r − K_d (q̇_r − q̇_rs)`` (Prop. 4, (16); ``K = 0`` gives (18)/(23)), with (10)
@@ -82,25 +96,8 @@ class RemotePort:
     ``q̇_rs = (√(2b) s_r⁺ + K q̃_r + K_d q̇_r)/(b + K_d)``.
     """
 
-    def __init__(self, n: int, b: float, K: float, K_d: float, dt_s: float) -> None:
-        self.b, self.K, self.K_d, self.dt_s = b, K, K_d, dt_s
-        self.r2b = math.sqrt(2.0 * b)
-        self.q_tilde = np.zeros(n)
-        self.tau_s = np.zeros(n)
-        self.dq_s = np.zeros(n)
-
-    def step(self, dq: Vec, s_plus: Vec) -> tuple[Vec, Vec, float]:
-        """→ (τ_rs, s_r⁻ to send, port power q̇_rsᵀτ_rs)."""
-        if _C is None:
-            tau_s, s_minus, dq_s = self._solve(dq, s_plus)
-        else:
-            try:
-                tau_s, s_minus, dq_s = _C.remote(dq, s_plus, self.q_tilde, self.b, self.r2b,
-                                                 self.K, self.K_d, self.dt_s)
-            except TypeError:  # an input it does not take (not float64, not contiguous, …)
-                tau_s, s_minus, dq_s = self._solve(dq, s_plus)
-        self.tau_s, self.dq_s = tau_s, dq_s
-        return tau_s, s_minus, float(dq_s.dot(tau_s))
+    _twin = None if _C is None else _C.remote  # step() → (τ_rs, s_r⁻ to send, port power)
+    K_d: float
 
     def _solve(self, dq: Vec, s_plus: Vec) -> tuple[Vec, Vec, Vec]:
         """→ (τ_rs, s_r⁻, q̇_rs); integrates q̃_r. The reference of ``_ports_c.remote``."""

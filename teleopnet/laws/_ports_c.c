@@ -191,7 +191,7 @@ static PyMethodDef methods[] = {
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT,
-    .m_name = "_ports_c",
+    .m_name = "teleopnet.laws._ports_c",
     .m_doc = "The scattering terminations' algebra of teleopnet.laws._ports in C (optional)",
     .m_size = -1,
     .m_methods = methods,

@@ -9,7 +9,8 @@ The extension compiles against the Pinocchio headers and libraries that the ``pi
 under ``site-packages/cmeel.prefix`` and the Eigen headers of ``cmeel-eigen`` (both are in
 [build-system] requires). It is optional: without a compiler, Python headers or those packages the
 build only warns and ``teleopnet.arm`` uses its Python RK4. ``pip install -e .`` builds it in place
-(``teleopnet/_rk4.*.so``); re-run it after editing ``teleopnet/_rk4.cpp``.
+(``teleopnet/_rk4.*.so``); re-run it after editing ``teleopnet/_rk4.cpp`` or ``arm.py`` (until
+then the Python RK4 runs: ``TWINS``).
 """
 
 from __future__ import annotations
@@ -41,6 +42,14 @@ COMPILED = (
     "teleopnet/wire.py",
     "teleopnet/rt_clock.py",
 )
+#: The C/C++ twins of a Python reference, and the sources each was built from (its own and the
+#: reference's): ``teleopnet.native.extension`` runs one only while both still have the hashes
+#: recorded in :data:`TWINS_MANIFEST_NAME` (an edited reference runs as edited).
+TWINS = {
+    "teleopnet._rk4": ("teleopnet/_rk4.cpp", "teleopnet/arm.py"),
+    "teleopnet.laws._ports_c": ("teleopnet/laws/_ports_c.c", "teleopnet/laws/_ports.py"),
+}
+TWINS_MANIFEST_NAME = "twins.json"
 #: one shared library for all of them (calls between them stay native)
 GROUP = "teleopnet.compiled"
 #: written beside it after a complete build: the sha256 of each compiled source (what
@@ -160,6 +169,13 @@ class BuildExt(build_ext):  # type: ignore[misc]
             manifest.write_text(json.dumps({"group": GROUP, "sources": sources}, indent=1))
         elif manifest.exists():
             manifest.unlink()  # a partial build: the sources run
+        twins = {name: {path: hashlib.sha256(Path(path).read_bytes()).hexdigest()
+                        for path in TWINS[name]} for name in sorted(self._built) if name in TWINS}
+        twins_manifest = manifest.parent / TWINS_MANIFEST_NAME
+        if twins:
+            twins_manifest.write_text(json.dumps(twins, indent=1))
+        elif twins_manifest.exists():
+            twins_manifest.unlink()
 
 
 setup(ext_modules=[*_extensions(), *_ports_extension()], cmdclass={"build_ext": BuildExt})

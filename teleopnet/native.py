@@ -22,6 +22,10 @@ group at once (compiled modules call each other natively, so a mix would run sta
   also turns off the C/C++ twins (:func:`extension`: the RK4 step of ``teleopnet.arm``, the
   ports of ``teleopnet.laws._ports``): the whole Python reference runs.
 
+The twins follow the same rule, each on its own: the build records in ``teleopnet/twins.json``
+the sha256 of a twin's source and of its Python reference (``setup.py`` ``TWINS``), and a twin is
+loaded only while both still match; otherwise its reference runs, with one line on stderr.
+
 The classes marked ``@mypyc_attr(native_class=False)`` in the compiled modules (the configs and
 specs, ``Trace``, ``SimResult``) stay plain Python classes with compiled methods: mypyc's native
 classes check argument types in their constructor (a TypeError instead of the one-line
@@ -128,12 +132,46 @@ DECISION = _install()
 COMPILED = DECISION.compiled
 
 
+#: written by the build: the sha256 of the sources each C/C++ twin was built from (its own and
+#: its Python reference's; ``setup.py`` ``TWINS``)
+TWINS_MANIFEST = ROOT / "teleopnet" / "twins.json"
+
+
+def twin_problem(name: str, manifest: Path = TWINS_MANIFEST, root: Path = ROOT) -> str | None:
+    """Why the twin extension ``name`` must not run (pure: no import), or None: not recorded as
+    built (an old or a partial build), or a source it was built from has changed since."""
+    try:
+        recorded = json.loads(manifest.read_text(encoding="utf-8"))[name]
+        sources = {str(rel): str(digest) for rel, digest in dict(recorded).items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return "not recorded as built"
+    for rel, digest in sources.items():
+        try:
+            now = hashlib.sha256((root / rel).read_bytes()).hexdigest()
+        except OSError:
+            now = ""
+        if now != digest:
+            return f"{rel} changed since {name} was built"
+    return None
+
+
+_twin_problems: dict[str, str | None] = {}  # per process: the sources do not change under it
+
+
 def extension(name: str) -> Any | None:
-    """The optional C/C++ extension module ``name`` (``teleopnet._rk4``,
-    ``teleopnet.laws._ports_c``: twins of a Python reference, built by ``pip install -e .``), or
-    None when it was not built (no compiler at install time), cannot load, or
-    ``TELEOPNET_NATIVE=0`` asks for the Python reference."""
+    """The optional C/C++ twin ``name`` (``teleopnet._rk4``, ``teleopnet.laws._ports_c``: the same
+    operations as a Python reference, built by ``pip install -e .``), or None, and then the
+    reference runs: when it was not built (no compiler at install time) or cannot load, when
+    ``TELEOPNET_NATIVE=0``, or when its source or its reference's changed since the build (an
+    edited reference runs as edited; one line on stderr says so, once per process)."""
     if os.environ.get("TELEOPNET_NATIVE", "1") == "0":
+        return None
+    if name not in _twin_problems:
+        problem = _twin_problems[name] = twin_problem(name)
+        if problem is not None and "changed" in problem:
+            print(f"teleopnet: {problem}: its Python reference runs (slower); "
+                  "`pip install -e .` builds it again", file=sys.stderr)
+    if _twin_problems[name] is not None:
         return None
     try:
         return importlib.import_module(name)

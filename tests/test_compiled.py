@@ -156,3 +156,71 @@ def test_the_manifest_lists_what_setup_compiles() -> None:
     data = json.loads(native.MANIFEST.read_text(encoding="utf-8"))
     assert sorted(data["sources"]) == listed
     assert all((native.ROOT / rel).is_file() for rel in listed)
+
+
+def _probe_twins(root: Path) -> tuple[dict[str, Any], str]:
+    code = ("import json\nfrom teleopnet.laws import _ports\nfrom teleopnet.arm import Arm\n"
+            "print(json.dumps({'ports': _ports._C is not None, 'rk4': Arm.load('planar2').native,"
+            " 'rk4_again': Arm.load('sample6').native, 'file': _ports.__file__}))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root,
+                       env={**os.environ, "PYTHONPATH": str(root)}, timeout=60, check=False)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out: dict[str, Any] = json.loads(p.stdout)
+    assert out["file"].startswith(str(root)), "the copy was not the tree imported"
+    return out, p.stderr
+
+
+def test_an_edited_reference_turns_its_twin_off(tmp_path: Path) -> None:
+    """Editing a twin's Python reference (a port's equations, the RK4 step) runs the edit, not
+    the C code built from the old one; the other twin is unaffected; one line says so."""
+    root = _tree(tmp_path)
+    out, err = _probe_twins(root)
+    assert out["ports"] and out["rk4"] and out["rk4_again"] and err == ""
+    with open(root / "teleopnet" / "laws" / "_ports.py", "a", encoding="utf-8") as f:
+        f.write("\n# an edit after the build\n")
+    out, err = _probe_twins(root)
+    assert not out["ports"] and out["rk4"]
+    assert err == ("teleopnet: teleopnet/laws/_ports.py changed since teleopnet.laws._ports_c "
+                   "was built: its Python reference runs (slower); `pip install -e .` builds it "
+                   "again\n")
+    with open(root / "teleopnet" / "_rk4.cpp", "a", encoding="utf-8") as f:
+        f.write("\n// an edit after the build\n")
+    out, err = _probe_twins(root)
+    assert not out["rk4"] and not out["rk4_again"]
+    assert err.count("\n") == 2 and "teleopnet/_rk4.cpp changed since teleopnet._rk4" in err
+    (root / "teleopnet" / "twins.json").unlink()  # an older build: nothing runs unchecked
+    out, err = _probe_twins(root)
+    assert not out["ports"] and not out["rk4"] and err == ""
+
+
+def test_twin_problem(tmp_path: Path) -> None:
+    (tmp_path / "pkg").mkdir()
+    ref, src = tmp_path / "pkg" / "ref.py", tmp_path / "pkg" / "twin.c"
+    ref.write_text("x = 1\n", encoding="utf-8")
+    src.write_text("int x;\n", encoding="utf-8")
+    m = tmp_path / "twins.json"
+    m.write_text(json.dumps({"pkg.twin": {
+        "pkg/twin.c": hashlib.sha256(src.read_bytes()).hexdigest(),
+        "pkg/ref.py": hashlib.sha256(ref.read_bytes()).hexdigest()}}), encoding="utf-8")
+    assert native.twin_problem("pkg.twin", m, tmp_path) is None
+    assert native.twin_problem("pkg.other", m, tmp_path) == "not recorded as built"
+    assert native.twin_problem("pkg.twin", tmp_path / "none.json", tmp_path) == \
+        "not recorded as built"
+    ref.write_text("x = 2\n", encoding="utf-8")
+    assert native.twin_problem("pkg.twin", m, tmp_path) == \
+        "pkg/ref.py changed since pkg.twin was built"
+    ref.unlink()
+    assert native.twin_problem("pkg.twin", m, tmp_path) == \
+        "pkg/ref.py changed since pkg.twin was built"
+    m.write_text("[1, 2]", encoding="utf-8")
+    assert native.twin_problem("pkg.twin", m, tmp_path) == "not recorded as built"
+
+
+def test_the_twins_manifest_lists_what_setup_builds() -> None:
+    text = (native.ROOT / "setup.py").read_text(encoding="utf-8")
+    block = text.split("TWINS = {", 1)[1].split("}", 1)[0]
+    data = json.loads(native.TWINS_MANIFEST.read_text(encoding="utf-8"))
+    for name, sources in data.items():
+        assert f'"{name}"' in block
+        assert all(f'"{rel}"' in block for rel in sources)
+    assert set(data) == {"teleopnet._rk4", "teleopnet.laws._ports_c"}

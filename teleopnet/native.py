@@ -83,14 +83,23 @@ def decide(manifest: Path = MANIFEST, root: Path = ROOT,
     modules = {_module_name(rel): root / rel for rel in sources}
     if env.get("TELEOPNET_NATIVE", "1") == "0":
         return Decision(False, modules, "TELEOPNET_NATIVE=0")
+    changed = _first_changed(sources, root)
+    if changed is not None:
+        return Decision(False, modules, f"{changed} changed since it was compiled", warn=True)
+    return Decision(True, modules, "")
+
+
+def _first_changed(sources: dict[str, str], root: Path) -> str | None:
+    """The first of ``sources`` (path relative to ``root`` → sha256) whose file no longer has
+    that hash (a deleted file counts as changed), or None."""
     for rel, digest in sources.items():
         try:
             now = hashlib.sha256((root / rel).read_bytes()).hexdigest()
         except OSError:
             now = ""
         if now != digest:
-            return Decision(False, modules, f"{rel} changed since it was compiled", warn=True)
-    return Decision(True, modules, "")
+            return rel
+    return None
 
 
 class _SourceFinder(importlib.abc.MetaPathFinder):
@@ -145,14 +154,8 @@ def twin_problem(name: str, manifest: Path = TWINS_MANIFEST, root: Path = ROOT) 
         sources = {str(rel): str(digest) for rel, digest in dict(recorded).items()}
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return "not recorded as built"
-    for rel, digest in sources.items():
-        try:
-            now = hashlib.sha256((root / rel).read_bytes()).hexdigest()
-        except OSError:
-            now = ""
-        if now != digest:
-            return f"{rel} changed since {name} was built"
-    return None
+    changed = _first_changed(sources, root)
+    return None if changed is None else f"{changed} changed since {name} was built"
 
 
 _twin_problems: dict[str, str | None] = {}  # per process: the sources do not change under it

@@ -9,8 +9,8 @@ The extension compiles against the Pinocchio headers and libraries that the ``pi
 under ``site-packages/cmeel.prefix`` and the Eigen headers of ``cmeel-eigen`` (both are in
 [build-system] requires). It is optional: without a compiler, Python headers or those packages the
 build only warns and ``teleopnet.arm`` uses its Python RK4. ``pip install -e .`` builds it in place
-(``teleopnet/_rk4.*.so``); re-run it after editing ``teleopnet/_rk4.cpp`` or ``arm.py`` (until
-then the Python RK4 runs: ``TWINS``).
+(``teleopnet/_rk4.*.so``); re-run it after editing ``teleopnet/_rk4.cpp`` (until then the Python
+RK4 runs: ``TWINS``).
 """
 
 from __future__ import annotations
@@ -42,12 +42,12 @@ COMPILED = (
     "teleopnet/wire.py",
     "teleopnet/rt_clock.py",
 )
-#: The C/C++ twins of a Python reference, and the sources each was built from (its own and the
-#: reference's): ``teleopnet.native.extension`` runs one only while both still have the hashes
-#: recorded in :data:`TWINS_MANIFEST_NAME` (an edited reference runs as edited).
+#: The C/C++ twins of a Python reference and the source each is built from: the build records
+#: its sha256 in :data:`TWINS_MANIFEST_NAME` and ``teleopnet.native.extension`` runs a twin only
+#: while its source still has it (and while its reference is the one it states it matches).
 TWINS = {
-    "teleopnet._rk4": ("teleopnet/_rk4.cpp", "teleopnet/arm.py"),
-    "teleopnet.laws._ports_c": ("teleopnet/laws/_ports_c.c", "teleopnet/laws/_ports.py"),
+    "teleopnet._rk4": "teleopnet/_rk4.cpp",
+    "teleopnet.laws._ports_c": "teleopnet/laws/_ports_c.c",
 }
 TWINS_MANIFEST_NAME = "twins.json"
 #: one shared library for all of them (calls between them stay native)
@@ -169,8 +169,8 @@ class BuildExt(build_ext):  # type: ignore[misc]
             manifest.write_text(json.dumps({"group": GROUP, "sources": sources}, indent=1))
         elif manifest.exists():
             manifest.unlink()  # a partial build: the sources run
-        twins = {name: {path: hashlib.sha256(Path(path).read_bytes()).hexdigest()
-                        for path in TWINS[name]} for name in sorted(self._built) if name in TWINS}
+        twins = {name: {TWINS[name]: hashlib.sha256(Path(TWINS[name]).read_bytes()).hexdigest()}
+                 for name in sorted(self._built) if name in TWINS}
         twins_manifest = manifest.parent / TWINS_MANIFEST_NAME
         if twins:
             twins_manifest.write_text(json.dumps(twins, indent=1))

@@ -52,12 +52,13 @@ _N_DYN = 10  # dynamic parameters per body: m, m·c (3), I at the joint origin (
 
 def _native_module() -> Any | None:
     """``teleopnet._rk4``, the optional C++ RK4 step (teleopnet/_rk4.cpp), or None: when it was
-    not built (no compiler at install time), when ``TELEOPNET_NATIVE=0`` (``native.extension``),
-    or when it was compiled against another Pinocchio than the one imported (it passes its Model
-    to that library's ABA). Imported after `import pinocchio`: the loader reuses its libraries
+    not built (no compiler at install time), when ``TELEOPNET_NATIVE=0``, when ``Arm._rk4`` or
+    ``Arm.add_gravity`` changed since it was written to match them (``native.extension``), or
+    when it was compiled against another Pinocchio than the one imported (it passes its Model to
+    that library's ABA). Imported after `import pinocchio`: the loader reuses its libraries
     (no rpath needed).
     """
-    native = extension("teleopnet._rk4")
+    native = extension("teleopnet._rk4", Arm._rk4, Arm.add_gravity)  # their twins, as they were
     if native is None:
         return None
     return native if native.PINOCCHIO_VERSION == pin.__version__ else None

@@ -22,9 +22,13 @@ group at once (compiled modules call each other natively, so a mix would run sta
   also turns off the C/C++ twins (:func:`extension`: the RK4 step of ``teleopnet.arm``, the
   ports of ``teleopnet.laws._ports``): the whole Python reference runs.
 
-The twins follow the same rule, each on its own: the build records in ``teleopnet/twins.json``
-the sha256 of a twin's source and of its Python reference (``setup.py`` ``TWINS``), and a twin is
-loaded only while both still match; otherwise its reference runs, with one line on stderr.
+The twins follow the same rule, each on its own (:func:`extension`): the build records in
+``teleopnet/twins.json`` the sha256 of a twin's C/C++ source (``setup.py`` ``TWINS``), and the
+twin states the sha256 of the Python reference it was written to match (``REFERENCE_SHA256``,
+:func:`reference_digest` of the reference functions' source). It is loaded only while both
+still hold; otherwise its reference runs, with one line on stderr. Rebuilding cannot bless an
+edited reference: a twin is hand-written, so it must be made to do the same and its
+``REFERENCE_SHA256`` updated (the bits tests then say whether it does).
 
 The classes marked ``@mypyc_attr(native_class=False)`` in the compiled modules (the configs and
 specs, ``Trace``, ``SimResult``) stay plain Python classes with compiled methods: mypyc's native
@@ -42,9 +46,11 @@ import importlib
 import importlib.abc
 import importlib.machinery
 import importlib.util
+import inspect
 import json
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -141,14 +147,14 @@ DECISION = _install()
 COMPILED = DECISION.compiled
 
 
-#: written by the build: the sha256 of the sources each C/C++ twin was built from (its own and
-#: its Python reference's; ``setup.py`` ``TWINS``)
+#: written by the build: the sha256 of the source each C/C++ twin was built from
+#: (``setup.py`` ``TWINS``)
 TWINS_MANIFEST = ROOT / "teleopnet" / "twins.json"
 
 
 def twin_problem(name: str, manifest: Path = TWINS_MANIFEST, root: Path = ROOT) -> str | None:
-    """Why the twin extension ``name`` must not run (pure: no import), or None: not recorded as
-    built (an old or a partial build), or a source it was built from has changed since."""
+    """Why the built twin ``name`` must not run (pure: no import), or None: not recorded as
+    built (an old or a partial build), or its source changed since the build."""
     try:
         recorded = json.loads(manifest.read_text(encoding="utf-8"))[name]
         sources = {str(rel): str(digest) for rel, digest in dict(recorded).items()}
@@ -158,28 +164,51 @@ def twin_problem(name: str, manifest: Path = TWINS_MANIFEST, root: Path = ROOT) 
     return None if changed is None else f"{changed} changed since {name} was built"
 
 
-_twin_problems: dict[str, str | None] = {}  # per process: the sources do not change under it
+def reference_digest(*reference: Callable[..., Any]) -> str:
+    """The sha256 of the source text of the Python reference functions, in order: what a C/C++
+    twin states, as its ``REFERENCE_SHA256``, it was written to match."""
+    h = hashlib.sha256()
+    for f in reference:
+        h.update(inspect.getsource(f).encode("utf-8"))
+    return h.hexdigest()
 
 
-def extension(name: str) -> Any | None:
-    """The optional C/C++ twin ``name`` (``teleopnet._rk4``, ``teleopnet.laws._ports_c``: the same
-    operations as a Python reference, built by ``pip install -e .``), or None, and then the
-    reference runs: when it was not built (no compiler at install time) or cannot load, when
-    ``TELEOPNET_NATIVE=0``, or when its source or its reference's changed since the build (an
-    edited reference runs as edited; one line on stderr says so, once per process)."""
+_problems: dict[str, str | None] = {}  # per process: the sources do not change under it
+_digests: dict[str, str] = {}
+_warned: set[str] = set()
+
+
+def extension(name: str, *reference: Callable[..., Any]) -> Any | None:
+    """The optional C/C++ twin ``name`` of the Python functions ``reference`` (the same
+    operations, the same bits; built by ``pip install -e .``), or None, and then the reference
+    runs: when the twin was not built (no compiler at install time) or cannot load, when
+    ``TELEOPNET_NATIVE=0``, when its source changed since the build, or when the reference's
+    source is no longer the one the twin states it matches (its ``REFERENCE_SHA256``): an edited
+    reference runs as edited. The last two print one line on stderr, once per process."""
     if os.environ.get("TELEOPNET_NATIVE", "1") == "0":
         return None
-    if name not in _twin_problems:
-        problem = _twin_problems[name] = twin_problem(name)
-        if problem is not None and "changed" in problem:
-            print(f"teleopnet: {problem}: its Python reference runs (slower); "
-                  "`pip install -e .` builds it again", file=sys.stderr)
-    if _twin_problems[name] is not None:
-        return None
-    try:
-        return importlib.import_module(name)
-    except ImportError:
-        return None
+    if name not in _problems:
+        _problems[name] = twin_problem(name)
+    problem, hint = _problems[name], "`pip install -e .` builds it again"
+    if problem is None:
+        try:
+            module = importlib.import_module(name)
+        except ImportError:
+            return None
+        if not reference:
+            return module
+        if name not in _digests:
+            _digests[name] = reference_digest(*reference)
+        if getattr(module, "REFERENCE_SHA256", None) == _digests[name]:
+            return module
+        names = ", ".join(f.__qualname__ for f in reference)
+        problem = f"{names} changed since {name} was written to match it"
+        hint = f"make it do the same and set its REFERENCE_SHA256 to {_digests[name]}"
+    if "changed" in problem and name not in _warned:
+        _warned.add(name)
+        print(f"teleopnet: {problem}: its Python reference runs (slower); {hint}",
+              file=sys.stderr)
+    return None
 
 
 def is_compiled(module: object) -> bool:

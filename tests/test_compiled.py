@@ -171,24 +171,38 @@ def _probe_twins(root: Path) -> tuple[dict[str, Any], str]:
 
 
 def test_an_edited_reference_turns_its_twin_off(tmp_path: Path) -> None:
-    """Editing a twin's Python reference (a port's equations, the RK4 step) runs the edit, not
-    the C code built from the old one; the other twin is unaffected; one line says so."""
+    """Editing a twin's Python reference (a port's equations) runs the edit, not the C code
+    written for the old one, and rebuilding cannot bless it; an edited C source not rebuilt
+    runs the reference too; the other twin is unaffected; one line says each."""
     root = _tree(tmp_path)
     out, err = _probe_twins(root)
     assert out["ports"] and out["rk4"] and out["rk4_again"] and err == ""
-    with open(root / "teleopnet" / "laws" / "_ports.py", "a", encoding="utf-8") as f:
-        f.write("\n# an edit after the build\n")
+    ports = root / "teleopnet" / "laws" / "_ports.py"
+    with open(ports, "a", encoding="utf-8") as f:
+        f.write("\n# an edit after the build, outside the reference\n")
+    out, err = _probe_twins(root)
+    assert out["ports"] and out["rk4"] and err == ""
+    text = ports.read_text(encoding="utf-8")
+    edited = text.replace("s_plus = (tau_s + b * dq_s) / r2b  # (13)",
+                          "s_plus = (tau_s + b * dq_s) / r2b  # (13), as edited")
+    assert edited != text
+    ports.write_text(edited, encoding="utf-8")
     out, err = _probe_twins(root)
     assert not out["ports"] and out["rk4"]
-    assert err == ("teleopnet: teleopnet/laws/_ports.py changed since teleopnet.laws._ports_c "
-                   "was built: its Python reference runs (slower); `pip install -e .` builds it "
-                   "again\n")
+    want = ("teleopnet: LocalPort._solve, RemotePort._solve changed since teleopnet.laws._ports_c "
+            "was written to match it: its Python reference runs (slower); make it do the same "
+            "and set its REFERENCE_SHA256 to ")
+    assert err.startswith(want) and err.count("\n") == 1
+    assert len(err[len(want):].strip()) == 64
     with open(root / "teleopnet" / "_rk4.cpp", "a", encoding="utf-8") as f:
         f.write("\n// an edit after the build\n")
     out, err = _probe_twins(root)
     assert not out["rk4"] and not out["rk4_again"]
-    assert err.count("\n") == 2 and "teleopnet/_rk4.cpp changed since teleopnet._rk4" in err
+    assert err.count("\n") == 2  # one line per twin, once per process
+    assert ("teleopnet: teleopnet/_rk4.cpp changed since teleopnet._rk4 was built: its Python "
+            "reference runs (slower); `pip install -e .` builds it again") in err
     (root / "teleopnet" / "twins.json").unlink()  # an older build: nothing runs unchecked
+    ports.write_text(text, encoding="utf-8")
     out, err = _probe_twins(root)
     assert not out["ports"] and not out["rk4"] and err == ""
 
@@ -220,7 +234,7 @@ def test_the_twins_manifest_lists_what_setup_builds() -> None:
     text = (native.ROOT / "setup.py").read_text(encoding="utf-8")
     block = text.split("TWINS = {", 1)[1].split("}", 1)[0]
     data = json.loads(native.TWINS_MANIFEST.read_text(encoding="utf-8"))
-    for name, sources in data.items():
-        assert f'"{name}"' in block
-        assert all(f'"{rel}"' in block for rel in sources)
     assert set(data) == {"teleopnet._rk4", "teleopnet.laws._ports_c"}
+    for name, sources in data.items():
+        (rel,) = sources
+        assert f'"{name}": "{rel}"' in block

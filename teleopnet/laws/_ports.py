@@ -25,13 +25,11 @@ import numpy as np
 from teleopnet.native import extension
 from teleopnet.packet import Vec
 
-_C: Any = extension("teleopnet.laws._ports_c")  # the C twin of ``_solve``, or None
-
 
 class _Termination:
     """What both terminations share: the state, and a step that runs the C twin of ``_solve``
-    (``_twin``: ``_C.local`` or ``_C.remote``, a class attribute, so never pickled) when it can
-    and ``_solve`` otherwise."""
+    (``_twin``: ``_C.local`` or ``_C.remote``, set below; a class attribute, so never pickled)
+    when it can and ``_solve`` otherwise."""
 
     _twin: Any = None
 
@@ -69,7 +67,7 @@ class LocalPort(_Termination):
       ``q̇_ls = (τ_ls − √(2b) s_l⁻)/b``, solved: ``q̇_ls = (K q̃_l + K_d q̇_l − √(2b) s_l⁻)/(b + K_d)``.
     """
 
-    _twin = None if _C is None else _C.local  # step() → (τ_ls, s_l⁺ to send, port power)
+    # step() → (τ_ls, s_l⁺ to send, port power)
 
     def _solve(self, dq: Vec, s_minus: Vec) -> tuple[Vec, Vec, Vec]:
         """→ (τ_ls, s_l⁺, q̇_ls); integrates q̃_l. The reference of ``_ports_c.local``."""
@@ -96,7 +94,7 @@ class RemotePort(_Termination):
     ``q̇_rs = (√(2b) s_r⁺ + K q̃_r + K_d q̇_r)/(b + K_d)``.
     """
 
-    _twin = None if _C is None else _C.remote  # step() → (τ_rs, s_r⁻ to send, port power)
+    # step() → (τ_rs, s_r⁻ to send, port power)
     K_d: float
 
     def _solve(self, dq: Vec, s_plus: Vec) -> tuple[Vec, Vec, Vec]:
@@ -111,3 +109,10 @@ class RemotePort(_Termination):
             tau_s = -K_d * (dq - dq_s)
         s_minus = (tau_s - b * dq_s) / r2b  # (13)
         return tau_s, s_minus, dq_s
+
+
+#: the C twin of both ``_solve`` methods, or None (``teleopnet.native.extension``: not built,
+#: ``TELEOPNET_NATIVE=0``, or a ``_solve`` edited since the twin was written to match it)
+_C: Any = extension("teleopnet.laws._ports_c", LocalPort._solve, RemotePort._solve)
+LocalPort._twin = None if _C is None else _C.local
+RemotePort._twin = None if _C is None else _C.remote

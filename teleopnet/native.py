@@ -184,7 +184,8 @@ def extension(name: str, *reference: Callable[..., Any]) -> Any | None:
     runs: when the twin was not built (no compiler at install time) or cannot load, when
     ``TELEOPNET_NATIVE=0``, when its source changed since the build, or when the reference's
     source is no longer the one the twin states it matches (its ``REFERENCE_SHA256``): an edited
-    reference runs as edited. The last two print one line on stderr, once per process."""
+    reference runs as edited. The last two print one line on stderr, once per process. Without
+    the reference's source to check (a ``.pyc``-only install) the twin does not run either."""
     if os.environ.get("TELEOPNET_NATIVE", "1") == "0":
         return None
     if name not in _problems:
@@ -198,9 +199,14 @@ def extension(name: str, *reference: Callable[..., Any]) -> Any | None:
         if not reference:
             return module
         if name not in _digests:
-            _digests[name] = reference_digest(*reference)
-        if getattr(module, "REFERENCE_SHA256", None) == _digests[name]:
+            try:
+                _digests[name] = reference_digest(*reference)
+            except (OSError, TypeError):  # no source to check (a .pyc-only install): unchecked
+                _digests[name] = ""  # twins do not run
+        if _digests[name] and getattr(module, "REFERENCE_SHA256", None) == _digests[name]:
             return module
+        if not _digests[name]:
+            return None
         names = ", ".join(f.__qualname__ for f in reference)
         problem = f"{names} changed since {name} was written to match it"
         hint = f"make it do the same and set its REFERENCE_SHA256 to {_digests[name]}"

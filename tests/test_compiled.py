@@ -12,10 +12,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).parent / "bench"))
 import golden_sim
 
 from teleopnet import native
+from teleopnet.arm import Arm
 
 #: modules that must run compiled after `pip install -e .` (the tick's hot path)
 HOT = ("teleopnet.site", "teleopnet.delay_rate", "teleopnet.lockstep",
@@ -238,3 +241,19 @@ def test_the_twins_manifest_lists_what_setup_builds() -> None:
     for name, sources in data.items():
         (rel,) = sources
         assert f'"{name}": "{rel}"' in block
+
+
+def test_a_twin_whose_reference_has_no_source_does_not_run(monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    """A .pyc-only install: nothing to check the twin against, so the reference runs, quietly."""
+    monkeypatch.setattr(native, "_digests", {})
+    monkeypatch.setattr(native, "_warned", set())
+    assert native.extension("teleopnet._rk4", Arm._rk4, Arm.add_gravity) is not None
+    monkeypatch.setattr(native, "_digests", {})
+
+    def no_source(_: object) -> str:
+        raise OSError("could not get source code")
+
+    monkeypatch.setattr(native.inspect, "getsource", no_source)
+    assert native.extension("teleopnet._rk4", Arm._rk4, Arm.add_gravity) is None
+    assert native._warned == set()

@@ -57,6 +57,10 @@ GROUP = "teleopnet.compiled"
 MANIFEST_NAME = "compiled.json"
 
 
+def _sha256(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def _cmeel_dir(relative: str) -> str | None:
     """The first ``<sys.path entry>/cmeel.prefix/<relative>`` that exists."""
     for entry in sys.path:
@@ -164,13 +168,12 @@ class BuildExt(build_ext):  # type: ignore[misc]
         manifest = Path(self.get_ext_fullpath(GROUP + "__mypyc")).parent / MANIFEST_NAME
         built = bool(mypyc) and all(e.name in self._built for e in mypyc)
         if built:
-            sources = {path: hashlib.sha256(Path(path).read_bytes()).hexdigest()
-                       for path in COMPILED}
+            sources = {path: _sha256(path) for path in COMPILED}
             manifest.write_text(json.dumps({"group": GROUP, "sources": sources}, indent=1))
         elif manifest.exists():
             manifest.unlink()  # a partial build: the sources run
-        twins = {name: {TWINS[name]: hashlib.sha256(Path(TWINS[name]).read_bytes()).hexdigest()}
-                 for name in sorted(self._built) if name in TWINS}
+        twins = {name: {TWINS[name]: _sha256(TWINS[name])} for name in sorted(self._built)
+                 if name in TWINS}
         twins_manifest = manifest.parent / TWINS_MANIFEST_NAME
         if twins:
             twins_manifest.write_text(json.dumps(twins, indent=1))

@@ -2,7 +2,7 @@
 the scattering ports).
 
 ``pip install -e .`` compiles the modules of the 1 kHz tick listed in ``setup.py``'s ``COMPILED``
-(the Ṫ estimator, the site, the arm, the channel, the simulator loop, …) with mypyc, from their
+(the Ṫ estimator, the site, the channel, the simulator loop, …) with mypyc, from their
 unchanged source, into one shared library (``teleopnet/compiled__mypyc.*.so``, one shim ``.so``
 per module beside its ``.py``), and writes ``teleopnet/compiled.json``: the sha256 of every
 source it compiled. The source stays the readable reference; the compiled code does the same
@@ -152,14 +152,19 @@ COMPILED = DECISION.compiled
 TWINS_MANIFEST = ROOT / "teleopnet" / "twins.json"
 
 
+#: :func:`twin_problem`'s reason for a twin the build did not record (an old or a partial build):
+#: the reference runs, silently, as for the compiled modules without a manifest
+NOT_RECORDED = "not recorded as built"
+
+
 def twin_problem(name: str, manifest: Path = TWINS_MANIFEST, root: Path = ROOT) -> str | None:
-    """Why the built twin ``name`` must not run (pure: no import), or None: not recorded as
-    built (an old or a partial build), or its source changed since the build."""
+    """Why the built twin ``name`` must not run (pure: no import), or None:
+    :data:`NOT_RECORDED`, or its source changed since the build."""
     try:
         recorded = json.loads(manifest.read_text(encoding="utf-8"))[name]
         sources = {str(rel): str(digest) for rel, digest in dict(recorded).items()}
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return "not recorded as built"
+        return NOT_RECORDED
     changed = _first_changed(sources, root)
     return None if changed is None else f"{changed} changed since {name} was built"
 
@@ -178,6 +183,13 @@ _digests: dict[str, str] = {}
 _warned: set[str] = set()
 
 
+def _warn_once(name: str, problem: str, hint: str) -> None:
+    if name not in _warned:
+        _warned.add(name)
+        print(f"teleopnet: {problem}: its Python reference runs (slower); {hint}",
+              file=sys.stderr)
+
+
 def extension(name: str, *reference: Callable[..., Any]) -> Any | None:
     """The optional C/C++ twin ``name`` of the Python functions ``reference`` (the same
     operations, the same bits; built by ``pip install -e .``), or None, and then the reference
@@ -190,30 +202,28 @@ def extension(name: str, *reference: Callable[..., Any]) -> Any | None:
         return None
     if name not in _problems:
         _problems[name] = twin_problem(name)
-    problem, hint = _problems[name], "`pip install -e .` builds it again"
-    if problem is None:
+    problem = _problems[name]
+    if problem is not None:
+        if problem != NOT_RECORDED:
+            _warn_once(name, problem, "`pip install -e .` builds it again")
+        return None
+    try:
+        module = importlib.import_module(name)
+    except ImportError:
+        return None
+    if name not in _digests:
         try:
-            module = importlib.import_module(name)
-        except ImportError:
-            return None
-        if not reference:
-            return module
-        if name not in _digests:
-            try:
-                _digests[name] = reference_digest(*reference)
-            except (OSError, TypeError):  # no source to check (a .pyc-only install): unchecked
-                _digests[name] = ""  # twins do not run
-        if _digests[name] and getattr(module, "REFERENCE_SHA256", None) == _digests[name]:
-            return module
-        if not _digests[name]:
-            return None
-        names = ", ".join(f.__qualname__ for f in reference)
-        problem = f"{names} changed since {name} was written to match it"
-        hint = f"make it do the same and set its REFERENCE_SHA256 to {_digests[name]}"
-    if "changed" in problem and name not in _warned:
-        _warned.add(name)
-        print(f"teleopnet: {problem}: its Python reference runs (slower); {hint}",
-              file=sys.stderr)
+            _digests[name] = reference_digest(*reference)
+        except (OSError, TypeError):  # no source to check (a .pyc-only install): unchecked
+            _digests[name] = ""  # twins do not run
+    digest = _digests[name]
+    if not digest:
+        return None
+    if getattr(module, "REFERENCE_SHA256", None) == digest:
+        return module
+    names = ", ".join(f.__qualname__ for f in reference)
+    _warn_once(name, f"{names} changed since {name} was written to match it",
+               f"make it do the same and set its REFERENCE_SHA256 to {digest}")
     return None
 
 

@@ -267,7 +267,8 @@ def _make_tap(side: str, session_name: str, zs: Any, site: Any, law: Any, sc: An
                    telemetry_hz=telemetry_hz or 40.0)
 
 
-def _make_operator_link(prog: str, session_name: str, zs: Any, site: Any, auth: Any) -> Any:
+def _make_operator_link(prog: str, session_name: str, zs: Any, site: Any, auth: Any,
+                        clock: Any) -> Any:
     """The set-point subscriber and feedback thread (``teleopnet.operator.link``) when the
     local site's hand is the operator (``[human] profile = "operator"``), else None."""
     from teleopnet.operator.hand import OperatorHand
@@ -276,7 +277,7 @@ def _make_operator_link(prog: str, session_name: str, zs: Any, site: Any, auth: 
     if not isinstance(site.human, OperatorHand):
         return None
     sys.setswitchinterval(1e-4)  # as for the telemetry thread
-    link = OperatorLink(zs, session_name, site, site.human, auth=auth, prog=prog)
+    link = OperatorLink(zs, session_name, site, site.human, auth=auth, prog=prog, clock=clock)
     link.start()
     return link
 
@@ -387,7 +388,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
             try_sched_fifo(max(1, args.fifo_priority - 1))
         tap = _make_tap(side, session_name, zs, site, law, sc, clock, dec, record_path,
                         args.telemetry_hz)
-        oplink = _make_operator_link(prog, session_name, zs, site, auth)
+        oplink = _make_operator_link(prog, session_name, zs, site, auth, clock)
         if args.sched_fifo:
             fifo_note = try_sched_fifo(args.fifo_priority)
             if fifo_note:
@@ -548,6 +549,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     }
     if oplink is not None:
         summary["operator"] = oplink.summary()
+    if tap is not None and tap.telemetry is not None:
+        summary["telemetry"] = tap.telemetry.summary()
     summary["coupled"] = dec.stats.accepted > 0  # False: the peer never reached us
     if not summary["coupled"] and clock.ticks > 0:  # e.g. teleop-local without its remote
         reasons = ", ".join(sorted(dec.stats.rejected_by_reason))

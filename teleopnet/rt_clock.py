@@ -171,6 +171,10 @@ class RtClock:
         self.t0_ns = 0  # first deadline (absolute monotonic ns)
         self.deadline_ns = 0  # deadline of the tick being run
         self.wake_ns = 0  # when the tick being run woke up
+        # when the loop last entered wait(): ``idle_ns > wake_ns`` while it sleeps to its next
+        # deadline (its tick done, the interpreter lock released); ``teleopnet.loop_gap``
+        # reads it from the site's background threads
+        self.idle_ns = 0
         self._next_ns = 0
         self._prev_wake_ns = 0
         self.ticks = 0
@@ -185,6 +189,11 @@ class RtClock:
     @property
     def period_s(self) -> float:
         return self.period_ns / 1e9
+
+    @property
+    def next_deadline_ns(self) -> int:
+        """The deadline ``wait()`` sleeps to next (absolute monotonic ns; 0 before start)."""
+        return self._next_ns
 
     def start(self) -> int:
         """Anchor the grid: the first deadline is a multiple of the period plus the phase, one
@@ -203,6 +212,7 @@ class RtClock:
         d = self._next_ns
         P = self.period_ns
         now = self._clock()
+        self.idle_ns = now
         rem = d - now
         if rem > 0:
             self._sleep(rem / 1e9)

@@ -8,9 +8,11 @@ numbers the telemetry needs (a lock-free hand-off: a reference assignment is ato
 the loop formats, serialises, publishes or waits.
 
 :class:`SiteTelemetry` is a background thread that wakes ``telemetry_hz`` times a second (40 by
-default), takes ``latest``, derives the rest (clock-corrected delay, loss, CPU, late-tick rate,
-alerts, the gain conditions for the measured delay bound), serialises one JSON object
-(schema ``teleopnet.SiteTelemetry`` in :mod:`teleopnet.channels`) and publishes it on
+default), each time in the loop's idle gap right after a tick (:mod:`teleopnet.loop_gap`: a wake
+on its own schedule held the interpreter lock while ticks were due, and tripled the loop's
+period-jitter p99), takes ``latest``, derives the rest (clock-corrected delay, loss, CPU,
+late-tick rate, alerts, the gain conditions for the measured delay bound), serialises one JSON
+object (schema ``teleopnet.SiteTelemetry`` in :mod:`teleopnet.channels`), publishes it on
 ``teleop/<session>/<side>/telemetry`` at ``Priority.DATA_LOW`` with ``CongestionControl.DROP``
 (a slow dashboard or network loses snapshots, never delays anything), and records it on
 ``/<side>/telemetry``. It also subscribes to the peer's telemetry, for the peer's clock origin
@@ -41,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from teleopnet import channels
+from teleopnet.loop_gap import LoopGap
 from teleopnet.recorder import McapRecorder, json_bytes, tick_encoder
 
 if TYPE_CHECKING:
@@ -190,8 +193,10 @@ class SiteTelemetry:
         self.pub: Any = None
         try:
             self.pub = zsession.declare_publisher(self.key, **TELEMETRY_QOS)
+            # drained by this thread, in the loop's gap: a callback would parse JSON in a
+            # Zenoh thread at the peer's phase, holding the interpreter lock while ticks are due
             self.sub = zsession.declare_subscriber(
-                transport.telemetry_key(session_name, self.peer), self._on_peer)
+                transport.telemetry_key(session_name, self.peer), zenoh.handlers.RingChannel(4))
         except zenoh.ZError as e:
             transport.close_quietly(self.pub)
             raise transport.TransportError(f"cannot declare the telemetry keys under "
@@ -206,15 +211,30 @@ class SiteTelemetry:
         self._delays: deque[tuple[float, float]] = deque()  # wall, delay
         self._cpu = (time.monotonic(), resource.getrusage(resource.RUSAGE_SELF))
         self._cpu_pct: float | None = None
+        self.gap: LoopGap | None = None
+        self._conds: tuple[tuple[float, float], dict[str, bool], list[str]] | None = None
 
-    def _on_peer(self, sample: Any) -> None:  # a Zenoh thread: parse, keep three numbers
+    def _drain_peer(self) -> None:
+        """The peer's newest telemetry message, if any came: keep three numbers of it."""
+        newest = None
+        s = self.sub.try_recv()
+        while s is not None:
+            newest = s
+            s = self.sub.try_recv()
+        if newest is None:
+            return
         try:
-            m = json.loads(sample.payload.to_bytes())
+            m = json.loads(newest.payload.to_bytes())
             self.peer_info = {"t0_unix_ns": int(m["t0_unix_ns"]), "pid": m.get("pid"),
                               "delay_max_s": (m.get("channel") or {}).get("delay_max_s"),
                               "wall": time.monotonic()}
         except (ValueError, KeyError, TypeError):
             pass
+
+    def summary(self) -> dict[str, Any]:
+        """For the site's exit summary: snapshots published, and where the thread woke."""
+        return {"published": self.published, "hz": 1.0 / self.period_s,
+                **(self.gap.summary() if self.gap is not None else {})}
 
     def begin(self, tap: LoopTap, meta: dict[str, Any]) -> None:
         self._tap = tap
@@ -229,18 +249,22 @@ class SiteTelemetry:
 
         close_quietly(self.sub, self.pub)
 
+    def _schedule(self, tap: LoopTap) -> LoopGap:
+        """Each wake in the loop's idle gap, never while a tick is due (``teleopnet.loop_gap``)."""
+        return LoopGap(tap.clock, self.period_s)
+
     def _run(self) -> None:
         last: Any = None
-        nxt = time.monotonic()
-        while not self._stop.is_set():
-            nxt += self.period_s
-            delay = nxt - time.monotonic()
-            if delay < 0:
-                nxt = time.monotonic()
-            elif self._stop.wait(delay):
-                break
-            tap = self._tap
-            snap = tap.latest if tap is not None else None
+        tap = self._tap
+        if tap is None:
+            return
+        self.gap = gap = self._schedule(tap)
+        while not gap.wait(self._stop):
+            try:
+                self._drain_peer()
+            except Exception:  # a closed session at exit
+                continue
+            snap = tap.latest
             if snap is None or snap is last:
                 continue
             last = snap
@@ -248,7 +272,7 @@ class SiteTelemetry:
                 data = json_bytes(self.build(snap))
                 self.pub.put(data)
                 self.published += 1
-                if tap is not None and tap.recorder is not None and self.record_channel >= 0:
+                if tap.recorder is not None and self.record_channel >= 0:
                     tap.recorder.put(self.record_channel, time.time_ns(), data)
             except Exception:  # a closed session at exit, ...: telemetry is best effort
                 continue
@@ -302,12 +326,22 @@ class SiteTelemetry:
             # the measured bound is the age of the newest applied peer sample (t − its sender
             # time, clock-corrected, max over the window): it includes what a sample ages while
             # held through a loss burst. PASSIVE rests on the conditions the proofs support.
-            for c in supported(self.law.conditions(self.gains,
-                                                   DelayBounds(T_l, T_r, b.variable))):
-                conds[c.name] = c.holds
-                if not c.holds:
-                    alerts.append(f"gain condition {c.name} violated for the measured delay "
-                                  f"bound T̄_l={T_l * 1e3:.0f} ms, T̄_r={T_r * 1e3:.0f} ms")
+            # The gains are fixed, so the verdicts change only with the bounds: evaluated again
+            # only when they do (a max over 5 s: most snapshots repeat the previous one).
+            cached = self._conds
+            if cached is None or cached[0] != (T_l, T_r):
+                c_conds: dict[str, bool] = {}
+                c_alerts: list[str] = []
+                for c in supported(self.law.conditions(self.gains,
+                                                       DelayBounds(T_l, T_r, b.variable))):
+                    c_conds[c.name] = c.holds
+                    if not c.holds:
+                        c_alerts.append(f"gain condition {c.name} violated for the measured "
+                                        f"delay bound T̄_l={T_l * 1e3:.0f} ms, "
+                                        f"T̄_r={T_r * 1e3:.0f} ms")
+                cached = self._conds = ((T_l, T_r), c_conds, c_alerts)
+            conds.update(cached[1])
+            alerts.extend(cached[2])
         if late_1s >= LATE_BURST:
             alerts.append(f"late-tick burst: {late_1s} ticks > 1 ms late in the last second")
         silent = t - last_arrival

@@ -60,6 +60,20 @@ def test_bench_sim_table_fits_80_columns() -> None:
     assert sum("scattering-tracking-vtd" in ln for ln in body) == 2
 
 
+def test_loop_gap_bench_runs_both_schedules_with_the_real_telemetry() -> None:
+    """tests/bench/bench_loop_gap.py (the README's collision counts): both schedules ran a
+    round with the site's telemetry thread publishing, and the gap round reports its holds."""
+    r = subprocess.run([sys.executable, "tests/bench/bench_loop_gap.py", "--rounds", "1",
+                        "--seconds", "1"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("planar2 pd+d: a 1 kHz loop with the site's 40 Hz telemetry")
+    rows = [ln.split() for ln in lines[2:]]
+    assert [row[0] for row in rows] == ["timer", "gap"]
+    for row in rows:
+        assert int(row[1]) >= 30 and float(row[2]) > 0.0, row  # ~40 holds in 1 s, timed
+
+
 def test_wake_cost_bench_runs_every_mode_on_fresh_packets() -> None:
     """tests/bench/bench_wake_cost.py (the README's in-loop costs): every mode ran, each part's
     site received every packet it was given (none ignored as a replay or as old)."""

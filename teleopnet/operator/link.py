@@ -12,7 +12,8 @@ Loop side (two calls per tick, both O(1) when nothing arrived):
   replace one reference, :attr:`OperatorLink.latest`, with a tuple of the numbers the feedback
   needs (the arrays are the site's and the hand's own, never written in place afterwards).
 
-Thread side: at ``feedback_hz`` (125 by default: ≥ 100 Hz with a margin for a loaded machine) a
+Thread side: at ``feedback_hz`` (125 by default: ≥ 100 Hz with a margin for a loaded machine),
+each time in the loop's idle gap right after a tick (:mod:`teleopnet.loop_gap`), a
 background thread takes ``latest``, computes the end-effector position (and, in joint mode, the
 least-squares end-effector force ``(Jᵀ)⁺ τ_h``) with its own Pinocchio data, encodes one
 :class:`~teleopnet.operator.messages.Feedback` and puts it on ``feedback_key``
@@ -23,13 +24,13 @@ from __future__ import annotations
 
 import sys
 import threading
-import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import zenoh
 
 from teleopnet.arm import Arm
+from teleopnet.loop_gap import LoopClock, LoopGap
 from teleopnet.operator.messages import (
     Feedback,
     OperatorMessageError,
@@ -64,7 +65,7 @@ class OperatorLink:
 
     def __init__(self, zs: zenoh.Session, session: str, site: Site, hand: OperatorHand, *,
                  auth: Authenticator | None = None, prog: str = "teleop-local",
-                 feedback_hz: float = FEEDBACK_HZ) -> None:
+                 feedback_hz: float = FEEDBACK_HZ, clock: LoopClock | None = None) -> None:
         self.session = session
         self.site = site
         self.hand = hand
@@ -74,6 +75,8 @@ class OperatorLink:
         self.feedback_key = feedback_key(session)
         self.dec = SetpointDecoder(session, hand.n, auth)
         self.feedback_hz = feedback_hz
+        # the thread's wakes in the loop's idle gap (``teleopnet.loop_gap``; the site's clock)
+        self.gap = LoopGap(clock, 1.0 / feedback_hz)
         self.every = max(1, round(1.0 / (site.dt_s * 2.0 * feedback_hz)))
         self.latest: tuple[Any, ...] | None = None
         self.sent = 0
@@ -143,16 +146,8 @@ class OperatorLink:
                         self.sent, float(t), PROCESS_EPOCH)
 
     def _run(self) -> None:
-        period = 1.0 / self.feedback_hz
-        nxt = time.monotonic()
         last: tuple[Any, ...] | None = None
-        while True:
-            nxt += period
-            now = time.monotonic()
-            if nxt < now - period:  # fell behind (a stall): restart the schedule
-                nxt = now
-            if self._stop.wait(max(0.0, nxt - now)):
-                return
+        while not self.gap.wait(self._stop):
             snap = self.latest
             if snap is None or snap is last:
                 continue
@@ -181,4 +176,5 @@ class OperatorLink:
                 "operator_restarts": st.restarts, "holds": h.holds,
                 "applied_ticks": h.applied_ticks, "stale_releases": h.stale_releases,
                 "feedback_sent": self.sent, "feedback_hz": self.feedback_hz,
+                "feedback_wakes": self.gap.summary(),
                 "feedback_put_errors": self.put_errors}

@@ -58,6 +58,9 @@ def test_processes_exit_cleanly(demo_run: Any, scenario: str) -> None:
         assert s["fault"] is None, side
         assert s["rejected"] == 0, side
         assert s["ticks"] >= 0.9 * DURATION_S * 1000, side
+        tel = s["telemetry"]  # the telemetry thread woke in the loop's idle gap (loop_gap.py)
+        assert tel["published"] >= 0.8 * DURATION_S * tel["hz"], side
+        assert tel["in_gap"] >= 0.8 * tel["wakes"], (side, tel)
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)

@@ -193,6 +193,8 @@ def test_feedback_published_and_content(operated: Any) -> None:
     print(f"feedback: {len(fbs)} messages in {span:.2f} s = {rate:.1f} Hz "
           f"(local sent {r.summaries['local']['operator']['feedback_sent']})")
     assert rate >= 80.0
+    wakes = r.summaries["local"]["operator"]["feedback_wakes"]  # in the loop's idle gap
+    assert wakes["in_gap"] >= 0.8 * wakes["wakes"], wakes
     seqs = [fb.seq for fb in fbs]
     assert seqs == sorted(seqs) and len({fb.epoch for fb in fbs}) == 1
     cart = _window(r, "cartesian", "joint")[20:]  # past the first 0.2 s (delays, filter)

@@ -262,7 +262,8 @@ def _make_tap(side: str, session_name: str, zs: Any, site: Any, law: Any, sc: An
     sys.setswitchinterval(1e-4)
     tel = (SiteTelemetry(zs, session_name, side, law, site.gains, lockstep.delay_bounds(sc),
                          hz=telemetry_hz) if telemetry_hz > 0 else None)
-    rec = McapRecorder(record_path, label=f"teleop-{side}") if record_path is not None else None
+    rec = (McapRecorder(record_path, label=f"teleop-{side}", loop_clock=clock)
+           if record_path is not None else None)
     return LoopTap(site, clock, dec, recorder=rec, telemetry=tel,
                    telemetry_hz=telemetry_hz or 40.0)
 

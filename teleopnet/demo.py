@@ -502,7 +502,7 @@ SITE_KEYS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p5
              "received", "rejected", "rejected_by_reason", "rx_seq", "ignored_old",
              "waves_lost_ticks", "waves_scaled_ticks", "wave_loss", "wave_loss_source",
              "sched_fifo", "fault", "coupled", "t0_mono_ns", "last_deadline_ns", "rate_hz",
-             "telemetry")
+             "telemetry", "recorder")
 
 
 def analyze(local_log: Path, remote_log: Path, ground_truth: Path | None,

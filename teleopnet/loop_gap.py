@@ -74,6 +74,9 @@ class LoopGap:
         self._now = clock_ns
         self._next_ns = 0
         self.settle_ns = 0  # the loop's recent tick length (wake → idle) plus a margin
+        #: after a wake in the gap, when the thread should hand the lock back (the loop's next
+        #: deadline less a margin); None after a plain-time wake or a give-up
+        self.until_ns: int | None = None
         self.wakes = 0  # returned wakes (not counting a stop)
         self.in_gap = 0  # of them: with the loop asleep and need_s left before its deadline
         self.gave_up = 0  # of them: no such gap within two of the loop's periods
@@ -85,13 +88,20 @@ class LoopGap:
         P = c.period_ns
         return c.t0_ns + -(-(t_ns - c.t0_ns) // P) * P + self.settle_ns
 
-    def wait(self, stop: threading.Event) -> bool:
-        """Sleep to the next wake; True if ``stop`` was set meanwhile (then stop the thread)."""
+    def wait(self, stop: threading.Event, *, soon: bool = False) -> bool:
+        """Sleep to the next wake; True if ``stop`` was set meanwhile (then stop the thread).
+
+        ``soon``: the loop's next gap instead of the schedule's next wake (work left over from
+        a gap that closed; the schedule itself is not moved)."""
         now = self._now()
-        nxt = (self._next_ns or now) + self.period_ns
-        if nxt < now - self.period_ns:  # fell behind (a stall, a long put): restart from now
+        self.until_ns = None
+        if soon:
             nxt = now
-        self._next_ns = nxt
+        else:
+            nxt = (self._next_ns or now) + self.period_ns
+            if nxt < now - self.period_ns:  # fell behind (a stall, a long put): restart
+                nxt = now
+            self._next_ns = nxt
         c = self.clock
         started = c is not None and c.started
         target = self._aim(nxt) if started else nxt
@@ -112,6 +122,7 @@ class LoopGap:
                 if nd - now >= need:
                     self.wakes += 1
                     self.in_gap += 1
+                    self.until_ns = nd - MARGIN_NS
                     return False
                 target = nd + self.settle_ns  # too close to its deadline: after the next tick
             else:

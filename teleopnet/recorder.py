@@ -5,8 +5,10 @@ The loop calls :meth:`McapRecorder.put` once per message: an O(1) append of a tu
 queue holds ``queue_capacity`` items the message is *dropped and counted* (``dropped``), never
 waited for. The writer thread wakes every ``poll_s`` (no per-message wake-up), formats what is
 queued (the per-tick channel with a ``%`` template, :func:`teleopnet.channels.tick_template`),
-and adds it to the ``mcap`` writer, yielding the interpreter lock between small batches so the
-loop is never held up for long.
+and adds it to the ``mcap`` writer. Beside a site's loop (``loop_clock``) it wakes in the loop's
+idle gap right after a tick and stops before the loop's next deadline, what is left waiting for
+the next gap (:mod:`teleopnet.loop_gap`); without one (the proxy) it yields the interpreter lock
+between small batches.
 
 Crash safety: the file is chunked (``chunk_size``, 256 KiB ≈ 0.9 s of one planar2 site at 1 kHz)
 and zstd-compressed per chunk; the stream is flushed to the kernel after every batch, so a process
@@ -48,6 +50,7 @@ import numpy as np
 
 from teleopnet import channels
 from teleopnet.errors import ConfigError
+from teleopnet.loop_gap import LoopClock, LoopGap
 
 __all__ = ["McapRecorder", "Recording", "read_recording", "tick_encoder"]
 
@@ -57,7 +60,8 @@ __all__ = ["McapRecorder", "Recording", "read_recording", "tick_encoder"]
 #: soak of 2026-12-17, README's Reliability)
 CHUNK_SIZE = 256 * 1024
 QUEUE_CAPACITY = 1 << 14  # ~16 s of one site at 1 kHz
-BATCH = 32  # messages formatted between two yields of the interpreter lock
+BATCH = 32  # messages formatted between two yields of the interpreter lock (without a loop)
+GAP_NEED_S = 2e-4  # beside a loop: a drain starts with at least this much of its gap left
 
 Encoder = Callable[[Any], bytes]
 
@@ -215,13 +219,17 @@ class McapRecorder:
 
     def __init__(self, path: str | Path, *, queue_capacity: int = QUEUE_CAPACITY,
                  chunk_size: int = CHUNK_SIZE, poll_s: float = 0.02,
-                 compression: str = "zstd", label: str = "teleop") -> None:
+                 compression: str = "zstd", label: str = "teleop",
+                 loop_clock: LoopClock | None = None) -> None:
         self.path = Path(path)
         self.capacity = int(queue_capacity)
         self.chunk_size = chunk_size
         self.poll_s = poll_s
         self.compression = compression
         self.label = label  # the program named in the one message of a write error
+        # a site's loop clock: the writer works in the loop's idle gaps (teleopnet.loop_gap)
+        self.loop_clock = loop_clock
+        self.gap: LoopGap | None = None
         self.stats = RecorderStats()
         self._q: deque[tuple[int, int, Any]] = deque()
         self._channels: list[tuple[str, str]] = []  # (topic, schema kind)
@@ -290,7 +298,9 @@ class McapRecorder:
         return True
 
     # -- the writer thread ------------------------------------------------------------------
-    def _drain(self) -> None:
+    def _drain(self, until_ns: int | None = None) -> bool:
+        """Format and write what is queued; with ``until_ns`` (monotonic), stop at that instant
+        (after at least one message). True if it stopped with messages left."""
         q = self._q
         st = self.stats
         w = self._writer
@@ -316,14 +326,24 @@ class McapRecorder:
             st.written += 1
             st.bytes += len(data)
             k += 1
-            if k % BATCH == 0:
+            if until_ns is not None:
+                if q and time.monotonic_ns() >= until_ns:  # the loop's deadline is near
+                    self._fh.flush()
+                    return True
+            elif k % BATCH == 0:
                 time.sleep(0)  # let the control loop take the interpreter lock
         self._fh.flush()
+        return False
 
     def _run(self) -> None:
-        while not self._stop.wait(self.poll_s):
+        # beside a site's loop, each drain runs in the loop's idle gap and hands the lock back
+        # before its next deadline (a 20 ms drain held it ~300 µs on the VM: ~18 ticks a
+        # second came due meanwhile and ran ~240 µs late); what is left waits for the next gap
+        self.gap = gap = LoopGap(self.loop_clock, self.poll_s, need_s=GAP_NEED_S)
+        left = False
+        while not gap.wait(self._stop, soon=left):
             try:
-                self._drain()
+                left = self._drain(gap.until_ns)
             except OSError as e:  # disk full ...: stop writing, keep the loop running
                 self._stopped(e)
                 return
@@ -371,7 +391,10 @@ class McapRecorder:
             except (OSError, ValueError) as e:
                 self.stats.error = f"finishing {self.path}: {e}"
             self._writer = None
-        return self.stats.as_dict()
+        out = self.stats.as_dict()
+        if self.gap is not None:
+            out["writer_wakes"] = self.gap.summary()  # where the writer thread woke
+        return out
 
 
 # -- reading --------------------------------------------------------------------------------

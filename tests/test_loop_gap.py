@@ -172,3 +172,19 @@ def test_rtclock_keeps_what_the_gap_reads() -> None:
 def test_bad_parameters_are_refused(bad: dict[str, float]) -> None:
     with pytest.raises(ConfigError, match="LoopGap"):
         LoopGap(None, **bad)
+
+
+def test_until_and_soon_for_work_left_over_from_a_gap() -> None:
+    loop = FakeLoop(busy_ns=300_000)
+    gap = LoopGap(loop, 0.02, need_s=2e-4, clock_ns=loop)
+    stop = FakeStop(loop)
+    assert not gap.wait(stop)  # type: ignore[arg-type]
+    assert gap.until_ns == loop.next_deadline_ns - 50_000  # hand the lock back before it
+    first = loop.now
+    assert not gap.wait(stop, soon=True)  # type: ignore[arg-type]
+    assert 0 < loop.now - first <= P + 400_000  # the next tick's gap, not 20 ms later
+    assert loop.asleep() and gap.until_ns == loop.next_deadline_ns - 50_000
+    assert not gap.wait(stop)  # type: ignore[arg-type]
+    assert loop.now - first <= 20 * P + P + 400_000  # the schedule did not move
+    clockless = LoopGap(None, 0.02, clock_ns=loop)
+    assert not clockless.wait(stop) and clockless.until_ns is None  # type: ignore[arg-type]

@@ -86,6 +86,25 @@ def test_a_full_queue_drops_and_counts_and_never_blocks(tmp_path: Path) -> None:
     assert len(read_recording(tmp_path / "x.mcap").topic("/local/tick")) == 100
 
 
+def test_beside_a_loop_a_drain_stops_at_the_gaps_end_and_the_rest_follows(
+        tmp_path: Path) -> None:
+    rec = McapRecorder(tmp_path / "x.mcap", poll_s=10.0)  # the thread sleeps: drained here
+    ch = rec.add_channel("/local/tick", "tick", tick_encoder(2))
+    rec.start({"side": "local"})
+    for k in range(300):
+        rec.put(ch, k, _tick(k))
+    assert rec._drain(until_ns=time.monotonic_ns())  # the gap is over: one message, then stop
+    assert rec.stats.written == 1
+    assert rec._drain(until_ns=time.monotonic_ns() + 10**9) is False  # a long gap: all of it
+    assert rec.stats.written == 300
+    for k in range(300, 310):
+        rec.put(ch, k, _tick(k))
+    assert rec._drain() is False and rec.stats.written == 310  # without a loop: all, always
+    rec.close()
+    got = read_recording(tmp_path / "x.mcap").topic("/local/tick")
+    assert [m["t_s"] for m in got] == pytest.approx([k * 1e-3 for k in range(310)])
+
+
 def test_a_file_cut_anywhere_reads_up_to_its_last_complete_chunk(tmp_path: Path) -> None:
     path = tmp_path / "full.mcap"
     rec = McapRecorder(path, chunk_size=4096, poll_s=0.005)

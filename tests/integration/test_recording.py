@@ -85,6 +85,8 @@ def test_every_channel_with_its_schema_and_one_message_per_tick(recorded: Any) -
         tel = rec.topic(f"/{name}/telemetry")
         rate = len(tel) / (ts[-1] - ts[0])
         assert 20 <= rate <= 45, rate  # ~40 Hz, decimated
+        wakes = site["recorder"]["writer_wakes"]  # the writer worked in the loop's idle gaps
+        assert wakes["in_gap"] >= 0.8 * wakes["wakes"] > 0, wakes
 
 
 def test_report_on_the_recording_agrees_with_the_run_summary(recorded: Any,

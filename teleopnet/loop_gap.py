@@ -1,15 +1,17 @@
 """When a site's background threads run: in the control loop's idle gap, right after a tick.
 
-The 1 kHz loop thread and a site's background threads (the telemetry publisher, the operator
-feedback) share one interpreter lock. A background thread that wakes on a schedule of its own
-lands, sooner or later, while the loop is due: the loop then waits for the lock until the
-switch interval (100 µs, set by ``sites/runner.py``) makes the thread hand it over, and the
-tick runs late. Measured on this project's 2-core VM (2026-12-17, ``teleop-local`` and
-``teleop-remote --direct`` with each other, 20 s, normal scheduler, two runs each): the local
-loop's period jitter p99 was 351 / 354 µs with the telemetry at its default 40 Hz and
-117 / 136 µs with it off. One telemetry wake there held the lock 234 µs (median; p90
-370–400 µs), though the same work costs 24 µs warm: code that runs right after a sleep runs
-several times slower than warm on this VM (README, "The scattering ports in C").
+The 1 kHz loop thread and a site's background threads (the telemetry publisher, the MCAP
+writer, the operator feedback) share one interpreter lock. A background thread that wakes on a
+timer of its own has a phase against the loop's grid fixed by the instant it started (both run
+on ``CLOCK_MONOTONIC``): for the whole run, either every wake of it holds the lock across a
+tick's deadline, so that the loop waits for it until the switch interval (100 µs, set by
+``sites/runner.py``) makes the thread hand it over and the tick runs late, or none does.
+Measured on this project's 2-core VM (2026-12-17, ``tests/bench/bench_loop_gap.py``: a 1 kHz loop
+doing a site's tick beside the site's 40 Hz telemetry thread): one telemetry wake held the lock
+130–235 µs (median), though its work costs ~24 µs warm (code that runs right after a sleep runs
+several times slower than warm on this VM: README, "The scattering ports in C"), and 0.2–37.8
+ticks a second came due during one, by the phase the timer happened to start at; in the gap,
+none.
 
 :class:`LoopGap` places each wake of such a thread where it cannot collide: after the loop has
 finished its tick (it is inside :meth:`RtClock.wait <teleopnet.rt_clock.RtClock.wait>`, the
@@ -19,7 +21,9 @@ no work to the loop. Its schedule stays the thread's own (one wake per ``period_
 drifting), moved to the first grid point of the loop at or after each nominal wake plus the
 loop's recent tick length, so the first look usually finds the loop asleep. Where the gap
 does not come (a loop that runs late for two periods), it runs anyway and counts it:
-telemetry late is better than none, and the loop is never waited for.
+telemetry late is better than none, and the loop is never waited for. A thread whose work may
+outlast the gap (the MCAP writer) stops at ``until_ns`` (the loop's next deadline less a margin)
+and asks for the next tick's gap with ``wait(stop, soon=True)``.
 
 Before the loop's clock starts (a site waiting for its peer), or without a clock (a thread
 built outside a site's loop, as in tests), the schedule is plain time.

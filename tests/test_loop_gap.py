@@ -66,8 +66,8 @@ class FakeStop:
         return self.waits > self.n
 
 
-def _wakes(loop: FakeLoop, gap: LoopGap, n: int) -> list[int]:
-    stop = FakeStop(loop)
+def _wakes(loop: FakeLoop, gap: LoopGap, n: int, max_waits: int = 10**9) -> list[int]:
+    stop = FakeStop(loop, max_waits)
     out = []
     for _ in range(n):
         assert not gap.wait(stop)  # type: ignore[arg-type]
@@ -110,7 +110,7 @@ def test_a_loop_that_never_idles_is_not_waited_for() -> None:
     loop = FakeLoop(busy_ns=P + 1)  # always inside a tick (catching up, say)
     gap = LoopGap(loop, 0.025, clock_ns=loop)
     before = loop.now
-    _wakes(loop, gap, 10)
+    _wakes(loop, gap, 10, max_waits=10_000)  # a gap waited for forever: "stopped", fails
     assert gap.gave_up == 10 and gap.in_gap == 0
     assert loop.now - before <= 10 * 25 * P + 3 * P  # ≤ 2 periods of looking, each time
 

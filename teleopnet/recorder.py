@@ -66,6 +66,9 @@ GAP_NEED_S = 2e-4  # beside a loop: a drain starts with at least this much of it
 Encoder = Callable[[Any], bytes]
 
 _CHUNK_INDEX_ATTR = "_Writer__chunk_indices"  # mcap.writer.Writer's list of ChunkIndex (1.x)
+_CHUNK_BUILDER_ATTR = "_Writer__chunk_builder"  # its chunk in progress (``count``: bytes, 1.x)
+#: a Message record's bytes besides its data (opcode, length, channel, sequence, two times)
+MESSAGE_RECORD_BYTES = 1 + 8 + 2 + 4 + 8 + 8
 
 
 class _ChunkIndexRecords:
@@ -256,7 +259,7 @@ class McapRecorder:
     def start(self, run_meta: dict[str, Any]) -> None:
         """Open the file, write the header, the ``run`` metadata, schemas and channels, and
         start the writer thread."""
-        from mcap.writer import CompressionType, Writer
+        from mcap.writer import CompressionType, IndexType, Writer
 
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}[self.compression]
@@ -267,7 +270,11 @@ class McapRecorder:
                               f"{e.strerror or e}") from None
         if comp == CompressionType.ZSTD:
             self.zstd_one_context = reuse_zstd_context()
-        w = Writer(self._fh, chunk_size=self.chunk_size, compression=comp)
+        # no Message Index records (optional in MCAP: readers find a message through the
+        # chunk indexes and read its chunk): writing them was half of each chunk's finish,
+        # ~0.5 ms holding the interpreter lock, and 16 uncompressed bytes a message on disk
+        w = Writer(self._fh, chunk_size=self.chunk_size, compression=comp,
+                   index_types=IndexType.ALL & ~IndexType.MESSAGE)
         self.compact_index = compact_chunk_index(w)
         w.start(profile="teleopnet", library="teleopnet")
         w.add_metadata("run", {k: json.dumps(v, default=_json_default)
@@ -305,6 +312,11 @@ class McapRecorder:
         st = self.stats
         w = self._writer
         ids, encs = self._ids, self._encoders
+        # beside a loop: a message that would finish the chunk in progress (compress and write
+        # it: ~0.5–1.5 ms) waits to be the first of the next gap's drain, which has the most
+        # time before the loop's deadline
+        chunk = getattr(w, _CHUNK_BUILDER_ATTR, None) if until_ns is not None else None
+        size = self.chunk_size
         n = len(q)
         if n > st.max_queue:
             st.max_queue = n
@@ -314,6 +326,11 @@ class McapRecorder:
             try:
                 enc = encs[ch]
                 data = enc(item) if enc is not None else item
+                if chunk is not None and k and \
+                        chunk.count + MESSAGE_RECORD_BYTES + len(data) > size:
+                    q.appendleft((ch, t_ns, item))
+                    self._fh.flush()
+                    return True
                 w.add_message(ids[ch], log_time=t_ns, data=data, publish_time=t_ns,
                               sequence=st.written)
             except OSError:  # the file, not the item: stop (``_run``)

@@ -105,6 +105,29 @@ def test_beside_a_loop_a_drain_stops_at_the_gaps_end_and_the_rest_follows(
     assert [m["t_s"] for m in got] == pytest.approx([k * 1e-3 for k in range(310)])
 
 
+def test_beside_a_loop_the_message_that_finishes_a_chunk_waits_for_the_next_gap(
+        tmp_path: Path) -> None:
+    path = tmp_path / "x.mcap"
+    rec = McapRecorder(path, poll_s=10.0, chunk_size=4096)  # ~15 tick messages a chunk
+    ch = rec.add_channel("/local/tick", "tick", tick_encoder(2))
+    rec.start({"side": "local"})
+    for k in range(100):
+        rec.put(ch, k, _tick(k))
+    far = time.monotonic_ns() + 10**10  # gaps long enough for everything
+    stops = 0
+    while rec._drain(until_ns=far):  # each stops before the message that finishes a chunk
+        stops += 1
+    assert rec.stats.written == 100
+    rec.close()
+    with path.open("rb") as f:
+        summ = make_reader(f).get_summary()
+    assert summ is not None
+    assert stops == len(summ.chunk_indexes) - 1 >= 5  # every chunk but the last (closed) one
+    assert all(not ci.message_index_offsets for ci in summ.chunk_indexes)  # no message index
+    got = read_recording(path).topic("/local/tick")
+    assert [m["t_s"] for m in got] == pytest.approx([k * 1e-3 for k in range(100)])
+
+
 def test_a_file_cut_anywhere_reads_up_to_its_last_complete_chunk(tmp_path: Path) -> None:
     path = tmp_path / "full.mcap"
     rec = McapRecorder(path, chunk_size=4096, poll_s=0.005)

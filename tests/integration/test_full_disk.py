@@ -22,7 +22,7 @@ from .conftest import unique_session
 pytestmark = pytest.mark.integration
 
 DURATION_S = 10.0
-TMPFS_SIZE = "640k"  # a site records ~80 kB/s: full after a few seconds
+TMPFS_SIZE = "384k"  # a site records ~60 kB/s (telemetry off): full after a few seconds
 
 
 @pytest.fixture

@@ -8,9 +8,9 @@ numbers the telemetry needs (a lock-free hand-off: a reference assignment is ato
 the loop formats, serialises, publishes or waits.
 
 :class:`SiteTelemetry` is a background thread that wakes ``telemetry_hz`` times a second (40 by
-default), each time in the loop's idle gap right after a tick (:mod:`teleopnet.loop_gap`: a wake
-on its own schedule held the interpreter lock while ticks were due, and tripled the loop's
-period-jitter p99), takes ``latest``, derives the rest (clock-corrected delay, loss, CPU,
+default), each time in the loop's idle gap right after a tick (:mod:`teleopnet.loop_gap`: on a
+timer of its own, by the phase it started at, it could hold the interpreter lock across every
+one of its ticks' deadlines), takes ``latest``, derives the rest (clock-corrected delay, loss, CPU,
 late-tick rate, alerts, the gain conditions for the measured delay bound), serialises one JSON
 object (schema ``teleopnet.SiteTelemetry`` in :mod:`teleopnet.channels`), publishes it on
 ``teleop/<session>/<side>/telemetry`` at ``Priority.DATA_LOW`` with ``CongestionControl.DROP``
@@ -31,6 +31,7 @@ for 0.5 s).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -260,10 +261,8 @@ class SiteTelemetry:
             return
         self.gap = gap = self._schedule(tap)
         while not gap.wait(self._stop):
-            try:
+            with contextlib.suppress(Exception):  # a closed session at exit: no peer news
                 self._drain_peer()
-            except Exception:  # a closed session at exit
-                continue
             snap = tap.latest
             if snap is None or snap is last:
                 continue

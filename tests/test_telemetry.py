@@ -131,6 +131,27 @@ def test_snapshot_is_a_decimated_handoff_and_telemetry_carries_the_site(zsession
         transport.close_quietly(sub)
 
 
+def test_gain_verdicts_follow_the_measured_delay_bound(zsession: Any) -> None:
+    """The verdicts are evaluated again when the measured bound changes (they are cached per
+    bound): PD+d's condition holds for a 10 ms delay and fails once a 1 s delay is measured."""
+    site, tap, _fake, clock = _site_with_tap(zsession, "tel-test-3", "local")
+    tap.stop()  # build() called here, not by the thread
+    tel = tap.telemetry
+    assert tel is not None
+    verdicts = []
+    for delay in (0.01, 1.0):  # each way: the peer reports the same bound for its direction
+        tel.peer_info = {"t0_unix_ns": tap.t0_unix_ns, "delay_max_s": delay}
+        for k in range(100):
+            t = clock.ticks * 1e-3
+            _tick(site, tap, clock, [Packet(k, t - delay, {"q": site.q.copy(),
+                                                           "dq": site.dq * 0})])
+        assert tap.latest is not None
+        m = tel.build(tap.latest)
+        verdicts.append((all(m["gain_conditions"].values()),
+                         any("gain condition" in a for a in m["alerts"])))
+    assert verdicts == [(True, False), (False, True)]
+
+
 def tel_peer(tap: LoopTap) -> bool:
     return tap.telemetry is not None and "t0_unix_ns" in tap.telemetry.peer_info
 

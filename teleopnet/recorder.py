@@ -316,6 +316,8 @@ class McapRecorder:
         # it: ~0.5–1.5 ms) waits to be the first of the next gap's drain, which has the most
         # time before the loop's deadline
         chunk = getattr(w, _CHUNK_BUILDER_ATTR, None) if until_ns is not None else None
+        if not isinstance(getattr(chunk, "count", None), int):  # (another mcap: no deferral)
+            chunk = None
         size = self.chunk_size
         n = len(q)
         if n > st.max_queue:

@@ -323,6 +323,7 @@ class McapRecorder:
         if n > st.max_queue:
             st.max_queue = n
         k = 0
+        left = False  # stopped with messages left (the gap closed, or a chunk to finish)
         while q:
             ch, t_ns, item = q.popleft()
             try:
@@ -331,8 +332,8 @@ class McapRecorder:
                 if chunk is not None and k and \
                         chunk.count + MESSAGE_RECORD_BYTES + len(data) > size:
                     q.appendleft((ch, t_ns, item))
-                    self._fh.flush()
-                    return True
+                    left = True
+                    break
                 w.add_message(ids[ch], log_time=t_ns, data=data, publish_time=t_ns,
                               sequence=st.written)
             except OSError:  # the file, not the item: stop (``_run``)
@@ -347,12 +348,12 @@ class McapRecorder:
             k += 1
             if until_ns is not None:
                 if q and time.monotonic_ns() >= until_ns:  # the loop's deadline is near
-                    self._fh.flush()
-                    return True
+                    left = True
+                    break
             elif k % BATCH == 0:
                 time.sleep(0)  # let the control loop take the interpreter lock
         self._fh.flush()
-        return False
+        return left
 
     def _run(self) -> None:
         # beside a site's loop, each drain runs in the loop's idle gap and hands the lock back

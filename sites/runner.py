@@ -12,7 +12,10 @@ ring-buffered subscriber (:class:`~teleopnet.transport.SiteLink`), prints ``READ
    is reported once on stderr);
 3. ``site.tick(t, arrived, send)``: receive → control → *send*: encode and publish the packet as
    soon as the law has computed it → actuate → integrate one period (publishing before the
-   integration keeps its ~50 µs out of the one-way latency; the packet is the same).
+   integration keeps its ~50 µs out of the one-way latency; the packet is the same);
+4. after the put, the tick's bookkeeping (telemetry tap, operator snapshot, the decimated log)
+   and the peer's liveliness events: a token gone for the monitor's grace (the peer process is
+   gone) puts the site in safe hold from the next tick.
 
 Nothing else runs in the loop but a few float operations and, every ``log_every`` ticks, one row
 of the decimated log. SIGINT/SIGTERM set a flag the loop checks every tick; the process then
@@ -445,11 +448,6 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         while not stop.set:
             t = clock.wait()
             arrived.clear()
-            if peer_gone(t):  # the peer's liveliness token went away: its process is gone
-                gone = f"the {peer} process is gone (its liveliness token was dropped)"
-                site.reset_peer(t, gone)
-                if site.peer_resets <= 5:  # a rare event: one line (the first few)
-                    print(f"{prog}: safe hold at t={t:.3f} s: {gone}", file=sys.stderr)
             s = try_recv()
             while s is not None:
                 try:
@@ -481,6 +479,14 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
             if logging and k % every == 0:
                 rec.row(t, site)
             k += 1
+            # after the put (its ~10 µs stay out of the one-way latency): the peer's liveliness
+            # token went away (for the monitor's grace): its process is gone; the next tick
+            # holds
+            if peer_gone(t):
+                gone = f"the {peer} process is gone (its liveliness token was dropped)"
+                site.reset_peer(t, gone)
+                if site.peer_resets <= 5:  # a rare event: one line (the first few)
+                    print(f"{prog}: safe hold at t={t:.3f} s: {gone}", file=sys.stderr)
             dq = site.dq
             if not float(dq.dot(dq)) < vmax2:
                 fault = (f"diverged at t={t:.3f} s: joint speed exceeds "

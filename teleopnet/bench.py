@@ -307,29 +307,49 @@ def _clock_fields(v: dict[str, Any] | None) -> dict[str, Any] | None:
     return out
 
 
+def _wire_fields() -> dict[str, tuple[tuple[str, ...], tuple[str, ...], int]]:
+    """What each site of :data:`RT_SCENARIO` sends and receives, and its DOF: the packets of
+    the wire exchange (``bench_baselines``)."""
+    from sites.runner import build_site
+
+    _, _, site = build_site("local", RT_SCENARIO, None, None, None)
+    return {"local": (site.sends, site.receives, site.n),
+            "remote": (site.receives, site.sends, site.n)}
+
+
 def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
-               direct: bool = False) -> dict[str, Any]:
+               direct: bool = False, wire: bool = False) -> dict[str, Any]:
     """Two bare ``exchange`` processes (``teleop demo``'s topology: "remote" listens, the
     ``forwarder`` connects to it and listens, "local" connects to both; ``direct``: no
     forwarder), a sleep loop beside them, and the probe subscriber of :func:`_rt_case` on the
-    keys the ends receive: CPU, jitter and one-way latency measured as for the sites."""
+    keys the ends receive: CPU, jitter and one-way latency measured as for the sites.
+    ``wire``: the ends speak teleopnet's wire format (the wire exchange)."""
     import zenoh
 
     from teleopnet import transport
-    from teleopnet.bench_baselines import unpack_probe
+    from teleopnet.bench_baselines import unpack_probe, wire_arg
     from teleopnet.demo import Proc, free_tcp_port, stop_all
+    from teleopnet.wire import peek_header
 
-    session = f"bare-{os.getpid()}-{int(sched_fifo)}-{round(delay_ms)}-{int(direct)}"
+    session = (f"{'wire' if wire else 'bare'}-{os.getpid()}-{int(sched_fifo)}-"
+               f"{round(delay_ms)}-{int(direct)}")
     fifo = "1" if sched_fifo else "0"
     rows: dict[str, list[tuple[int, float, int]]] = {"local": [], "remote": []}
     now = time.monotonic_ns
+    fields = _wire_fields() if wire else {}
+    wire_args = {side: [wire_arg(session, *fields[side])] if wire else []
+                 for side in ("local", "remote")}
 
     def probe(side: str) -> Callable[[Any], None]:
         append = rows[side].append
 
         def cb(sample: Any) -> None:
             t = now()
-            seq, t_send = unpack_probe(sample.payload.to_bytes())
+            data = sample.payload.to_bytes()
+            if wire:
+                _, _, seq, t_send = peek_header(data)
+            else:
+                seq, t_send = unpack_probe(data)
             append((seq, t_send, t))
 
         return cb
@@ -349,7 +369,8 @@ def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
         try:
             remote = Proc("remote", _baseline_cmd(
                 "exchange", "remote", ep, "-", transport.out_key(session, "remote"),
-                sub_key("remote"), long, "1000", "0.0005", fifo, "0"), Path(tmp) / "r.stderr")
+                sub_key("remote"), long, "1000", "0.0005", fifo, "0", *wire_args["remote"]),
+                Path(tmp) / "r.stderr")
             procs.append(remote)
             remote.wait_ready()
             zs = transport.open_session(transport.zenoh_config([], [ep]))
@@ -367,7 +388,8 @@ def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
                 connect = f"{ep},{fep}"
             local = Proc("local", _baseline_cmd(
                 "exchange", "local", "-", connect, transport.out_key(session, "local"),
-                sub_key("local"), long, "1000", "0", fifo, "15"), Path(tmp) / "l.stderr")
+                sub_key("local"), long, "1000", "0", fifo, "15", *wire_args["local"]),
+                Path(tmp) / "l.stderr")
             procs.append(local)
             local.wait_ready()
             beside.start()
@@ -380,10 +402,14 @@ def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
     sums = {p.name: p.summary or {} for p in procs}
     row: dict[str, Any] = {
         "sched_fifo": sched_fifo, "duration_s": duration_s, "delay_ms": delay_ms,
-        "direct": direct, "exit_codes": codes, "loadavg_1min_before": load0[0],
+        "direct": direct, "wire": wire, "exit_codes": codes, "loadavg_1min_before": load0[0],
         "loadavg_1min_after": load1[0], "sleep_loop": sleep_loop,
         "ends": {side: _clock_fields(sums.get(side)) for side in ("local", "remote")},
         "forwarder": None if direct else sums.get("forwarder"), "latency": {}}
+    for side in ("local", "remote"):  # what the end received (with ``wire``: decoded, refused)
+        if row["ends"][side] is not None:
+            row["ends"][side].update(received=sums[side].get("received"),
+                                     rejected=sums[side].get("rejected"))
     for src, dst in (("local", "remote"), ("remote", "local")):
         r = rows[dst]
         t0 = sums.get(src, {}).get("t0_mono_ns")
@@ -593,8 +619,13 @@ def bench_rt(duration_s: float = 30.0, modes: Sequence[bool] = (False, True),
 
     def case(d: float, fifo: bool, delay_ms: float = 0.0, direct: bool = False) -> None:
         base = _bare_case(d, fifo, delay_ms, direct)  # the same shape, just before
+        # direct: the bare pair speaking the wire format too (what of a site's CPU the wire
+        # format alone costs: wire_floor)
+        wire = _bare_case(d, fifo, delay_ms, direct, wire=True) if direct else None
         c = _rt_case(d, fifo, delay_ms, direct)
         c["baseline"] = base
+        if wire is not None:
+            c["wire_baseline"] = wire
         out["cases"].append(c)
 
     for fifo in modes:
@@ -608,11 +639,41 @@ def bench_rt(duration_s: float = 30.0, modes: Sequence[bool] = (False, True),
         for v in c["latency"].values():
             v["ratio_to_bare_p50"] = (v["p50_us"] / bare) if bare and v["p50_us"] else None
     out["verdicts"] = rt_verdicts(out)
+    out["wire_floor"] = wire_floor(out)
     if json_out:
         print(json.dumps(out))
     else:
         _print_rt(out)
     return out
+
+
+def wire_floor(out: dict[str, Any]) -> list[dict[str, Any]]:
+    """Where a site's CPU and latency go, per end of each case with a wire exchange: the bare
+    exchange's, the wire exchange's (the bare loop + teleopnet's wire format: its decode, its
+    checks and its encode, no law), the site's; ``wire_over_bare`` is the floor under the site
+    CPU ratio that no change to the law, the arm or the telemetry can go below."""
+    rows: list[dict[str, Any]] = []
+    for c in out["cases"]:
+        w = c.get("wire_baseline")
+        if w is None:
+            continue
+        b = c.get("baseline") or {}
+        for side, v in c["sites"].items():
+            peer = "remote" if side == "local" else "local"
+            cpu = [v.get("cpu_percent"), ((w.get("ends") or {}).get(side) or {}).get(
+                "cpu_percent"), ((b.get("ends") or {}).get(side) or {}).get("cpu_percent")]
+            lat = [(x.get("latency") or {}).get(f"{side}_to_{peer}", {}).get("p50_us")
+                   for x in (c, w, b)]
+            rows.append({"sched": _sched(c), "path": _path(c), "end": side,
+                         "site_cpu_percent": cpu[0], "wire_cpu_percent": cpu[1],
+                         "bare_cpu_percent": cpu[2],
+                         "wire_over_bare": _ratio(cpu[1], cpu[2]),
+                         "site_over_wire": _ratio(cpu[0], cpu[1]),
+                         "site_over_bare": _ratio(cpu[0], cpu[2]),
+                         "site_latency_p50_us": lat[0], "wire_latency_p50_us": lat[1],
+                         "bare_latency_p50_us": lat[2],
+                         "wire_latency_over_bare": _ratio(lat[1], lat[2])})
+    return rows
 
 
 def _machine() -> str:
@@ -698,6 +759,20 @@ def _print_rt(out: dict[str, Any]) -> None:
         t3.add_row(_sched(c), _path(c), "(teleop case) sleep loop", "", "", "", "", "",
                    f(sl.get("period_jitter_p99_us")), f"{f(sl.get('late_percent'), 2)} %", "")
     con.print(t3)
+    t5 = Table(title="where a site's CPU goes, same run: the bare exchange, the wire exchange "
+                     "(the bare loop + teleopnet's wire format: decode with its checks, encode; "
+                     "no law, no arm), the site; CPU % of one core, latency p50 µs (sender → "
+                     "the peer's key)")
+    for col in ("sched", "path", "end", "bare CPU", "wire CPU", "site CPU", "wire / bare",
+                "site / wire", "site / bare", "bare lat", "wire lat", "site lat"):
+        t5.add_column(col, justify="right")
+    for r in out.get("wire_floor", []):
+        t5.add_row(r["sched"], r["path"], r["end"], f(r["bare_cpu_percent"], 1),
+                   f(r["wire_cpu_percent"], 1), f(r["site_cpu_percent"], 1),
+                   f(r["wire_over_bare"], 2), f(r["site_over_wire"], 2),
+                   f(r["site_over_bare"], 2), f(r["bare_latency_p50_us"]),
+                   f(r["wire_latency_p50_us"]), f(r["site_latency_p50_us"]))
+    con.print(t5)
     t4 = Table(title="issue 10's targets, each against its baseline in the same run")
     for col in ("sched", "path", "what", "value", "baseline", "target", "met"):
         t4.add_column(col, justify="right")

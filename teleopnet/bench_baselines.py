@@ -10,6 +10,11 @@ and Zenoh configuration, and prints ``READY`` then one JSON summary line (CPU fr
   publishes a 60-byte packet (``seq``, the tick's deadline on its clock, padding) with the
   control QoS (express, ``REAL_TIME``, ``DROP``, best effort). Two of them, through a
   ``forwarder`` or directly, stand for remote + local: the ``CPU vs bare exchange`` ratio.
+  With a ``WIRE`` argument it speaks teleopnet's wire format instead: each tick it decodes
+  every received sample with a real ``teleopnet.wire.Decoder`` (the sites' validation and
+  stream checks) and publishes ``teleopnet.wire.encode`` of a packet with the law's fields,
+  and nothing else: no law, no arm, no telemetry. The pair's CPU against the bare pair's is
+  what the wire format alone costs a 1 kHz loop, the floor of any site that speaks it.
 - ``forwarder``: subscribes to both ``exchange`` outputs (callback in Zenoh's receive thread,
   as the proxy), holds each sample for the delay in a heap (a release thread sleeps on a
   condition to the earliest due time; with zero delay it republishes from the callback, as the
@@ -95,9 +100,49 @@ def sleep_main(argv: Sequence[str]) -> int:
     return 0
 
 
+def wire_arg(session: str, sends: Sequence[str], receives: Sequence[str], n: int) -> str:
+    """The ``WIRE`` argument of ``exchange``: what a site of ``session`` sends and receives."""
+    return json.dumps({"session": session, "sends": list(sends), "receives": list(receives),
+                       "n": n})
+
+
+def _wire_tick(name: str, wire: dict[str, Any], rate_hz: float, put: Any, try_recv: Any,
+               count: list[int]) -> Any:
+    """``exchange``'s tick speaking the wire format (module doc): the sites' ``Decoder``
+    (as ``sites/runner.py`` builds it, without a key) and ``encode``."""
+    import numpy as np
+
+    from teleopnet.packet import Packet
+    from teleopnet.wire import Decoder, WireError, encode
+
+    session, n = str(wire["session"]), int(wire["n"])
+    peer = "remote" if name == "local" else "local"
+    dec = Decoder(session=session, expect_side=peer, fields=wire["receives"], n=n,
+                  min_interval_s=0.95 / rate_hz)
+    decode = dec.decode
+    payload = {f: np.zeros(n) for f in wire["sends"]}
+    first = next(iter(payload.values()))
+
+    def tick(k: int, t: float) -> None:
+        s = try_recv()
+        while s is not None:
+            try:
+                decode(s.payload.to_bytes(), t)
+            except WireError:
+                count[1] += 1
+            else:
+                count[0] += 1
+            s = try_recv()
+        first[0] = t  # a value that changes, as a site's state
+        put(encode(Packet(k, t, payload), session, name))
+
+    return tick
+
+
 def exchange_main(argv: Sequence[str]) -> int:
     """``exchange NAME LISTEN|- CONNECT,..|- PUB_KEY SUB_KEY DURATION_S RATE_HZ PHASE_S FIFO
-    WAIT_PEER_S``."""
+    WAIT_PEER_S [WIRE]`` (``WIRE``: :func:`wire_arg`'s JSON; the packets are then
+    teleopnet's wire format, and the summary counts the ``rejected`` ones)."""
     import zenoh
 
     from teleopnet import transport
@@ -106,6 +151,7 @@ def exchange_main(argv: Sequence[str]) -> int:
     name, listen, connect, pub_key, sub_key = argv[:5]
     duration_s, rate_hz, phase_s = float(argv[5]), float(argv[6]), float(argv[7])
     fifo, wait_peer_s = argv[8] == "1", float(argv[9])
+    wire = json.loads(argv[10]) if len(argv) > 10 else None
     set_timer_slack(1)
     stop = _Stop()
     cfg = transport.zenoh_config([] if listen == "-" else [listen],
@@ -113,14 +159,13 @@ def exchange_main(argv: Sequence[str]) -> int:
     zs = transport.open_session(cfg)
     pub = zs.declare_publisher(pub_key, **transport.CONTROL_QOS)
     sub = zs.declare_subscriber(sub_key, zenoh.handlers.RingChannel(64))
-    received = 0
     try:
         t_end = time.monotonic() + wait_peer_s
         while wait_peer_s > 0 and not _matching(pub) and time.monotonic() < t_end:
             time.sleep(0.01)
         print(f"READY {name}", flush=True)
         put, try_recv, pack = pub.put, sub.try_recv, PACKET.pack
-        count = [0]
+        count = [0, 0]  # received (decoded, with WIRE), rejected (WIRE)
 
         def tick(k: int, t: float) -> None:
             s = try_recv()
@@ -130,12 +175,13 @@ def exchange_main(argv: Sequence[str]) -> int:
                 s = try_recv()
             put(pack(k, t))
 
+        if wire is not None:
+            tick = _wire_tick(name, wire, rate_hz, put, try_recv, count)
         out = _clock_loop(duration_s, rate_hz, phase_s, fifo, stop, tick)
-        received = count[0]
     finally:
         transport.close_quietly(sub, pub, zs)
-    print(json.dumps({"kind": "exchange", "name": name, "received": received, **out}),
-          flush=True)
+    print(json.dumps({"kind": "exchange", "name": name, "wire": wire is not None,
+                      "received": count[0], "rejected": count[1], **out}), flush=True)
     return 0
 
 

@@ -54,6 +54,18 @@ def test_bench_rt_reports_every_figure(capsys: pytest.CaptureFixture[str]) -> No
             assert b["forwarder"] is None
         else:  # the forwarder republished what both ends sent
             assert b["forwarder"]["cpu_percent"] > 0 and b["forwarder"]["forwarded"] > 400
+        if c["direct"]:  # and the same pair speaking the wire format: every packet it sent
+            # passed the sites' decoder (none refused), and its latency was probed
+            w = c["wire_baseline"]
+            assert w["wire"] and set(w["exit_codes"].values()) == {0}, w["exit_codes"]
+            for side in ("local", "remote"):
+                e = w["ends"][side]
+                assert e["received"] > 200 and e["rejected"] == 0, (side, e)
+                assert e["cpu_percent"] > 0
+            for name in ("local_to_remote", "remote_to_local"):
+                assert w["latency"][name]["samples"] > 200, (name, w["latency"])
+        else:
+            assert "wire_baseline" not in c
         for sl in (c["sleep_loop"], b["sleep_loop"]):  # the sleep loop beside each (it starts
             # once the case is ready: on a short case it may run well under a second)
             assert sl["ticks"] > 0 and sl["period_jitter_p99_us"] is not None
@@ -64,3 +76,11 @@ def test_bench_rt_reports_every_figure(capsys: pytest.CaptureFixture[str]) -> No
             "local to remote latency p50 / bare p50"} <= whats, whats
     assert all(v["value"] is not None and v["met"] is not None for v in out["verdicts"])
     assert "issue 10's targets" in printed and "bare baselines" in printed
+    # where a site's CPU goes: each end of the direct case against both exchanges
+    floor = out["wire_floor"]
+    assert [(r["path"], r["end"]) for r in floor] == [("direct", "local"), ("direct", "remote")]
+    for r in floor:
+        assert r["wire_over_bare"] > 0 and r["site_over_wire"] > 0, r
+        assert math.isclose(r["site_over_bare"], r["wire_over_bare"] * r["site_over_wire"])
+        assert r["wire_latency_p50_us"] > 0
+    assert "where a site's CPU goes" in printed

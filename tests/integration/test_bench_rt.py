@@ -79,7 +79,17 @@ def test_bench_rt_reports_every_figure(capsys: pytest.CaptureFixture[str]) -> No
     # where a site's CPU goes: each end of the direct case against both exchanges
     floor = out["wire_floor"]
     assert [(r["path"], r["end"]) for r in floor] == [("direct", "local"), ("direct", "remote")]
-    for r in floor:
+    direct = out["cases"][-1]
+    for r in floor:  # each end's figures are its own, in each of the three pairs
+        end = r["end"]
+        to_peer = f"{end}_to_{'remote' if end == 'local' else 'local'}"
+        for pair, cpu, lat in ((direct["baseline"], "bare_cpu_percent", "bare_latency_p50_us"),
+                               (direct["wire_baseline"], "wire_cpu_percent",
+                                "wire_latency_p50_us")):
+            assert r[cpu] == pair["ends"][end]["cpu_percent"], (r, cpu)
+            assert r[lat] == pair["latency"][to_peer]["p50_us"], (r, lat)
+        assert r["site_cpu_percent"] == direct["sites"][end]["cpu_percent"], r
+        assert r["site_latency_p50_us"] == direct["latency"][to_peer]["p50_us"], r
         assert r["wire_over_bare"] > 0 and r["site_over_wire"] > 0, r
         assert math.isclose(r["site_over_bare"], r["wire_over_bare"] * r["site_over_wire"])
         assert r["wire_latency_p50_us"] > 0

@@ -124,7 +124,20 @@ def _drive(session: str, endpoint: str, n_per_dir: int) -> dict[str, list[tuple[
             rem = nxt - time.monotonic()
             if rem > 0:
                 time.sleep(rem)
-        time.sleep(0.2)  # the longest delay is 45 ms: everything due has been released
+        # the longest delay is 45 ms; wait until the releases have stopped coming (a stall of
+        # this machine can hold the last packets in the publisher's queue or the proxy), so
+        # that what the proxy is asked to release has been released before it is stopped
+        time.sleep(0.2)
+        quiet_s, t_end = 0.3, time.monotonic() + 10.0
+        last, t_change = -1, time.monotonic()
+        while time.monotonic() < t_end:
+            with lock:
+                count = len(got["local"]) + len(got["remote"])
+            if count != last:
+                last, t_change = count, time.monotonic()
+            elif time.monotonic() - t_change >= quiet_s:
+                break
+            time.sleep(0.02)
     finally:
         transport.close_quietly(*ents, zs)
     return got
@@ -140,6 +153,7 @@ def test_proxy_impairment_statistics(procs: Procs, tmp_path: Path) -> None:
         "--listen", endpoint, "--seed", "7", "--ground-truth", str(gt_path)])
     n = round(RATE_HZ * DURATION_S)
     got = _drive(session, endpoint, n)
+    t_stop = time.monotonic()  # CLOCK_MONOTONIC: the proxy's ground-truth clock too
     codes = procs.stop()
     assert codes == {"teleop-netem": 0}, proxy.stderr_tail()
     with np.load(gt_path) as f:
@@ -192,7 +206,11 @@ def test_proxy_impairment_statistics(procs: Procs, tmp_path: Path) -> None:
         actual = gt[f"{name}_release_actual"][ok]
         imposed = actual - gt[f"{name}_arrival"][ok]
         err = actual - gt[f"{name}_release_scheduled"][ok]
-        assert np.isfinite(actual).all(), name  # everything due was released
+        # everything due before the proxy was stopped was released (with 0.1 s for a stall)
+        due = gt[f"{name}_release_scheduled"][ok] < t_stop - 0.1
+        assert due.sum() >= 0.99 * ok.sum(), (name, int(due.sum()), int(ok.sum()))
+        assert np.isfinite(actual[due]).all(), (name, int((~np.isfinite(actual[due])).sum()))
+        actual, imposed, err = actual[due], imposed[due], err[due]
         assert np.median(err) <= 1e-3 and np.percentile(err, 99) <= 10e-3, (
             name, np.median(err), np.percentile(err, 99))
         assert err.min() >= -1e-6, name  # never early
@@ -203,7 +221,7 @@ def test_proxy_impairment_statistics(procs: Procs, tmp_path: Path) -> None:
         rx = got[dst]
         assert rx, name
         t_first = min(t for _, t in rx)
-        seqs = gt[f"{name}_seq"][ok][actual > t_first + 0.01]
+        seqs = gt[f"{name}_seq"][ok][due][actual > t_first + 0.01]
         missing = set(seqs.tolist()) - {s for s, _ in rx}
         # at 6 000 packets/s the proxy's transmit queue (16 batches: ~3 ms of traffic) can
         # overflow while this loaded machine stalls its Zenoh thread (measured: 0–27 packets

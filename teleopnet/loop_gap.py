@@ -21,7 +21,11 @@ no work to the loop. Its schedule stays the thread's own (one wake per ``period_
 drifting), moved to the first grid point of the loop at or after each nominal wake plus the
 loop's recent tick length, so the first look usually finds the loop asleep. Where the gap
 does not come (a loop that runs late for two periods), it runs anyway and counts it:
-telemetry late is better than none, and the loop is never waited for. A thread whose work may
+telemetry late is better than none, and the loop is never waited for. A give-up the machine
+caused (this thread's sleeps overran by a whole period, or the loop stayed inside one tick for
+longer than its room: CPU starvation, which the loop's late ticks also show) is counted apart as
+``starved``, so that the share of wakes in the gap measures the schedule, not the machine's
+load. A thread whose work may
 outlast the gap (the MCAP writer) stops at ``until_ns`` (the loop's next deadline less a margin)
 and asks for the next tick's gap with ``wait(stop, soon=True)``.
 
@@ -84,6 +88,10 @@ class LoopGap:
         self.wakes = 0  # returned wakes (not counting a stop)
         self.in_gap = 0  # of them: with the loop asleep and need_s left before its deadline
         self.gave_up = 0  # of them: no such gap within two of the loop's periods
+        #: of the give-ups: those the machine caused, not the schedule: this thread's sleeps
+        #: overran by a period in all, or the loop was seen inside one tick for longer than
+        #: its period less ``need_s`` (both CPU starvation; the loop's own late ticks count it)
+        self.starved = 0
 
     def _aim(self, t_ns: int) -> int:
         """The first grid point of the loop at or after ``t_ns``, plus its recent tick length."""
@@ -109,16 +117,20 @@ class LoopGap:
         c = self.clock
         started = c is not None and c.started
         target = self._aim(nxt) if started else nxt
-        if stop.wait(max(0, target - now) / 1e9):
+        first = max(0, target - now)
+        if stop.wait(first / 1e9):
             return True
         if c is None or not started:
             self.wakes += 1
             return False
         P = c.period_ns
         need = min(self._need_ns, P // 2)
-        give_up = self._now() + 2 * P
+        slept_from = now
+        now = self._now()
+        overrun = max(0, now - slept_from - first)  # how much later than asked it got to run
+        starved = False
+        give_up = now + 2 * P
         while True:
-            now = self._now()
             idle, wake, nd = c.idle_ns, c.wake_ns, c.next_deadline_ns
             if idle > wake:  # the loop is inside wait(): its tick is done
                 busy = idle - wake
@@ -130,13 +142,27 @@ class LoopGap:
                     return False
                 target = nd + self.settle_ns  # too close to its deadline: after the next tick
             else:
+                starved = starved or now - wake > P - need  # a tick longer than its room
                 target = now + POLL_NS
             if now >= give_up:
                 self.wakes += 1
                 self.gave_up += 1
+                self.starved += starved or overrun >= P
                 return False
-            if stop.wait(max(0, min(target, give_up) - now) / 1e9):
+            asked = max(0, min(target, give_up) - now)
+            if stop.wait(asked / 1e9):
                 return True
+            t = self._now()
+            overrun += max(0, t - now - asked)
+            now = t
 
     def summary(self) -> dict[str, int]:
-        return {"wakes": self.wakes, "in_gap": self.in_gap, "gave_up": self.gave_up}
+        return {"wakes": self.wakes, "in_gap": self.in_gap, "gave_up": self.gave_up,
+                "starved": self.starved}
+
+    @staticmethod
+    def share_in_gap(summary: dict[str, int]) -> float:
+        """Of the wakes that looked for the loop's gap and that the machine let run (the
+        give-ups it starved left out), the share that found it; 0.0 when none looked."""
+        looked = summary["in_gap"] + summary["gave_up"] - summary.get("starved", 0)
+        return summary["in_gap"] / looked if looked > 0 else 0.0

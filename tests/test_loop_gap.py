@@ -86,7 +86,7 @@ def test_every_wake_is_in_the_gap_after_a_tick(busy_us: int) -> None:
         assert loop.asleep(), "woke while the loop was inside a tick"
         assert loop.next_deadline_ns - loop.now >= 400_000, "too close to the loop's deadline"
         wakes.append(loop.now)
-    assert gap.in_gap == gap.wakes == 200 and gap.gave_up == 0
+    assert gap.in_gap == gap.wakes == 200 and gap.gave_up == gap.starved == 0
     # the thread's own schedule: the k-th wake within one loop period (+ the tick) of k × 25 ms
     for k, w in enumerate(wakes, 1):
         assert 0 <= w - (start + k * 25 * P) <= P + busy_us * 1000 + 100_000, k
@@ -113,6 +113,40 @@ def test_a_loop_that_never_idles_is_not_waited_for() -> None:
     _wakes(loop, gap, 10, max_waits=10_000)  # a gap waited for forever: "stopped", fails
     assert gap.gave_up == 10 and gap.in_gap == 0
     assert loop.now - before <= 10 * 25 * P + 3 * P  # ≤ 2 periods of looking, each time
+    # the loop stayed inside ticks longer than their room: the machine's, not the schedule's
+    assert gap.starved == 10 and LoopGap.share_in_gap(gap.summary()) == 0.0
+
+
+class OverrunStop(FakeStop):
+    """A thread the machine runs late: each of its sleeps ends ``extra_ns`` after it should."""
+
+    extra_ns = 0
+
+    def wait(self, timeout: float) -> bool:
+        self.loop.now += self.extra_ns
+        return super().wait(timeout)
+
+
+def test_give_ups_are_counted_starved_only_when_the_machine_caused_them() -> None:
+    # a loop that leaves 490 µs after 490 µs ticks, a thread that needs 500 µs: the gap is
+    # always too short (the schedule's limit) and never starved by the machine...
+    loop = FakeLoop(busy_ns=490_000)
+    gap = LoopGap(loop, 0.025, need_s=5e-4, clock_ns=loop)
+    _wakes(loop, gap, 10)
+    assert gap.gave_up == 10 and gap.starved == 0 and gap.in_gap == 0
+    # ...unless this thread's sleeps overran by a period in all
+    loop2 = FakeLoop(busy_ns=490_000)
+    gap2 = LoopGap(loop2, 0.025, need_s=5e-4, clock_ns=loop2)
+    stop = OverrunStop(loop2)
+    stop.extra_ns = 400_000
+    for _ in range(10):
+        assert not gap2.wait(stop)  # type: ignore[arg-type]
+    assert gap2.gave_up == gap2.starved == 10
+
+
+def test_the_share_in_gap_leaves_out_the_starved_wakes() -> None:
+    assert LoopGap.share_in_gap({"wakes": 12, "in_gap": 6, "gave_up": 4, "starved": 2}) == 0.75
+    assert LoopGap.share_in_gap({"wakes": 3, "in_gap": 0, "gave_up": 0, "starved": 0}) == 0.0
 
 
 def test_a_gap_too_short_before_the_deadline_waits_for_the_next_tick() -> None:

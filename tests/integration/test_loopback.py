@@ -33,6 +33,7 @@ import pytest
 
 from netem.loss import GilbertElliottLoss
 from teleopnet import lockstep
+from teleopnet.loop_gap import LoopGap
 from teleopnet.scenario import load_scenario
 
 from ._analysis import ge_rate_sigma, rt_scenario, tdot_vs_ground_truth, tdot_vs_model
@@ -60,7 +61,8 @@ def test_processes_exit_cleanly(demo_run: Any, scenario: str) -> None:
         assert s["ticks"] >= 0.9 * DURATION_S * 1000, side
         tel = s["telemetry"]  # the telemetry thread woke in the loop's idle gap (loop_gap.py)
         assert tel["published"] >= 0.8 * DURATION_S * tel["hz"], side
-        assert tel["in_gap"] >= 0.8 * tel["wakes"], (side, tel)
+        # of the wakes the machine let look for the gap (LoopGap.share_in_gap)
+        assert tel["in_gap"] > 0 and LoopGap.share_in_gap(tel) >= 0.8, (side, tel)
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)

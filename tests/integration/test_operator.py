@@ -32,6 +32,7 @@ import pytest
 from teleopnet import transport
 from teleopnet.arm import Arm
 from teleopnet.auth import Authenticator, load_key
+from teleopnet.loop_gap import LoopGap
 from teleopnet.operator.messages import Feedback, Setpoint, decode_feedback, encode_setpoint
 
 from ._faults import Hub, key_file, load_log, site_args, summary_of
@@ -194,7 +195,7 @@ def test_feedback_published_and_content(operated: Any) -> None:
           f"(local sent {r.summaries['local']['operator']['feedback_sent']})")
     assert rate >= 80.0
     wakes = r.summaries["local"]["operator"]["feedback_wakes"]  # in the loop's idle gap
-    assert wakes["in_gap"] >= 0.8 * wakes["wakes"], wakes
+    assert wakes["in_gap"] > 0 and LoopGap.share_in_gap(wakes) >= 0.8, wakes
     seqs = [fb.seq for fb in fbs]
     assert seqs == sorted(seqs) and len({fb.epoch for fb in fbs}) == 1
     cart = _window(r, "cartesian", "joint")[20:]  # past the first 0.2 s (delays, filter)

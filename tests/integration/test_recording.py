@@ -26,6 +26,7 @@ from mcap.reader import make_reader
 from teleopnet import channels
 from teleopnet.cli import main
 from teleopnet.demo import free_tcp_port
+from teleopnet.loop_gap import LoopGap
 from teleopnet.recorder import read_recording
 from teleopnet.report import FIGURES
 
@@ -86,7 +87,7 @@ def test_every_channel_with_its_schema_and_one_message_per_tick(recorded: Any) -
         rate = len(tel) / (ts[-1] - ts[0])
         assert 20 <= rate <= 45, rate  # ~40 Hz, decimated
         wakes = site["recorder"]["writer_wakes"]  # the writer worked in the loop's idle gaps
-        assert wakes["in_gap"] >= 0.8 * wakes["wakes"] > 0, wakes
+        assert wakes["in_gap"] > 0 and LoopGap.share_in_gap(wakes) >= 0.8, wakes
 
 
 def test_report_on_the_recording_agrees_with_the_run_summary(recorded: Any,

@@ -161,9 +161,37 @@ class BuildExt(build_ext):  # type: ignore[misc]
         super().build_extension(ext)  # raises if it failed (an optional one is then skipped)
         self._built.add(ext.name)
 
+    def _up_to_date(self) -> bool:
+        """An in-place build (``pip install -e .`` again, e.g. the quickstart's second line
+        after its first) whose every extension is in the tree already, built from the sources
+        as they are now (the manifests' sha256): nothing to compile. Every build input besides
+        the sources is pinned in [build-system] (NumPy's C API is stable across 2.x)."""
+        if not self.inplace or not self.extensions:
+            return False
+        root = Path(self.get_ext_fullpath(GROUP + "__mypyc")).parent
+        try:
+            compiled = json.loads((root / MANIFEST_NAME).read_text())["sources"]
+            twins = json.loads((root / TWINS_MANIFEST_NAME).read_text())
+        except (OSError, ValueError, KeyError, TypeError):
+            return False
+        mypyc_names = {e.name for e in self._mypyc}
+        for ext in self.extensions:
+            if not Path(self.get_ext_fullpath(ext.name)).is_file():
+                return False
+            if ext.name in TWINS and twins.get(ext.name) != {TWINS[ext.name]:
+                                                             _sha256(TWINS[ext.name])}:
+                return False
+            if ext.name not in TWINS and ext.name not in mypyc_names:
+                return False  # an extension this check does not know
+        return bool(self._mypyc) and compiled == {path: _sha256(path) for path in COMPILED}
+
     def run(self) -> None:
         self._built: set[str] = set()
         mypyc = self._mypyc
+        if self._up_to_date():
+            print("teleopnet: the compiled parts are up to date with their sources, not "
+                  "rebuilt", file=sys.stderr)
+            return
         super().run()
         manifest = Path(self.get_ext_fullpath(GROUP + "__mypyc")).parent / MANIFEST_NAME
         built = bool(mypyc) and all(e.name in self._built for e in mypyc)

@@ -61,7 +61,7 @@ def test_bench_sim_table_fits_80_columns() -> None:
 
 
 def test_loop_gap_bench_runs_both_schedules_with_the_real_telemetry() -> None:
-    """tests/bench/bench_loop_gap.py (the README's collision counts): both schedules ran a
+    """tests/bench/bench_loop_gap.py (docs/performance.md's collision counts): both schedules ran a
     round with the site's telemetry thread publishing, and the gap round reports its holds."""
     r = subprocess.run([sys.executable, "tests/bench/bench_loop_gap.py", "--rounds", "1",
                         "--seconds", "1"], capture_output=True, text=True, timeout=120)
@@ -75,8 +75,8 @@ def test_loop_gap_bench_runs_both_schedules_with_the_real_telemetry() -> None:
 
 
 def test_wake_cost_bench_runs_every_mode_on_fresh_packets() -> None:
-    """tests/bench/bench_wake_cost.py (the README's in-loop costs): every mode ran, each part's
-    site received every packet it was given (none ignored as a replay or as old)."""
+    """tests/bench/bench_wake_cost.py (docs/performance.md's in-loop costs): every mode ran, each
+    part's site received every packet it was given (none ignored as a replay or as old)."""
     r = subprocess.run([sys.executable, "tests/bench/bench_wake_cost.py", "--ticks", "30",
                         "--rounds", "1", "planar2", "scattering-tracking-vtd"],
                        capture_output=True, text=True, timeout=120)

@@ -80,11 +80,13 @@ def test_bad_scenario_file_is_one_line(tmp_path: Path) -> None:
 
 
 def readme_commands() -> list[str]:
-    """Every `$ teleop ...` line of the README's ```console blocks."""
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    """Every `$ teleop ...` line of the ```console blocks of the README and of docs/*.md: every
+    README example and every doc example is run by a test."""
     cmds: list[str] = []
-    for block in re.findall(r"```console\n(.*?)```", text, flags=re.S):
-        cmds += [ln[2:].strip() for ln in block.splitlines() if ln.startswith("$ teleop ")]
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = page.read_text(encoding="utf-8")
+        for block in re.findall(r"```console\n(.*?)```", text, flags=re.S):
+            cmds += [ln[2:].strip() for ln in block.splitlines() if ln.startswith("$ teleop ")]
     return cmds
 
 

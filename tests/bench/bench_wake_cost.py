@@ -9,8 +9,8 @@ per tick (``time.process_time``), the extra over the baseline of the same round,
 cost (the minimum over rounds of back-to-back calls' thread time, as
 ``bench_tick_breakdown.py``) and the ratio of the two, plus page faults and context switches per
 tick (``getrusage``). On this project's VM a part costs several times its warm cost in the loop
-(README, "The scattering ports in C"): the work of a tick that wakes from sleep runs on cold
-caches.
+(docs/performance.md, "Why a tick costs more in the loop than warm"): the work of a tick that
+wakes from sleep runs on cold caches.
 """
 
 from __future__ import annotations

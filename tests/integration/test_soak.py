@@ -1,11 +1,11 @@
 """``teleop bench soak`` (issue 13, part 2): the demo pair with recording and the dashboard,
 watched for slow failures. CI runs the 2-minute case the issue asks for (the 60-minute figures
-are in the README), asserting the relations that must hold whatever the length: no fd growth, a
-bounded RSS growth after the warm-up, every grid point of each site's tick grid accounted for,
-every packet sent accounted for exactly per direction (``sent = before the receiver's first +
-delivered + rejected − uncounted + missing + after its newest``, from the sender's count and the
-receiver's sequence accounting), the proxy's counters consistent (no residual below zero), the
-recordings' size as predicted from their rate."""
+are in docs/reliability.md), asserting the relations that must hold whatever the length: no fd
+growth, a bounded RSS growth after the warm-up, every grid point of each site's tick grid
+accounted for, every packet sent accounted for exactly per direction (``sent = before the
+receiver's first + delivered + rejected − uncounted + missing + after its newest``, from the
+sender's count and the receiver's sequence accounting), the proxy's counters consistent (no
+residual below zero), the recordings' size as predicted from their rate."""
 
 from __future__ import annotations
 

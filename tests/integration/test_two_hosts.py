@@ -1,6 +1,7 @@
 """Two hosts: ``teleop-remote`` in one network namespace and ``teleop-local`` in another,
 joined by a veth pair (a private 10.213.x.0/24), with and without ``teleop-netem`` (the proxy
-runs on the local's "host"). This is the README's two-host recipe::
+runs on the local's "host"). This is the two-host recipe of the README's "Running the sites
+yourself" section::
 
     remote host:  teleop-remote --listen tcp/0.0.0.0:PORT [--direct]
     local host:   teleop-local  --connect tcp/REMOTE:PORT [--direct]

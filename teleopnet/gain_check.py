@@ -145,7 +145,7 @@ def format_report(rep: dict[str, Any]) -> str:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from teleopnet.laws import REGISTRY
+    from teleopnet.laws.registry import available
     from teleopnet.scenario import load_scenario
 
     if args.all and args.controller:
@@ -153,7 +153,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     if args.all and args.gain:
         raise ConfigError("--gain applies to one law: use it with --controller NAME, not --all")
     if args.all:
-        names = list(REGISTRY)
+        names = list(available())  # built-in and entry-point laws
     elif args.controller:
         names = [args.controller]
     else:

@@ -1,8 +1,12 @@
-"""The registry of control laws: one module per law, registered by its tutorial name."""
+"""The registry of control laws: one module per law, registered by its tutorial name.
+
+``REGISTRY`` holds the built-in laws. :func:`get_law` also resolves ``module:Class`` and the laws
+other distributions declare in the ``teleopnet.laws`` entry point group (``registry``;
+docs/adding-a-law.md)."""
 
 from __future__ import annotations
 
-from teleopnet.errors import ConfigError
+from teleopnet.laws import registry
 from teleopnet.laws.adaptive import Adaptive
 from teleopnet.laws.adaptive_r_sync import AdaptiveRSync
 from teleopnet.laws.adaptive_scattering import AdaptiveScattering
@@ -40,14 +44,13 @@ REGISTRY: dict[str, type[Law]] = {
 }
 
 
+registry.set_builtins(REGISTRY)
+
+
 def get_law(name: str) -> type[Law]:
-    """The law registered under ``name``, or a one-line error listing the names."""
-    try:
-        return REGISTRY[name]
-    except KeyError:
-        raise ConfigError(
-            f"unknown controller {name!r}; choose one of: {', '.join(REGISTRY)}"
-        ) from None
+    """The law ``name`` names: a built-in law, ``module:Class``, or an entry point of the
+    ``teleopnet.laws`` group; a one-line ConfigError listing the names otherwise."""
+    return registry.resolve(name)
 
 
 __all__ = ["REGISTRY", "Law", "get_law"]

@@ -52,6 +52,8 @@ def run_point(sc: Scenario, job: PointJob) -> dict[str, Any]:
         row.update(condition_columns(res.conditions))
         row.update(flatten(res.metrics))
         row["seed"] = job.seed
+        if "controller" in job.point:  # the axis value as given (module:Class, not law.name)
+            row["controller"] = job.point["controller"]
         row.update(speed_peak_last_s=_finite(last), speed_peak_prev_s=_finite(prev))
     except TeleopError as e:
         row.update(outcome="error", stable=None, passive=None, error=_one_line(str(e)))

@@ -49,10 +49,12 @@ RATE_HZ_RANGE = (10.0, 20000.0)
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line on stderr and exit status 2."""
+    """An ArgumentParser whose errors are one line on stderr and exit status 2:
+    ``<prog>: error: <message> (see <prog> --help)`` (no usage block). Its subparsers
+    (``add_subparsers``) are of this class too."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def finite_float(text: str) -> float:

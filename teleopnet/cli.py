@@ -12,18 +12,23 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from teleopnet.argtypes import nonneg_int, sim_seconds, soak_minutes
+from teleopnet.argtypes import OneLineParser, nonneg_int, sim_seconds, soak_minutes
 from teleopnet.errors import TeleopError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="teleop",
         description="Passivity-based bilateral teleoperation: laws, simulator and runtime.",
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    sub.add_parser("controllers", help="list the registered control laws")
+    c = sub.add_parser("controllers", help="list the control laws and where each comes from",
+                       description="List the built-in laws, the laws installed distributions "
+                                   "declare (entry point group teleopnet.laws) and any "
+                                   "module:Class given, each with where it comes from.")
+    c.add_argument("spec", nargs="*", metavar="MODULE:CLASS",
+                   help="also load and list these laws (checks that they resolve)")
     sub.add_parser("scenarios", help="list the shipped scenarios")
 
     s = sub.add_parser("sim", help="run a scenario in the deterministic lockstep simulator")
@@ -113,11 +118,16 @@ def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentP
 
 
 def cmd_controllers(args: argparse.Namespace) -> int:
-    from teleopnet.laws import REGISTRY
+    from teleopnet.laws.registry import available, resolve_source
 
-    width = max(len(n) for n in REGISTRY)
-    for name, law in REGISTRY.items():
-        print(f"{name:<{width}}  {law.proposition:<20}  {law.summary}")
+    for spec in getattr(args, "spec", None) or []:
+        resolve_source(spec)  # a bad one: its one-line error
+    laws = available()
+    width = max(len(n) for n in laws)
+    ow = max(len(s.origin) for s in laws.values())
+    for name, src in laws.items():
+        law = src.law
+        print(f"{name:<{width}}  {src.origin:<{ow}}  {law.proposition:<20}  {law.summary}")
     return 0
 
 

@@ -502,7 +502,7 @@ SITE_KEYS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p5
              "received", "rejected", "rejected_by_reason", "rx_seq", "ignored_old",
              "waves_lost_ticks", "waves_scaled_ticks", "wave_loss", "wave_loss_source",
              "sched_fifo", "fault", "coupled", "t0_mono_ns", "last_deadline_ns", "rate_hz",
-             "telemetry", "recorder")
+             "telemetry", "recorder", "operator")
 
 
 def analyze(local_log: Path, remote_log: Path, ground_truth: Path | None,
@@ -652,9 +652,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     d.add_argument("--view", action="store_true",
                    help="also start the operator station (teleop view) and print its URL; "
                         "runs until Ctrl-C unless --duration is given")
-    d.add_argument("--view-port", type=tcp_port, default=8080, metavar="PORT",
-                   help="port of the station's page with --view (default: 8080 or the next "
-                        "free one)")
+    d.add_argument("--view-port", type=tcp_port, default=None, metavar="PORT",
+                   help="port of the station's page with --view; in use: an error (default: "
+                        "8080, or the next free one when 8080 is taken; 0: any free)")
     d.set_defaults(func=cmd_demo)
     return d
 
@@ -665,6 +665,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise ConfigError(f"--seed {args.seed}: must be >= 0")
     if args.scenario is None:  # the station's scenario is one whose hand is the operator
         args.scenario = "operate" if args.view else "push-release"
+    if args.view and args.view_port is not None:  # asked for: free, or one line before we start
+        from teleopnet.station.live import check_port
+
+        check_port(VIEW_HOST, args.view_port, "--view-port")
     o = DemoOptions(scenario=args.scenario, controller=args.controller, arm=args.arm,
                     duration_s=args.duration, session=args.session, listen=args.listen,
                     connect=args.connect, zenoh_config=args.zenoh_config,
@@ -760,6 +764,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+#: the address the station of ``--view`` serves its page on (teleop view's default)
+VIEW_HOST = "127.0.0.1"
+
 #: the signals that stop a demo cleanly (with its summary)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -798,7 +805,8 @@ class _ViewChild(_DashChild):
     """``teleop view`` beside the demo's processes (``--view``): it prints its URL on the
     demo's stdout; its own process, stopped with the demo."""
 
-    def __init__(self, session: str, scenario: str, port: int, to_stderr: bool = False) -> None:
+    def __init__(self, session: str, scenario: str, port: int | None,
+                 to_stderr: bool = False) -> None:
         super().__init__(session)
         self.scenario = scenario
         self.port = port
@@ -808,7 +816,8 @@ class _ViewChild(_DashChild):
         self.popen = subprocess.Popen(
             [sys.executable, "-m", "teleopnet.station.cli", "--session", self.session,
              "--connect", _connectable(endpoint), "--scenario", self.scenario,
-             "--port", str(self.port)], preexec_fn=_die_with_parent,
+             *([] if self.port is None else ["--port", str(self.port)]),
+             "--host", VIEW_HOST], preexec_fn=_die_with_parent,
             stdin=subprocess.DEVNULL, stdout=sys.stderr if self.to_stderr else None)
 
 
@@ -850,9 +859,12 @@ def _print_summary(console: Any, s: dict[str, Any]) -> None:
                   f(v["rejected"]), f(v.get("one_way_delay_p50_ms")),
                   f(v.get("one_way_delay_p99_ms")), f(v.get("tdot_rms_error"), 3))
     console.print(c)
+    e_min = s.get("channel_energy_min")
+    energy = ("n/a (no wave channel)" if s.get("has_channel_energy") is False
+              else "—" if e_min is None else f"{f(e_min)} J")
     console.print(f"final position error {f(s['final_position_error'])} rad, RMS "
-                  f"{f(s['rms_position_error'])} rad, min channel energy "
-                  f"{f(s['channel_energy_min'])} J", overflow="fold")
+                  f"{f(s['rms_position_error'])} rad", overflow="fold")
+    console.print(f"min channel energy {energy}", overflow="fold")
     sides = s["sites"]
     modes = {v.get("wave_loss") for v in sides.values()}
     if s.get("has_channel_energy") and len(modes) == 1 and None not in modes:
@@ -865,11 +877,33 @@ def _print_summary(console: Any, s: dict[str, Any]) -> None:
         console.print(f"  {' / '.join(sides)}: {lost} ticks past the wave hold, {scaled} "
                       "scaled down", overflow="fold")
     console.print(f"proxy CPU {f((s.get('proxy') or {}).get('cpu_percent'), 3)} %")
+    for line in _legend(s):
+        console.print(line, overflow="fold", style="dim")
+
+
+def _late_share(v: dict[str, Any]) -> str:
+    """The share of a site's ticks that woke > 1 ms late, in %."""
+    ticks, late = v.get("ticks"), v.get("late_ticks")
+    if not ticks or late is None:
+        return "—"
+    pct = 100.0 * late / ticks
+    return f"{pct:.1f} %" if pct >= 1 else f"{pct:.2f} %"
+
+
+def _legend(s: dict[str, Any]) -> list[str]:
+    """The three lines under the summary: what the figures a first reader asks about count
+    (each fits 80 columns)."""
+    late = ", ".join(f"{side} {_late_share(v)}" for side, v in s["sites"].items())
+    return ["delivered < sent, 0 dropped: in flight at stop, or sent before the peer was up",
+            "Ṫ RMS error: the receiver's Ṫ estimate vs the imposed delay's Ṫ, after 1 s",
+            f"late: ticks that woke > 1 ms after their deadline: {late}"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m teleopnet.demo``: the demo without the ``teleop`` command."""
-    p = argparse.ArgumentParser(prog="teleop")
+    from teleopnet.argtypes import OneLineParser
+
+    p = OneLineParser(prog="teleop")
     sub = p.add_subparsers(dest="command", required=True)
     add_parser(sub)
     args = p.parse_args(["demo", *(argv if argv is not None else sys.argv[1:])])

@@ -18,7 +18,9 @@ Output (``--out DIR``), PNG figures rendered headless (matplotlib Agg):
 
 and ``metrics.json``: per run the metric names of ``teleop sim --json`` (those a recording
 determines; the others are null) plus per-site tick counts and loop statistics from the
-recorded exit summaries.
+recorded exit summaries. Its ``packets`` count as ``teleop demo``'s channel table does
+(:func:`packet_counts`: ``sent`` by the sender, ``delivered`` accepted by the receiver) and add
+the proxy's own ``proxy_received`` / ``proxy_released``.
 """
 
 from __future__ import annotations
@@ -37,7 +39,8 @@ from teleopnet.errors import ConfigError
 from teleopnet.metrics import align_on_local, finite_or_none, tracking_metrics
 from teleopnet.recorder import Recording, read_recording
 
-__all__ = ["Run", "add_parser", "cmd_report", "compute_metrics", "load_runs", "write_report"]
+__all__ = ["Run", "add_parser", "cmd_report", "compute_metrics", "load_runs", "packet_counts",
+           "write_report"]
 
 WARMUP_S = 1.0
 MAX_PLOT_POINTS = 4000
@@ -267,10 +270,29 @@ def compute_metrics(run: Run) -> dict[str, Any]:
     if errs:
         e = np.concatenate(errs)
         m["tdot_rms_error"] = finite_or_none(np.sqrt(np.nanmean(e**2)))
-    if run.proxy_summary:
-        m["packets"] = {k: {x: v.get(x) for x in ("sent", "dropped", "duplicated", "delivered")}
-                        for k, v in (run.proxy_summary.get("directions") or {}).items()}
+    m["packets"] = packet_counts(run)
     return m
+
+
+def packet_counts(run: Run) -> dict[str, dict[str, Any]]:
+    """Per direction, the packets as ``teleop demo``'s channel table counts them (the same
+    numbers for the same run): ``sent`` by the sender and ``delivered`` (accepted) by the
+    receiver, from the sites' recorded exit summaries; ``dropped`` and ``duplicated`` by the
+    proxy's impairment. The proxy's own counts are ``proxy_received`` (what reached it: not
+    what the sender sent before the proxy was up) and ``proxy_released``."""
+    dirs = (run.proxy_summary or {}).get("directions") or {}
+    out: dict[str, dict[str, Any]] = {}
+    for name, src, dst in (("local_to_remote", "local", "remote"),
+                           ("remote_to_local", "remote", "local")):
+        pd = dirs.get(name) or {}
+        ssum = (run.sides[src].summary or {}) if src in run.sides else {}
+        dsum = (run.sides[dst].summary or {}) if dst in run.sides else {}
+        if not pd and ssum.get("sent") is None and dsum.get("received") is None:
+            continue  # (a teleop sim recording: its packets are in the sim's own metrics)
+        out[name] = {"sent": ssum.get("sent"), "delivered": dsum.get("received"),
+                     "dropped": pd.get("dropped"), "duplicated": pd.get("duplicated"),
+                     "proxy_received": pd.get("sent"), "proxy_released": pd.get("delivered")}
+    return out
 
 
 # -- figures --------------------------------------------------------------------------------

@@ -156,10 +156,61 @@ def test_bounds(tmp_path: Path, module: str, argv: list[str], needle: str) -> No
     assert "override" not in line
 
 
-def test_demo_unknown_flag_prints_the_demo_usage(tmp_path: Path) -> None:
+def test_demo_unknown_flag_names_the_demo_help(tmp_path: Path) -> None:
     out = run("demo", "--bogus", tmp=tmp_path)
     one_line_error(out, "teleop demo: error: unrecognized arguments: --bogus", tmp_path)
-    assert out.stderr.startswith("usage: teleop demo")
+    assert out.stderr == ("teleop demo: error: unrecognized arguments: --bogus "
+                          "(see teleop demo --help)\n")
+
+
+# -- every console script: a bad flag value is one line, no usage block (issue 22) ------------
+
+#: per console script (pyproject's [project.scripts]): a bad value of one of its flags
+BAD_FLAG = {
+    "teleop": (["demo", "--delay-ms", "-5"], "teleop demo"),
+    "teleop-local": (["--telemetry-hz", "-1"], "teleop-local"),
+    "teleop-remote": (["--rate-hz", "1e9"], "teleop-remote"),
+    "teleop-netem": (["--delay-ms", "-5"], "teleop-netem"),
+    "teleop-dash": (["--refresh-hz", "x"], "teleop-dash"),
+    "teleop-view": (["--port", "x"], "teleop-view"),
+}
+
+
+def _console_scripts() -> dict[str, str]:
+    import tomllib
+
+    with (ROOT / "pyproject.toml").open("rb") as f:
+        return dict(tomllib.load(f)["project"]["scripts"])
+
+
+def test_every_console_script_has_a_bad_flag_case() -> None:
+    assert set(_console_scripts()) == set(BAD_FLAG)
+
+
+@pytest.mark.parametrize("script", sorted(BAD_FLAG))
+def test_bad_flag_value_is_one_line_naming_help(tmp_path: Path, script: str) -> None:
+    """The console script's own entry point (``module:function`` as pip installs it): exactly one
+    stderr line, ``<prog>: error: <message> (see <prog> --help)``, exit status 2."""
+    module, func = _console_scripts()[script].split(":")
+    argv, prog = BAD_FLAG[script]
+    code = f"import sys; from {module} import {func}; sys.exit({func}())"
+    out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path, stdin=subprocess.DEVNULL)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.splitlines()
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith(f"{prog}: error: argument {argv[-2]}"), lines[0]
+    assert lines[0].endswith(f"(see {prog} --help)"), lines[0]
+
+
+def test_teleop_subcommand_errors_name_the_subcommand_help(tmp_path: Path) -> None:
+    for argv, prog in ((["sim", "--duration", "-1"], "teleop sim"),
+                       (["view", "--port", "99999"], "teleop view"),
+                       (["bogus"], "teleop")):
+        out = run(*argv, tmp=tmp_path)
+        assert out.returncode == 2 and len(out.stderr.splitlines()) == 1, out.stderr
+        assert out.stderr.startswith(f"{prog}: error: ") and \
+            out.stderr.rstrip().endswith(f"(see {prog} --help)"), out.stderr
 
 
 # -- scenario and arm values ------------------------------------------------------------------
@@ -270,3 +321,88 @@ def test_demo_summary_says_what_the_sites_did_with_lost_waves() -> None:
     assert "17 / 23" in out and "4 / 6" in out
     assert max(len(ln) for ln in out.splitlines()) <= 80
     assert "lost waves" not in text(False)
+
+
+# -- the summary's legend, and what the demo and the report count (issue 22) ------------------
+
+def _summary(has_E: bool, energy: float | None) -> dict[str, object]:
+    site = {"ticks": 8000, "late_ticks": 43, "skipped_ticks": 0, "period_jitter_p50_us": 18.0,
+            "period_jitter_p99_us": 600.0, "period_jitter_max_us": 5000.0, "cpu_percent": 35.0}
+    ch = {"sent": 5807, "delivered": 5400, "dropped": 0, "rejected": 0,
+          "one_way_delay_p50_ms": 100.5, "one_way_delay_p99_ms": 102.5, "tdot_rms_error": 0.005}
+    return {"controller": "pd+d", "scenario": "push-release", "session": "demo",
+            "sites": {"local": site, "remote": {**site, "ticks": 10000, "late_ticks": 2500}},
+            "channel": {"local_to_remote": ch, "remote_to_local": ch},
+            "final_position_error": 0.001, "rms_position_error": 0.1,
+            "channel_energy_min": energy, "has_channel_energy": has_E,
+            "proxy": {"cpu_percent": 40.0}}
+
+
+def _printed(s: dict[str, object]) -> list[str]:
+    from rich.console import Console
+
+    from teleopnet.demo import _print_summary
+
+    buf = io.StringIO()
+    _print_summary(Console(file=buf, width=80), s)
+    return buf.getvalue().splitlines()
+
+
+def test_demo_summary_ends_with_a_three_line_legend() -> None:
+    lines = _printed(_summary(False, None))
+    assert max(len(ln) for ln in lines) <= 80
+    legend = lines[-3:]
+    assert legend[0].startswith("delivered < sent, 0 dropped:")
+    assert "in flight at stop" in legend[0] and "before the peer was up" in legend[0]
+    assert legend[1].startswith("Ṫ RMS error:") and "estimate" in legend[1]
+    # the share of ticks > 1 ms late, per site: 43 of 8000, 2500 of 10000
+    assert legend[2].startswith("late: ticks that woke > 1 ms after their deadline")
+    assert legend[2].endswith("local 0.54 %, remote 25.0 %"), legend[2]
+
+
+def test_min_channel_energy_of_a_law_without_waves_is_na() -> None:
+    text = "\n".join(_printed(_summary(False, None)))
+    assert "min channel energy n/a (no wave channel)" in text
+    assert "— J" not in text
+    wave = "\n".join(_printed(_summary(True, -0.0123)))
+    assert "min channel energy -0.0123 J" in wave and "n/a" not in wave
+
+
+def test_demo_json_keeps_the_local_operator_block(tmp_path: Path) -> None:
+    from teleopnet.demo import analyze
+
+    op = {"setpoints": 120, "rejected": 0, "engaged_s": 3.5}
+    out = analyze(tmp_path / "no.npz", tmp_path / "no.npz", None,
+                  {"teleop-local": {"ticks": 10, "sent": 10, "operator": op},
+                   "teleop-remote": {"ticks": 12, "sent": 12}}, None, False)
+    assert out["sites"]["local"]["operator"] == op
+    assert out["sites"]["remote"]["operator"] is None
+
+
+def test_report_counts_packets_as_the_demo_does(tmp_path: Path) -> None:
+    """The same run's exit summaries: the report's packets per direction are the demo's channel
+    counts (the sender's sent, the receiver's delivered); the proxy's own count of what reached
+    it (fewer: the remote sends before the proxy is up) is proxy_received."""
+    from types import SimpleNamespace
+
+    from teleopnet.demo import analyze
+    from teleopnet.report import Run, packet_counts
+
+    local = {"ticks": 5500, "sent": 5500, "received": 5300, "rejected": 0}
+    remote = {"ticks": 5807, "sent": 5807, "received": 5350, "rejected": 0}
+    proxy = {"directions": {
+        "local_to_remote": {"sent": 5480, "dropped": 0, "duplicated": 0, "delivered": 5370},
+        "remote_to_local": {"sent": 5413, "dropped": 0, "duplicated": 0, "delivered": 5310}}}
+    demo = analyze(tmp_path / "no.npz", tmp_path / "no.npz", None,
+                   {"teleop-local": local, "teleop-remote": remote, "teleop-netem": proxy},
+                   None, False)["channel"]
+    run = Run(name="r", sides={"local": SimpleNamespace(summary=local),  # type: ignore[dict-item]
+                               "remote": SimpleNamespace(summary=remote)},
+              proxy_summary=proxy)
+    rep = packet_counts(run)
+    for direction, ch in demo.items():
+        for k in ("sent", "delivered", "dropped", "duplicated", "proxy_received",
+                  "proxy_released"):
+            assert rep[direction][k] == ch[k], (direction, k)
+    assert rep["remote_to_local"]["sent"] == 5807
+    assert rep["remote_to_local"]["proxy_received"] == 5413

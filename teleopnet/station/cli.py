@@ -3,9 +3,10 @@
 - ``teleop view --session S [--connect E ...]``: live, on a running session (:mod:`.live`);
 - ``teleop view RUN/*.mcap``: replay of recorded files (:mod:`.replay`).
 
-It prints the URL it serves (``--host``, default 127.0.0.1; ``--port``, default 8080, the next
-free one when taken, 0 for any free port), then a ``READY view ...`` line, and runs until Ctrl-C
-(or ``--duration``).
+It serves the page on ``--host`` (default 127.0.0.1) and ``--port``: without ``--port`` on 8080,
+or the next free port when 8080 is taken; ``--port 0``: any free port; a ``--port`` in use is a
+one-line error. Once the page is ready it prints its URL once (the ``READY view ...`` line) and
+runs until Ctrl-C (or ``--duration``).
 """
 
 from __future__ import annotations
@@ -31,8 +32,9 @@ def _fill_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default="127.0.0.1",
                    help="address the page is served on (default: 127.0.0.1; 0.0.0.0: every "
                         "interface)")
-    p.add_argument("--port", type=tcp_port, default=8080,
-                   help="port of the page (default: 8080, or the next free one; 0: any free)")
+    p.add_argument("--port", type=tcp_port, default=None,
+                   help="port of the page; in use: an error (default: 8080, or the next free "
+                        "one when 8080 is taken; 0: any free port)")
     p.add_argument("--scenario", help="the sites' scenario: arms and environment drawn "
                                       "(live default: operate; replay: the recorded one)")
     p.add_argument("--arm", help="draw this arm for both sides (planar2, sample6, a .urdf)")

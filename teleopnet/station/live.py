@@ -23,9 +23,13 @@ the telemetry they publish anyway (DATA_LOW, dropped under congestion).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
+import io
 import json
 import math
 import signal
+import socket
 import sys
 import threading
 import time
@@ -33,7 +37,11 @@ from typing import Any
 
 from teleopnet.errors import ConfigError
 
-__all__ = ["LiveFeed", "LiveStation", "run_live"]
+__all__ = ["DEFAULT_PORT", "LiveFeed", "LiveStation", "add_status", "check_port", "open_server",
+           "run_live"]
+
+#: the page's port when none is asked for (taken: the next free one)
+DEFAULT_PORT = 8080
 
 RING = 64  # samples kept per subscription between two polls (telemetry 40 Hz, feedback 100+)
 FEEDBACK_FRESH_S = 0.3  # the local arm is drawn from the feedback while it is this fresh
@@ -121,18 +129,18 @@ class LiveStation:
     """The update thread: rings → dashboard model → scene, plots, status."""
 
     def __init__(self, server: Any, scene: Any, feed: LiveFeed, dash: Any,
-                 controls: Any = None, hz: float = 50.0, plot_hz: float = 2.0) -> None:
-        from teleopnet.station.plots import Plots
-
+                 controls: Any = None, hz: float = 50.0, plot_hz: float = 2.0, *,
+                 status: Any = None, plots: Any = None) -> None:
         self.server = server
         self.scene = scene
         self.feed = feed
         self.dash = dash
         self.controls = controls
         self.period_s = 1.0 / hz
-        with server.gui.add_folder("Status", order=0):
-            self.status = server.gui.add_html("<i>waiting for the session</i>")
-        self.plots = Plots(server, window=round(15.0 / PLOT_PERIOD_S))
+        # the panels: built by run_live before the scene and the Zenoh session (a page opened
+        # meanwhile shows them from its first frame), else here
+        self.status = status if status is not None else add_status(server, feed.session)
+        self.plots = plots if plots is not None else live_plots(server)
         self.plot_period_s = 1.0 / plot_hz
         self._next_flush = 0.0
         self._status_text = ""
@@ -253,6 +261,7 @@ class LiveStation:
             v = ((m or {}).get("channel") or {}).get("delay_s")
             return None if v is None else 1e3 * float(v)
 
+        heard = ml is not None or mr is not None  # (no site yet: the plots' note stays)
         self.plots.append(now - self._t0, {
             "error": (ml or {}).get("error_norm"),
             "delay_rl": est(ml), "delay_rl_proxy": truth("remote_to_local"),
@@ -260,25 +269,83 @@ class LiveStation:
             "tdot_l": ((ml or {}).get("channel") or {}).get("tdot"),
             "tdot_r": ((mr or {}).get("channel") or {}).get("tdot"),
             "E": e["E"] if e else None, "V": e["V"] if e else None,
-            "felt": self.felt_N, "contact": self.contact_N})
+            "felt": self.felt_N if heard else None,
+            "contact": self.contact_N if heard else None})
 
 
 def _status(d: Any, now: float, extra: list[str]) -> str:
-    from teleopnet.station.plots import status_html
+    from teleopnet.station.plots import WAITING_NOTE, status_html
 
+    if all(d.status(s, now) == "waiting" for s in ("local", "remote", "proxy")):
+        extra = [f"{WAITING_NOTE}: nothing heard from session {d.session} yet", *extra]
     return status_html(d, now, extra)
 
 
-def open_server(host: str, port: int) -> Any:
-    """A viser server on ``host:port`` (0: a free port; a port in use: the next free one)."""
+def add_status(server: Any, session: str) -> Any:
+    """The Status panel (its first content: the waiting note)."""
+    import html
+
+    from teleopnet.station.plots import WAITING_NOTE
+
+    with server.gui.add_folder("Status", order=0):
+        return server.gui.add_html(f"<i>{WAITING_NOTE}: nothing heard from session "
+                                   f"{html.escape(session)} yet</i>")
+
+
+def live_plots(server: Any) -> Any:
+    from teleopnet.station.plots import WAITING_NOTE, Plots
+
+    return Plots(server, window=round(15.0 / PLOT_PERIOD_S),
+                 waiting=f"{WAITING_NOTE}: the plots start with the sites' first telemetry")
+
+
+def check_port(host: str, port: int, flag: str = "--port") -> None:
+    """A port the user asked for must be free: else a one-line ConfigError naming it (viser
+    itself would silently serve on the next free one). 0 (any free port) passes."""
+    if port == 0:
+        return
+    fix = f"choose another {flag} or omit {flag} for a free one"
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds
+        try:
+            s.bind((host, port))
+        except OSError as e:
+            if e.errno == errno.EADDRINUSE:
+                raise ConfigError(f"{flag} {port}: port {port} is in use on {host}; {fix}"
+                                  ) from None
+            raise ConfigError(f"{flag} {port}: cannot serve on {host}:{port} "
+                              f"({e.strerror or e}); {fix}") from None
+
+
+def open_server(host: str, port: int | None, flag: str = "--port") -> Any:
+    """A viser server on ``host:port``. ``port`` None (not asked for): :data:`DEFAULT_PORT`, or
+    the next free one when it is taken; 0: any free port; another port must be free (else a
+    one-line ConfigError). viser's own banner is not printed: the station prints its URL once,
+    when the page is ready."""
     import viser
 
+    if port is not None:
+        check_port(host, port, flag)
     try:
-        return viser.ViserServer(host=host, port=port, verbose=False)
+        with contextlib.redirect_stdout(io.StringIO()):
+            server = viser.ViserServer(host=host, port=DEFAULT_PORT if port is None else port,
+                                       verbose=False)
     except OSError as e:
-        raise ConfigError(f"--host {host} --port {port}: cannot serve the station there "
-                          f"({e.strerror or e}); pick another --port (0: any free port)"
-                          ) from None
+        raise ConfigError(f"--host {host} {flag} {port}: cannot serve the station there "
+                          f"({e.strerror or e}); choose another {flag} or omit {flag} for a "
+                          "free one") from None
+    if port not in (None, 0) and server.get_port() != port:  # taken since the check
+        stop_server(server)
+        check_port(host, int(port), flag)  # its one-line error
+        raise ConfigError(f"{flag} {port}: port {port} was taken on {host}; choose another "
+                          f"{flag} or omit {flag} for a free one")
+    return server
+
+
+def stop_server(server: Any) -> None:
+    """Stop viser without its "Server stopped" line on stdout."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
 
 
 def url_of(server: Any, host: str) -> str:
@@ -312,7 +379,7 @@ def run_live(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     arm_l = args.arm or sc.arm_local
     arm_r = args.arm or sc.arm_remote
-    n = Arm.load(arm_l).nq
+    arm = Arm.load(arm_l)
     auth = Authenticator.from_file(args.key_file) if args.key_file else None
     cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
     stop = _Stop()
@@ -324,26 +391,37 @@ def run_live(args: argparse.Namespace) -> int:
     sp: SetpointPublisher | None = None
     pub: Any = None
     try:
+        # the panels first (status, operate, plots, each with its waiting note): the page may
+        # be opened while the scene is drawn and the Zenoh session opens (seconds on a loaded
+        # host), and it shows them from its first frame
         server.gui.configure_theme(control_width="large", dark_mode=False,
                                    show_share_button=False)
         server.gui.main_panel.dock_right()  # beside the 3-D view, not over it
-        scene = Scene(server, arm_l, arm_r, sc.environment, SceneOptions(layout=args.layout))
-        zs = transport.open_session(cfg)
-        feed = LiveFeed(zs, name, auth)
+        status = add_status(server, name)
         controls = None
         if not args.watch_only:
-            pub = zs.declare_publisher(transport.setpoint_key(name), **transport.OPERATOR_QOS)
-            sp = SetpointPublisher(pub.put, lambda s: encode_setpoint(s, name, auth), n,
+            def put(data: bytes) -> None:  # the publisher is declared once Zenoh is open
+                if pub is not None:
+                    pub.put(data)
+
+            sp = SetpointPublisher(put, lambda s: encode_setpoint(s, name, auth), arm.nq,
                                    args.setpoint_hz)
-            controls = OperateControls(server, sp, joint_ranges(scene.local.arm),
-                                       handle_scale=max(0.15, 0.35 * scene.reach_m))
+            controls = OperateControls(server, sp, joint_ranges(arm), handle_scale=None)
+        plots = live_plots(server)
+        scene = Scene(server, arm_l, arm_r, sc.environment, SceneOptions(layout=args.layout))
+        if controls is not None:
+            controls.add_handle(max(0.15, 0.35 * scene.reach_m))
+        zs = transport.open_session(cfg)
+        feed = LiveFeed(zs, name, auth)
+        if sp is not None:
+            pub = zs.declare_publisher(transport.setpoint_key(name), **transport.OPERATOR_QOS)
             sp.start()
         station = LiveStation(server, scene, feed, Dashboard(name, args.lost_after), controls,
-                              hz=args.hz)
+                              hz=args.hz, status=status, plots=plots)
         station.start()
-        url = url_of(server, args.host)
-        print(f"teleop view: serving the operator station of session {name} on {url}",
-              flush=True)
+        url = url_of(server, args.host)  # the one line with the URL (READY: for scripts)
+        print(f"teleop view: the operator station of session {name} is ready (Ctrl-C stops); "
+              "open in a browser:", flush=True)
         print(f"READY view {name} {url}", flush=True)
         stop.event.wait(args.duration)
     finally:
@@ -354,5 +432,5 @@ def run_live(args: argparse.Namespace) -> int:
         if feed is not None:
             feed.close()
         transport.close_quietly(pub, zs)
-        server.stop()
+        stop_server(server)
     return 0

@@ -173,7 +173,8 @@ class OperateControls:
     and the sliders on the arm's joints while the hand is not on them."""
 
     def __init__(self, server: Any, pub: SetpointPublisher,
-                 ranges: Sequence[tuple[float, float]], *, handle_scale: float = 0.25) -> None:
+                 ranges: Sequence[tuple[float, float]], *,
+                 handle_scale: float | None = 0.25) -> None:
         self.server = server
         self.pub = pub
         self.dragging_client: int | None = None
@@ -186,22 +187,31 @@ class OperateControls:
                 gui.add_slider(f"q{j + 1} (rad)", min=round(lo, 3), max=round(hi, 3),
                                step=0.01, initial_value=0.0)
                 for j, (lo, hi) in enumerate(ranges)]
-        self.handle = server.scene.add_transform_controls(
-            "/local/handle", scale=handle_scale, disable_rotations=True, depth_test=False,
-            line_width=3.0)
+        self.handle: Any = None
+        if handle_scale is not None:
+            self.add_handle(handle_scale)
+
         # async callbacks run on viser's event loop, in order (threadpool ones may not: an
         # "update" after the "end" would grab the arm again); they only store, never block
-        async def on_handle(ev: Any) -> None:
-            self._on_handle(ev)
-
         async def on_slider(ev: Any) -> None:
             self._on_slider(ev)
 
-        self.handle.on_update(on_handle)
         for s in self.sliders:
             s.on_update(on_slider)
         self.letgo.on_click(lambda ev: self._let_go(None))
         server.on_client_disconnect(self._on_disconnect)
+
+    def add_handle(self, scale: float) -> None:
+        """The drag handle on the local end effector (the station adds it once the scene is
+        drawn: the sliders and the rest of the panel come first)."""
+        self.handle = self.server.scene.add_transform_controls(
+            "/local/handle", scale=scale, disable_rotations=True, depth_test=False,
+            line_width=3.0)
+
+        async def on_handle(ev: Any) -> None:
+            self._on_handle(ev)
+
+        self.handle.on_update(on_handle)
 
     # callbacks: store the newest target, never block
     def _on_handle(self, ev: Any) -> None:
@@ -237,8 +247,8 @@ class OperateControls:
                 else "holding the sliders' posture (joint)"))
         else:
             self.mode_text.content = "**hand**: not on the arm (drag the handle or a slider)"
-        if ee is not None and self.dragging_client is None and not (
-                engaged and mode == "cartesian"):
+        if (ee is not None and self.handle is not None and self.dragging_client is None
+                and not (engaged and mode == "cartesian")):
             self.handle.position = tuple(float(x) for x in ee)
         if q is not None and not (engaged and mode == "joint"):
             for s, v in zip(self.sliders, q, strict=False):

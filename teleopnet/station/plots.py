@@ -18,7 +18,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PLOTS", "Plots", "status_html"]
+__all__ = ["PLOTS", "WAITING_NOTE", "Plots", "status_html"]
+
+#: shown in the Status and Plots panels until the first value arrives
+WAITING_NOTE = "waiting for data"
 
 #: plot title → series (name, colour, key of the sample dict)
 PLOTS: dict[str, list[tuple[str, str, str]]] = {
@@ -46,7 +49,8 @@ def _ffill(vals: Sequence[float | None]) -> np.ndarray:
 class Plots:
     """uPlot charts in a GUI folder; ``window`` samples kept (None: all)."""
 
-    def __init__(self, server: Any, window: int | None = 600, *, order: float = 3) -> None:
+    def __init__(self, server: Any, window: int | None = 600, *, order: float = 3,
+                 waiting: str | None = None) -> None:
         from viser import uplot
 
         self.server = server
@@ -54,7 +58,11 @@ class Plots:
         self.series: dict[str, deque[float | None]] = {
             key: deque(maxlen=window) for s in PLOTS.values() for _, _, key in s}
         self.handles: list[tuple[Any, list[str]]] = []
+        self.has_data = False  # a value (not None) was appended
+        self.note: Any = None
         with server.gui.add_folder("Plots", order=order):
+            if waiting is not None:  # until the first value: the charts are empty
+                self.note = server.gui.add_markdown(f"*{waiting}*")
             for title, ss in PLOTS.items():
                 data = (np.zeros(2), *[np.zeros(2) for _ in ss])
                 h = server.gui.add_uplot(
@@ -71,7 +79,10 @@ class Plots:
     def append(self, t: float, values: dict[str, float | None]) -> None:
         self.t.append(t)
         for key, d in self.series.items():
-            d.append(values.get(key))
+            v = values.get(key)
+            d.append(v)
+            if v is not None:
+                self.has_data = True
 
     def clear(self) -> None:
         self.t.clear()
@@ -82,6 +93,9 @@ class Plots:
         """Send the windows to the page."""
         if len(self.t) < 2:
             return
+        if self.note is not None and self.has_data:
+            self.note.visible = False
+            self.note = None
         t = np.asarray(self.t, dtype=np.float64)
         for h, keys in self.handles:
             h.data = (t, *[_ffill(self.series[k]) for k in keys])

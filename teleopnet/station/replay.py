@@ -243,7 +243,7 @@ class ReplayPlayer:
 
 def run_replay(args: argparse.Namespace) -> int:
     from teleopnet.scenario import load_scenario
-    from teleopnet.station.live import open_server, url_of
+    from teleopnet.station.live import open_server, stop_server, url_of
     from teleopnet.station.scene import Scene, SceneOptions
 
     data = load_replay(args.recordings)
@@ -269,12 +269,12 @@ def run_replay(args: argparse.Namespace) -> int:
                               autoplay=not args.paused)
         player.start()
         url = url_of(server, args.host)
-        print(f"teleop view: replaying {data.name} ({data.duration_s:.1f} s) on {url}",
-              flush=True)
-        print(f"READY view replay {url}", flush=True)
+        print(f"teleop view: replaying {data.name} ({data.duration_s:.1f} s); open in a "
+              "browser:", flush=True)
+        print(f"READY view replay {url}", flush=True)  # the one line with the URL
         stop.wait(args.duration)
     finally:
         if player is not None:
             player.stop()
-        server.stop()
+        stop_server(server)
     return 0

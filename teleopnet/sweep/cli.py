@@ -22,7 +22,7 @@ from typing import Any
 from teleopnet.argtypes import int_at_least, nonneg_int, positive_float
 from teleopnet.errors import ConfigError
 
-__all__ = ["add_parser", "handler"]
+__all__ = ["add_parser", "check_extras", "handler"]
 
 
 def _jobs(text: str) -> int:
@@ -99,11 +99,37 @@ def handler(args: argparse.Namespace) -> int:
     if args.dask and args.jobs:
         raise ConfigError("--jobs is for local workers; with --dask the cluster's workers run "
                           "the points")
+    check_extras(dask=bool(args.dask))  # before the first point, not after the last
     plan = build_plan(args.scenario, controllers, args.grid, args.samples, args.seed,
                       args.duration, args.arm)
     return run_sweep(plan, Path(args.out), jobs=args.jobs or os.cpu_count() or 1,
                      dask=args.dask, batch=args.batch, fmt=args.format, metrics=metrics,
                      maps=not args.no_maps, title=title)
+
+
+#: the ``sweep`` extra: pyarrow writes the table (Parquet and CSV alike); dask.distributed runs
+#: ``--dask``. Not core dependencies: pyarrow alone installs ~176 MB (more than numpy, pin and
+#: matplotlib together), dask + distributed ~23 MB, for one command.
+EXTRAS = {"pyarrow": "to write the table", "dask.distributed": "to run --dask"}
+
+
+def check_extras(dask: bool = False) -> None:
+    """The modules of the ``sweep`` extra that this sweep needs are importable: else a one-line
+    ConfigError naming them and the install command, before any point runs."""
+    import importlib
+
+    missing = []
+    for mod, why in EXTRAS.items():
+        if mod.startswith("dask") and not dask:
+            continue
+        try:
+            importlib.import_module(mod)
+        except ImportError:
+            missing.append(f"{mod.split('.')[0]} ({why})")
+    if missing:
+        raise ConfigError(f"teleop sweep needs {' and '.join(missing)}, in the 'sweep' extra: "
+                          "pip install -e '.[sweep]' in the checkout (or pip install "
+                          "'teleopnet[sweep]')")
 
 
 def _list_axes(controllers: list[str] | None, scenario: str) -> int:

@@ -6,11 +6,12 @@ Live, on a running session (teleop-remote, teleop-netem and teleop-local on ``op
 hand being the operator): the page connects (viser's own "Connected"), a screenshot of the 3-D
 view is not blank and shows both arms (pixels of the local's blue and the remote's orange), and
 moving the ``q1`` slider in the page (keyboard on the slider's thumb, as a person does) moves the
-local arm and then the remote, read back from the sites' own telemetry over Zenoh. Replay of a
+local arm and then the remote, read back from the sites' own telemetry over Zenoh. Before any
+data: the panels are there, saying they wait for data, and the URL was printed once. Replay of a
 ``teleop sim --record`` file: dragging the time slider changes the pose drawn.
 
 With ``TELEOP_SCREENSHOT_DIR`` set, the live screenshot is also written there as
-``station.png`` (the README's ``docs/station.png``).
+``station.png`` (``docs/station.png``, shown in the README and in docs/operator.md).
 """
 
 from __future__ import annotations
@@ -192,6 +193,44 @@ def test_live_station_in_a_browser(procs: Procs, browser: Any, tmp_path: Path) -
         transport.close_quietly(zs)
     codes = procs.stop()
     assert codes["teleop-view"] == 0, view.stderr_tail()
+
+
+@pytest.mark.timeout(1500)
+def test_panels_wait_for_data_from_the_first_frame(procs: Procs, browser: Any,
+                                                   tmp_path: Path) -> None:
+    """Before any data (a session nobody runs): the page shows the status, the operate panel
+    (handle and sliders) and the plots, the status and the plots saying they wait for data, the
+    plot titles on one line each; the station printed its URL once."""
+    session = unique_session("wait")
+    dead = f"tcp/127.0.0.1:{free_tcp_port()}"  # nobody listens: no data ever arrives
+    view = procs.start("teleop-view", "teleopnet.station.cli",
+                       ["--session", session, "--connect", dead, "--port", "0",
+                        "--scenario", "operate", "--hz", "30"], wait=False)
+    view.wait_ready(120.0)
+    urls = [x for x in view.lines if "http://" in x]
+    assert len(urls) == 1 and urls[0].startswith("READY view"), view.lines
+    page = open_page(browser, view_url(view))
+    for folder in ("Status", "Operate", "Plots"):
+        page.get_by_text(folder, exact=True).first.wait_for(timeout=UI_TIMEOUT_MS)
+    page.get_by_role("button", name="Let go").wait_for(timeout=UI_TIMEOUT_MS)
+    assert page.get_by_role("slider").count() >= 2  # one per joint of the operate arm
+    notes = page.get_by_text("waiting for data", exact=False)
+    notes.nth(1).wait_for(timeout=UI_TIMEOUT_MS)
+    assert notes.count() == 2  # the status and the plots
+    page.wait_for_timeout(1500)  # a few frames for SwiftShader
+    titles = page.locator(".u-title")
+    assert titles.count() >= 5
+    for i in range(titles.count()):
+        box = titles.nth(i).bounding_box()
+        assert box is not None and box["height"] < 30, (titles.nth(i).inner_text(), box)
+    shot = tmp_path / "station-waiting.png"
+    page.screenshot(path=str(shot))
+    out = os.environ.get("TELEOP_SCREENSHOT_DIR")
+    if out:
+        page.screenshot(path=str(Path(out) / "station-waiting.png"))
+    page.close()
+    assert procs.stop()["teleop-view"] == 0, view.stderr_tail()
+    assert sum("http://" in x for x in view.lines) == 1, view.lines  # nor at the end
 
 
 @pytest.mark.timeout(1500)

@@ -15,7 +15,8 @@ from teleopnet.cli import build_parser
 class FakeView:
     made: ClassVar[list[FakeView]] = []
 
-    def __init__(self, session: str, scenario: str, port: int, to_stderr: bool = False) -> None:
+    def __init__(self, session: str, scenario: str, port: int | None,
+                 to_stderr: bool = False) -> None:
         self.session, self.scenario, self.port = session, scenario, port
         self.started: str | None = None
         self.stopped = False
@@ -59,7 +60,7 @@ def test_view_starts_the_station_on_operate(fake: dict[str, Any]) -> None:
     assert fake["options"].scenario == "operate"
     assert fake["options"].duration_s is None  # until Ctrl-C
     (v,) = FakeView.made
-    assert (v.session, v.scenario, v.port) == ("s1", "operate", 8080)
+    assert (v.session, v.scenario, v.port) == ("s1", "operate", None)  # none asked: any free
     assert v.started == "tcp/127.0.0.1:7447" and v.stopped
 
 

@@ -17,13 +17,25 @@ ring-buffered subscriber (:class:`~teleopnet.transport.SiteLink`), prints ``READ
    and the peer's liveliness events: a token gone for the monitor's grace (the peer process is
    gone) puts the site in safe hold from the next tick.
 
+Each tick also reads one attribute of the :class:`~teleopnet.transport.SideGuard` (below,
+set from a Zenoh callback) right after the wake-up.
+
+One site per side per session: before it declares its liveliness token
+(``teleop/<session>/<side>/alive/<host>/<start-ns>/<pid>/<zid>``) a site waits for the Zenoh
+peer mesh to settle and queries the tokens of its own side; where another ``teleop-<side>`` is
+live on the session it exits with status 3 and one line naming that one's host, pid and start
+time. Of two that started at the same moment (both passed the check), the newer start keeps the
+session (the peer already follows the newest epoch, ``transport.keeps_session``): the other one
+stops at once (no more packets), says so on stderr, prints its summary and exits with status 3.
+
 Nothing else runs in the loop but a few float operations and, every ``log_every`` ticks, one row
 of the decimated log. SIGINT/SIGTERM set a flag the loop checks every tick; the process then
 undeclares its entities, closes the Zenoh session, writes ``--log PATH.npz`` (decimated state,
 Ṫ estimate, channel-port energy, and every accepted packet's ``seq, t_send, t_recv``) and prints
 one JSON summary line on stdout (also written to ``--summary-json PATH``). Exit status: 0 when
 stopped or at the end of ``--duration``, 1 on a fault (the arm diverged, the session failed),
-2 on a bad flag, scenario or endpoint (one line on stderr).
+2 on a bad flag, scenario or endpoint (one line on stderr), 3 when another site of this side
+holds the session (:data:`EXIT_SESSION_TAKEN`: refused at start, or displaced at run time).
 """
 
 from __future__ import annotations
@@ -56,6 +68,7 @@ from teleopnet.site import WAVE_LOSSES
 SIDES = ("local", "remote")
 DIVERGED_SPEED_RAD_S = 100.0  # as the lockstep simulator
 RX_LOG_MAX = 1 << 21  # accepted packets kept in the log (~35 min at 1 kHz)
+EXIT_SESSION_TAKEN = 3  # another site of this side holds the session (module doc)
 
 
 # -- command line ---------------------------------------------------------------------------
@@ -356,6 +369,10 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
 
         record_path = check_record_path(args.record)
     zs = transport.open_session(cfg)
+    me = transport.SiteId.this_process(zs, PROCESS_EPOCH)  # start time = the wire epoch
+    guard: transport.SideGuard | None = None
+    conflict: str | None = None  # refused at start: another site of this side is live
+    displaced: str | None = None
     link: transport.SiteLink | None = None
     alive: transport.Liveliness | None = None
     tap: Any = None
@@ -369,11 +386,23 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     wall0 = time.monotonic()
     ru0 = resource.getrusage(resource.RUSAGE_SELF)
     try:
+        # one site per side: check before declaring any token of ours (the nonce token too: a
+        # newer nonce would make the peer sign over it, i.e. cut the running site off). The
+        # check's point is the session's open plus the mesh's settling (SideGuard.wait_mesh):
+        # zenoh.open returns once the --connect endpoints are connected, but another site of
+        # this side is reached through gossip a few ms later and a peer does not forward
+        # another peer's tokens, so a query right after open would miss it. Not after
+        # --wait-peer's wait: the peer waits for our nonce token, which must come after this.
+        guard = transport.SideGuard(zs, session_name, side, me)
+        guard.check_start(lambda: stop.set)
+        if stop.set:
+            raise _StoppedBeforeStart
         link = transport.SiteLink(zs, session_name, side, direct=args.direct)
         pub, sub = link.pub, link.sub
         assert pub is not None and sub is not None
         alive = transport.Liveliness(zs, session_name, side, watch=peer, nonce=nonce,
-                                     epoch=PROCESS_EPOCH)
+                                     epoch=PROCESS_EPOCH, site=me)
+        guard.arm()  # from now on a newer site of this side displaces this one
         if args.wait_peer > 0:
             t_end = time.monotonic() + args.wait_peer
             if not _matched(pub):
@@ -438,6 +467,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         sign = auth.sign if auth is not None else None
         peer_gone = alive.poll_gone
         live = alive  # peer_nonce: kept current by a Zenoh callback (the peer's newest run)
+        assert guard is not None
+        side_guard = guard  # displaced_by: set once by a Zenoh callback (SideGuard)
 
         def send(out: Any) -> None:
             data = encode(out, session_name, side)
@@ -447,6 +478,13 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
 
         while not stop.set:
             t = clock.wait()
+            if side_guard.displaced_by is not None:  # (one attribute read) another site of
+                # this side keeps the session: stop commanding before this tick's packet
+                displaced = (f"displaced at t={t:.3f} s: another {side} site is on session "
+                             f"{session_name!r}, {side_guard.displaced_by.describe()}; the "
+                             f"newer start keeps the session (the {peer} follows the newest "
+                             "run): stopping")
+                break
             arrived.clear()
             s = try_recv()
             while s is not None:
@@ -494,6 +532,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                 break
             if n_ticks is not None and k >= n_ticks:
                 break
+    except transport.SiteConflict as e:
+        conflict = str(e)
     except TeleopError as e:
         fault = str(e)
     except _StoppedBeforeStart:
@@ -507,9 +547,16 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
             oplink.close()
         if alive is not None:
             alive.close()
+        if guard is not None:
+            guard.close()
         if link is not None:
             link.close()
         transport.close_quietly(zs)
+    if conflict:  # refused at start: nothing ran, no summary
+        print(f"{prog}: error: {conflict}", file=sys.stderr)
+        return EXIT_SESSION_TAKEN
+    if displaced:
+        fault = displaced
     cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall * 100.0
     if fault:
         print(f"{prog}: error: {fault}", file=sys.stderr)
@@ -553,6 +600,8 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         "sched_fifo": bool(args.sched_fifo) and fifo_note is None,
         "stop_signal": stop.signal,
         "fault": fault,
+        "displaced_by": (guard.displaced_by.describe()
+                         if displaced and guard is not None and guard.displaced_by else None),
     }
     if oplink is not None:
         summary["operator"] = oplink.summary()
@@ -583,4 +632,6 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         summary["record"] = str(record_path)
     if not emit_summary(prog, summary, args.summary_json):
         return 1
+    if displaced:
+        return EXIT_SESSION_TAKEN
     return 1 if fault else 0

@@ -28,6 +28,16 @@ queued behind newer data. A site receives through a ``handlers.RingChannel`` dra
 ``try_recv`` at the start of each tick: no work runs in a Zenoh thread, and when the ring is full
 the oldest samples go first.
 
+Liveliness
+----------
+Each process declares the token ``teleop/<session>/<side>/alive/<host>/<start-ns>/<pid>/<zid>``
+(:func:`alive_key`, :class:`SiteId`: the host name percent-encoded, the process's start on the
+wall clock in ns since 1970 — a site's wire epoch —, its pid and its Zenoh session id); watchers
+subscribe to ``teleop/<session>/<side or *>/alive/**``. A site allows one site of its side per
+session (:class:`SideGuard`): it refuses to start where another one's token is live, and of two
+that started at the same moment (both passed that check) the newer start keeps the session
+(:func:`keeps_session`).
+
 Operator messages (``teleopnet.operator.messages``) use ``teleop/<session>/operator/setpoint``
 (operators → the local site) and ``teleop/<session>/operator/feedback`` (the local site →
 operators), with :data:`OPERATOR_QOS`: express, ``Priority.INTERACTIVE_HIGH``, dropped rather
@@ -37,9 +47,17 @@ than queued, best effort.
 from __future__ import annotations
 
 import json
+import os
 import re
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote, unquote
 
 import zenoh
 
@@ -49,6 +67,9 @@ __all__ = [
     "CONTROL_QOS",
     "OPERATOR_QOS",
     "Liveliness",
+    "SideGuard",
+    "SiteConflict",
+    "SiteId",
     "SiteLink",
     "TransportError",
     "alive_key",
@@ -56,7 +77,9 @@ __all__ = [
     "check_session_name",
     "close_quietly",
     "feedback_key",
+    "holder",
     "in_key",
+    "keeps_session",
     "nonce_key",
     "open_session",
     "out_key",
@@ -128,9 +151,12 @@ def telemetry_key(session: str, side: str) -> str:
     return f"teleop/{check_session_name(session)}/{side}/telemetry"
 
 
-def alive_key(session: str, side: str) -> str:
-    """The liveliness token of ``side`` (local, remote or proxy) while it runs."""
-    return f"teleop/{check_session_name(session)}/{side}/alive"
+def alive_key(session: str, side: str, site: SiteId | None = None) -> str:
+    """The liveliness token of one process of ``side`` (local, remote or proxy) while it runs:
+    ``teleop/<session>/<side>/alive/<host>/<start-ns>/<pid>/<zid>``; without ``site`` the key
+    expression of every such token of ``side`` (which may be ``*``)."""
+    base = f"teleop/{check_session_name(session)}/{side}/alive"
+    return f"{base}/**" if site is None else f"{base}/{site.key_chunks()}"
 
 
 def setpoint_key(session: str) -> str:
@@ -254,14 +280,200 @@ def close_quietly(*objs: Any) -> None:
             pass
 
 
+def _host_chunk(host: str) -> str:
+    """``host`` as one key-expression chunk: every character but letters, digits and ``_.-~``
+    percent-encoded (``/``, ``*``, ``$``, ``?``, ``#`` and a leading ``@`` cannot stand in a
+    chunk); an empty name becomes ``%00``."""
+    return quote(host, safe="") or "%00"
+
+
+@dataclass(frozen=True)
+class SiteId:
+    """Who declares a liveliness token (:func:`alive_key`): ``host`` (``socket.gethostname()``),
+    ``start_ns`` (the process's start on the wall clock, ns since 1970: for a site its wire
+    epoch, ``wire.PROCESS_EPOCH``), ``pid`` and ``zid`` (its Zenoh session id: unique, the
+    tie-break of :func:`keeps_session`)."""
+
+    host: str
+    start_ns: int
+    pid: int
+    zid: str
+
+    @classmethod
+    def this_process(cls, session: zenoh.Session, start_ns: int | None = None) -> SiteId:
+        return cls(socket.gethostname(), time.time_ns() if start_ns is None else start_ns,
+                   os.getpid(), str(session.info.zid()))
+
+    def key_chunks(self) -> str:
+        return f"{_host_chunk(self.host)}/{self.start_ns}/{self.pid}/{self.zid}"
+
+    @classmethod
+    def from_key(cls, key: str) -> SiteId | None:
+        """The site of a token key ``teleop/<session>/<side>/alive/<host>/<ns>/<pid>/<zid>``,
+        or None when the key is not one (e.g. a token of an older teleopnet)."""
+        parts = str(key).split("/")
+        if len(parts) != 8 or parts[0] != "teleop" or parts[3] != "alive":
+            return None
+        host, ns, pid, zid = parts[4:]
+        if not (ns.isdigit() and pid.isdigit() and zid):
+            return None
+        return cls("" if host == "%00" else unquote(host), int(ns), int(pid), zid)
+
+    def started(self) -> str:
+        """The start time, UTC to the millisecond (ISO 8601), e.g. 2025-01-31T12:34:56.789Z."""
+        t = datetime.fromtimestamp(self.start_ns // 10**9, tz=UTC)
+        return t.strftime("%Y-%m-%dT%H:%M:%S.") + f"{self.start_ns // 10**6 % 1000:03d}Z"
+
+    def describe(self) -> str:
+        return f"host {self.host} (pid {self.pid}), started {self.started()}"
+
+
+def keeps_session(me: SiteId, other: SiteId) -> bool:
+    """The run-time rule between two sites of one side on one session that both passed the
+    start check (they started at the same moment, or could not see each other then): the newer
+    start keeps the session, a tie goes to the greater Zenoh id. Newer, not older: the peer's
+    ``wire.Decoder`` follows the newest epoch (and, signed, the peer signs over the newest run's
+    nonce), so the newer site is the one the robot already listens to; the older one's packets
+    are ``old_epoch`` there from then on. A token that lingers after its process died (a Zenoh
+    lease) is older than any live site, so it never displaces one."""
+    return (me.start_ns, me.zid) > (other.start_ns, other.zid)
+
+
+def holder(sites: Iterable[SiteId]) -> SiteId:
+    """Which of several sites of one side keeps the session (:func:`keeps_session`)."""
+    return max(sites, key=lambda s: (s.start_ns, s.zid))
+
+
+class SiteConflict(TeleopError):
+    """Another site of this side is live on the session (see :class:`SideGuard`)."""
+
+
+class SideGuard:
+    """One site per side per session. Declared right after the Zenoh session opens and before
+    any token of this process: a liveliness subscriber (with history) to the tokens of ``side``
+    whose Zenoh callback keeps ``others`` (key → :class:`SiteId`, this process's token left out).
+
+    At start (:meth:`check_start`) a site waits for the peer mesh to settle, queries the tokens
+    of its side and refuses to run where one is live. Once its own token is declared,
+    :meth:`arm` turns on the run-time rule: when another site of the side appears that
+    :func:`keeps_session` over this one (both passed the check), the callback sets
+    ``displaced_by`` once (latched); the loop only reads that attribute."""
+
+    def __init__(self, session: zenoh.Session, name: str, side: str, me: SiteId) -> None:
+        self.session = session
+        self.name = name
+        self.side = side
+        self.me = me
+        self.key = alive_key(name, side)
+        self.own_key = alive_key(name, side, me)
+        self.others: dict[str, SiteId] = {}
+        self.displaced_by: SiteId | None = None  #: set (once) from the Zenoh callback
+        self._armed = False
+        self._lock = threading.Lock()
+        try:
+            self.sub: Any = session.liveliness().declare_subscriber(
+                self.key, self._on_token, history=True)
+        except zenoh.ZError as e:
+            raise TransportError(f"cannot subscribe to the liveliness tokens {self.key}: "
+                                 f"{_zerr(e)}") from None
+
+    def _on_token(self, sample: Any) -> None:
+        """(Zenoh thread) a token of this side appeared or went."""
+        key = str(sample.key_expr)
+        if key == self.own_key:
+            return
+        other = SiteId.from_key(key)
+        if other is None or other.zid == self.me.zid:
+            return
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.others[key] = other
+                self._judge(other)
+            else:
+                self.others.pop(key, None)
+
+    def _judge(self, other: SiteId) -> None:
+        if self._armed and self.displaced_by is None and not keeps_session(self.me, other):
+            self.displaced_by = other
+
+    def wait_mesh(self, quiet_s: float = 0.25, max_s: float = 2.0,
+                  stop: Callable[[], bool] | None = None) -> None:
+        """Wait until the set of connected Zenoh peers stayed the same for ``quiet_s`` (at most
+        ``max_s``). ``zenoh.open`` returns once the ``--connect`` endpoints are connected, but
+        the peers behind them (where another site of this side runs) are reached through
+        Zenoh's gossip some milliseconds later, and a peer does not forward another peer's
+        tokens: a query sent at once would miss them."""
+        info = self.session.info
+        t0 = time.monotonic()
+        seen = set(map(str, info.peers_zid()))
+        changed = t0
+        while True:
+            now = time.monotonic()
+            if now - changed >= quiet_s or now - t0 >= max_s or (stop is not None and stop()):
+                return
+            time.sleep(0.01)
+            peers = set(map(str, info.peers_zid()))
+            if peers != seen:
+                seen, changed = peers, time.monotonic()
+
+    def live_others(self, timeout_s: float = 1.0) -> list[SiteId]:
+        """The other sites of this side now: a liveliness query plus the subscriber's view,
+        oldest first."""
+        found: dict[str, SiteId] = {}
+        try:
+            for reply in self.session.liveliness().get(self.key, timeout=timeout_s):
+                ok = reply.ok
+                if ok is None:
+                    continue
+                key = str(ok.key_expr)
+                site = SiteId.from_key(key)
+                if site is not None and key != self.own_key and site.zid != self.me.zid:
+                    found[key] = site
+        except zenoh.ZError as e:
+            raise TransportError(f"cannot query the liveliness tokens {self.key}: {_zerr(e)}"
+                                 ) from None
+        with self._lock:
+            found.update(self.others)
+        return sorted(found.values(), key=lambda s: (s.start_ns, s.zid))
+
+    def check_start(self, stop: Callable[[], bool] | None = None, *, quiet_s: float = 0.25,
+                    max_s: float = 2.0) -> None:
+        """Before this process declares its token: :class:`SiteConflict` if another site of
+        this side is live on the session (after :meth:`wait_mesh`)."""
+        self.wait_mesh(quiet_s, max_s, stop)
+        if stop is not None and stop():
+            return
+        others = self.live_others()
+        if others:
+            o = others[-1]
+            more = f" (and {len(others) - 1} more)" if len(others) > 1 else ""
+            raise SiteConflict(
+                f"session {self.name!r} already has a {self.side} site: {o.describe()}{more}; "
+                f"stop that one first, or choose another --session")
+
+    def arm(self) -> None:
+        """This process's token is declared: apply the run-time rule from now on (also to the
+        sites that appeared since :meth:`check_start`)."""
+        with self._lock:
+            self._armed = True
+            for other in self.others.values():
+                self._judge(other)
+
+    def close(self) -> None:
+        close_quietly(self.sub)
+        self.sub = None
+
+
 class Liveliness:
-    """This process's liveliness token at ``alive_key(session, side)`` and, with ``watch``, a
-    subscriber (with history) to the peer's token. Zenoh drops a token when its session closes
-    or its transport to us fails (a killed process: at once on loopback, else after the lease),
-    so ``poll_gone(t)`` — cheap, non-blocking, called by the loop — tells when the peer process
-    is gone. A drop counts once the token stayed away for ``grace_s`` (Zenoh may withdraw and
-    re-announce a token while the peers re-mesh, e.g. when one of them restarts).
-    ``peer_alive``: True while the token is present, False after it went, None unknown.
+    """This process's liveliness token at ``alive_key(session, side, site)`` (``site``: by
+    default this process, started now) and, with ``watch``, a subscriber (with history) to the
+    peer's tokens. Zenoh drops a token when its session closes or its transport to us fails (a
+    killed process: at once on loopback, else after the lease), so ``poll_gone(t)`` — cheap,
+    non-blocking, called by the loop — tells when the peer process is gone: when none of the
+    peer's tokens is left (a restarted peer's new token may come before the old one goes). A
+    drop counts once the tokens stayed away for ``grace_s`` (Zenoh may withdraw and re-announce
+    a token while the peers re-mesh, e.g. when one of them restarts).
+    ``peer_alive``: True while a token is present, False after the last one went, None unknown.
 
     With ``nonce`` (signed packets, ``teleopnet.auth``) it also declares the token
     ``nonce_key(session, side, epoch, nonce)`` and, with ``watch``, follows the peer's: a Zenoh
@@ -271,11 +483,14 @@ class Liveliness:
 
     def __init__(self, session: zenoh.Session, name: str, side: str, *,
                  watch: str | None = None, grace_s: float = 0.03,
-                 nonce: bytes | None = None, epoch: int = 0) -> None:
+                 nonce: bytes | None = None, epoch: int = 0, site: SiteId | None = None
+                 ) -> None:
         from teleopnet.auth import NO_NONCE
 
-        self.key = alive_key(name, side)
+        self.site = site if site is not None else SiteId.this_process(session)
+        self.key = alive_key(name, side, self.site)
         self.peer_key = alive_key(name, watch) if watch else None
+        self._present: set[str] = set()  # the peer's live token keys (drained by poll_gone)
         self.grace_s = grace_s
         self.peer_alive: bool | None = None
         self.puts = 0
@@ -332,13 +547,16 @@ class Liveliness:
         while s is not None:
             if s.kind == zenoh.SampleKind.PUT:
                 self.puts += 1
+                self._present.add(str(s.key_expr))
                 self.peer_alive = True
                 self._gone_since = None
             else:
                 self.deletes += 1
-                if self.peer_alive is not False:
-                    self._gone_since = t_s
-                self.peer_alive = False
+                self._present.discard(str(s.key_expr))
+                if not self._present:
+                    if self.peer_alive is not False:
+                        self._gone_since = t_s
+                    self.peer_alive = False
             s = sub.try_recv()
         since = self._gone_since
         if since is not None and t_s - since >= self.grace_s:

@@ -414,7 +414,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     wall0 = time.monotonic()
     ru0 = resource.getrusage(resource.RUSAGE_SELF)
     try:
-        alive = transport.Liveliness(zs, name, "proxy")  # teleop/<session>/proxy/alive
+        alive = transport.Liveliness(zs, name, "proxy")  # teleop/<session>/proxy/alive/<host>/...
         for b in proxy.bridges:
             b.pub = zs.declare_publisher(transport.in_key(name, b.dst), **transport.CONTROL_QOS)
         tel = _start_telemetry(args, zs, name, proxy, scenario, seed, record_path)

@@ -3,7 +3,7 @@
 It joins the Zenoh network like any peer (``--session``, ``--connect``, ``--listen``,
 ``--zenoh-config``, as the sites), so it runs on any host that reaches one of them, and only
 *subscribes*: the sites' and the proxy's decimated telemetry (``teleop/<session>/*/telemetry``,
-:mod:`teleopnet.telemetry`) and their liveliness tokens (``teleop/<session>/*/alive``). It never
+:mod:`teleopnet.telemetry`) and their liveliness tokens (``teleop/<session>/*/alive/**``). It never
 publishes to the control keys and cannot slow a control loop (telemetry is published with
 congestion DROP at low priority).
 

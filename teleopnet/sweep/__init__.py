@@ -12,7 +12,8 @@ Modules, one job each:
 - :mod:`~teleopnet.sweep.apply`: what an axis name means for a scenario and a law's gains, and
   a point applied to them;
 - :mod:`~teleopnet.sweep.plan`: the sweep's identity (manifest), points, keys and seeds;
-- :mod:`~teleopnet.sweep.outcome`: converged / bounded / active channel / diverged;
+- :mod:`~teleopnet.sweep.outcome`: converged / decaying / marginal / active channel / diverged,
+  from the envelope's fitted growth rate (checked on :mod:`~teleopnet.sweep.difference_mode`);
 - :mod:`~teleopnet.sweep.runner`: one point → one row (in a worker);
 - :mod:`~teleopnet.sweep.executors`: local worker processes or a Dask cluster;
 - :mod:`~teleopnet.sweep.table`: the row journal (resume) and the Parquet/CSV table;

@@ -36,8 +36,8 @@ from teleopnet.sweep.outcome import OUTCOMES
 
 __all__ = ["COLORS", "draw_maps", "summarize"]
 
-COLORS = {"converged": "#2e9e44", "bounded": "#c9d94a", "active channel": "#9b59b6",
-          "diverged": "#d62728", "error": "#9e9e9e"}
+COLORS = {"converged": "#2e9e44", "decaying": "#9ccc3c", "marginal": "#f2c12e",
+          "active channel": "#9b59b6", "diverged": "#d62728", "error": "#9e9e9e"}
 BASES: tuple[tuple[str, str, Any], ...] = (("printed", "black", "-"),
                                            ("supported", "#1f5fbf", "--"))
 
@@ -65,7 +65,9 @@ def summarize(rows: list[dict[str, Any]], axes: list[Axis]) -> dict[str, Any]:
         ok = [r for r in sel if r.get("outcome") != "error"]
         counts = {o: sum(r.get("outcome") == o for r in sel) for o in OUTCOMES}
         p: dict[str, Any] = {"points": len(sel), "outcomes": {k: v for k, v in counts.items()
-                                                                if v}}
+                                                                if v},
+                             # runs shorter than the outcome's length rule (outcome.MIN_PERIODS)
+                             "short_runs": sum(bool(r.get("growth.short")) for r in ok)}
         for basis, _, _ in BASES:
             with_cond = [r for r in ok if r.get(f"{basis}.holds") is not None]
             if not with_cond:

@@ -23,7 +23,8 @@ from teleopnet.sweep.axes import Axis, Point, grid_points, parse_axis, random_po
 
 __all__ = ["MANIFEST_VERSION", "Plan", "PointJob", "build_plan", "point_key", "point_seed"]
 
-MANIFEST_VERSION = 1
+#: 2: outcomes from the envelope's fitted growth rate (a sweep of version 1 is another sweep)
+MANIFEST_VERSION = 2
 
 
 @dataclass(frozen=True)

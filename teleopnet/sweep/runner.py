@@ -11,8 +11,11 @@ Row columns: ``point`` (index), ``key``, one column per axis, ``seed``, ``outcom
 None when the law has none), ``margin`` (the smallest relative margin, see
 :func:`combined_margin`) and ``text``; ``conditions`` (JSON: every condition with its basis,
 lhs, rhs, margin); every ``teleop sim --json`` metric (nested objects flattened with ``.``,
-e.g. ``packets.local_to_remote.dropped``); ``speed_peak_last_s`` / ``speed_peak_prev_s`` (the
-outcome's inputs) and ``run_wall_s`` (the whole point in the worker).
+e.g. ``packets.local_to_remote.dropped``); ``growth.*`` (the outcome's inputs: the fitted
+envelope rates of the speed and the error, their standard errors and verdicts, the window, the
+free-motion span and ``growth.short``, :mod:`teleopnet.sweep.outcome`); ``speed_peak_last_s`` /
+``speed_peak_prev_s`` (the last two seconds' peak speeds) and ``run_wall_s`` (the whole point in
+the worker).
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ from teleopnet.laws.base import Condition, supported
 from teleopnet.scenario import Scenario
 from teleopnet.sweep.plan import PointJob
 
-__all__ = ["combined_margin", "condition_columns", "flatten", "run_batch", "run_point"]
+__all__ = ["combined_margin", "condition_columns", "flatten", "free_from_s", "run_batch",
+           "run_point"]
 
 
 def run_batch(sc: Scenario, jobs: list[PointJob]) -> list[dict[str, Any]]:
@@ -38,7 +42,7 @@ def run_batch(sc: Scenario, jobs: list[PointJob]) -> list[dict[str, Any]]:
 def run_point(sc: Scenario, job: PointJob) -> dict[str, Any]:
     from teleopnet import lockstep
     from teleopnet.sweep.apply import apply_point
-    from teleopnet.sweep.outcome import classify, speed_peaks
+    from teleopnet.sweep.outcome import WINDOW_MIN_S, assess, classify, speed_peaks
 
     t0 = time.perf_counter()
     row: dict[str, Any] = {"point": job.index, "key": job.key, **job.point, "seed": job.seed}
@@ -46,9 +50,14 @@ def run_point(sc: Scenario, job: PointJob) -> dict[str, Any]:
         psc, law = apply_point(sc, job.point)
         psc = psc.with_overrides(seed=job.seed)
         res = lockstep.run(psc, law)
-        last, prev = speed_peaks(res.trace.dq_l, res.trace.dq_r, psc.dt_s)
-        out = classify(res.metrics, last, prev)
+        tr = res.trace
+        last, prev = speed_peaks(tr.dq_l, tr.dq_r, psc.dt_s)
+        b = lockstep.delay_bounds(psc)
+        a = assess(tr.dq_l, tr.dq_r, tr.q_l, tr.q_r, psc.dt_s, t_from_s=free_from_s(psc),
+                   min_window_s=max(WINDOW_MIN_S, 2.0 * max(b.T_l, b.T_r)))
+        out = classify(res.metrics, a)
         row.update(outcome=out.label, stable=out.stable, passive=out.passive, error=None)
+        row.update(a.columns())
         row.update(condition_columns(res.conditions))
         row.update(flatten(res.metrics))
         row["seed"] = job.seed
@@ -62,6 +71,15 @@ def run_point(sc: Scenario, job: PointJob) -> dict[str, Any]:
                    error=_one_line(f"{type(e).__name__}: {e}"))
     row["run_wall_s"] = time.perf_counter() - t0
     return row
+
+
+def free_from_s(sc: Scenario) -> float:
+    """When the scenario's last scheduled external action ends (the hand's release), or 0:
+    the outcome's envelope is fitted from there."""
+    h = sc.human
+    if h.profile not in ("none", "operator") and math.isfinite(h.release_s):
+        return float(h.release_s)
+    return 0.0
 
 
 def _one_line(s: str) -> str:

@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from teleopnet.sweep.axes import parse_axis
 from teleopnet.sweep.maps import draw_maps, summarize
-from teleopnet.sweep.outcome import classify
+from teleopnet.sweep.outcome import Assessment, assess, classify
 from teleopnet.sweep.plan import build_plan
 from teleopnet.sweep.runner import run_point
 
@@ -32,12 +33,24 @@ def test_outcome_of_known_runs(controller: str, scenario: str, grids: list[str],
     assert row["stable"] == (outcome != "diverged")
 
 
-def test_a_growing_oscillation_is_diverged_a_steady_one_bounded() -> None:
+def test_a_growing_oscillation_is_diverged_a_steady_one_marginal() -> None:
+    """The envelope's fitted rate decides (the former rule, last 1-s peak > 1.5 × the one
+    before, called a run growing 20 %/s bounded)."""
     m: dict[str, Any] = {"diverged": None, "channel_energy_min": None}
-    assert classify(m, 0.5, 0.2).label == "diverged"
-    assert classify(m, 0.5, 0.45).label == "bounded"
-    assert classify(m, 0.005, 0.02).label == "converged"
-    assert classify({**m, "channel_energy_min": -0.1}, 0.005, 0.02).label == "active channel"
+    t = np.arange(0.0, 12.0, 1e-3)
+
+    def a(env: np.ndarray) -> Assessment:
+        v = (env * np.sin(2 * np.pi * t))[:, None]
+        z = np.zeros_like(v)
+        return assess(v, z, z, z, 1e-3)
+
+    assert classify(m, a(0.2 * np.exp(np.log(1.2) * t / 1.0))).label == "diverged"
+    assert classify(m, a(0.5 + 0 * t)).label == "marginal"
+    assert classify(m, a(0.5 * np.exp(-0.2 * t))).label == "decaying"
+    assert classify(m, a(0.5 * np.exp(-1.0 * t))).label == "converged"
+    assert classify({**m, "channel_energy_min": -0.1}, a(0.5 * np.exp(-1.0 * t))).label == (
+        "active channel")
+    assert classify({**m, "diverged": "stopped"}, a(0.5 * np.exp(-1.0 * t))).label == "diverged"
 
 
 def test_conditions_printed_and_supported_columns() -> None:
@@ -64,7 +77,7 @@ def rows_with(outcomes: dict[tuple[float, float], str], holds: set[tuple[float, 
 def test_conservatism_and_a_violation_are_counted(tmp_path: Path) -> None:
     axes = [parse_axis("B=1:2:2"), parse_axis("delay_s=0.1:0.2:2")]
     outcomes = {(1.0, 0.1): "converged", (1.0, 0.2): "diverged", (2.0, 0.1): "converged",
-                (2.0, 0.2): "bounded"}
+                (2.0, 0.2): "decaying"}
     s = summarize(rows_with(outcomes, holds={(2.0, 0.1), (2.0, 0.2)}), axes)
     p = s["panels"]["p+d"]["printed"]
     assert p["stable_outside_fraction"] == 0.25 and p["violations"] == [] and s["violations"] == 0

@@ -44,7 +44,6 @@ import argparse
 import gc
 import json
 import resource
-import signal
 import sys
 import time
 from array import array
@@ -63,7 +62,8 @@ from teleopnet.argtypes import (
     wait_seconds,
 )
 from teleopnet.errors import ConfigError, TeleopError
-from teleopnet.site import WAVE_LOSSES
+from teleopnet.process import StopFlag, add_safety_arguments, add_zenoh_arguments, emit_summary
+from teleopnet.rt_site import build_site
 
 SIDES = ("local", "remote")
 DIVERGED_SPEED_RAD_S = 100.0  # as the lockstep simulator
@@ -72,18 +72,6 @@ EXIT_SESSION_TAKEN = 3  # another site of this side holds the session (module do
 
 
 # -- command line ---------------------------------------------------------------------------
-
-def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--session", default="default",
-                   help="session name: the Zenoh keys are teleop/<session>/... (default: default)")
-    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
-    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)")
-    p.add_argument("--zenoh-config", metavar="FILE.json5",
-                   help="Zenoh JSON5 configuration for anything else (routers, TLS, ACL); the "
-                        "flags are applied on top")
-
 
 def build_parser(side: str) -> OneLineParser:
     peer = "remote" if side == "local" else "local"
@@ -126,21 +114,6 @@ def build_parser(side: str) -> OneLineParser:
     add_safety_arguments(p)
     return p
 
-
-def add_safety_arguments(p: argparse.ArgumentParser) -> None:
-    """--key-file, --tdpa, --wave-loss (see teleopnet.auth, teleopnet.tdpa, teleopnet.site)."""
-    p.add_argument("--key-file", metavar="FILE",
-                   help="pre-shared key: sign every packet with HMAC-SHA256 and drop packets "
-                        "without a valid tag (the same file on both sites; e.g. "
-                        "`openssl rand -hex 32 > teleop.key`)")
-    p.add_argument("--tdpa", action="store_true",
-                   help="time-domain passivity controller on the channel (both sites)")
-    p.add_argument("--wave-loss", choices=WAVE_LOSSES,
-                   help="what a lost wave becomes (default: the scenario's, else "
-                        "energy-bounded in the real-time sites, zero in teleop sim)")
-
-
-# -- the site -------------------------------------------------------------------------------
 
 class Recorder:
     """The decimated log: preallocated rows, grown (rarely) by doubling."""
@@ -198,70 +171,8 @@ class Recorder:
         )
 
 
-def build_site(side: str, scenario: str, controller: str | None, arm_spec: str | None,
-               rate_hz: float | None, *, tdpa: bool = False, wave_loss: str | None = None
-               ) -> tuple[Any, Any, Any]:
-    """(scenario, law, Site) of one side, as ``lockstep.build_sites`` builds them. The safety
-    layer is always on here (``SafetyConfig()`` defaults when the scenario has no [safety]:
-    watchdog = the delay bound + 100 ms), and a scenario without ``[site] wave_loss`` runs
-    ``energy-bounded`` (``site.REALTIME_WAVE_LOSS``; the simulator's default is ``zero``)."""
-    from dataclasses import replace
-
-    from teleopnet import lockstep
-    from teleopnet.arm import Arm
-    from teleopnet.laws import get_law
-    from teleopnet.safety import SafetyConfig
-    from teleopnet.scenario import load_scenario
-
-    sc = load_scenario(scenario)
-    if sc.safety is None:
-        sc = replace(sc, safety=SafetyConfig())
-    sc = sc.with_site_policy(tdpa=tdpa, wave_loss=wave_loss, realtime=True)
-    if arm_spec:
-        sc = sc.with_overrides(**{f"arm_{side}": arm_spec})
-    if rate_hz is not None:
-        sc = sc.with_overrides(rate_hz=rate_hz)
-    law = get_law(controller or sc.controller)
-    gains = lockstep.make_gains(law, sc)
-    arm = Arm.load(sc.arm_local if side == "local" else sc.arm_remote)
-    sc = sc.for_dof(arm.nq)
-    site = lockstep.build_site(sc, law, gains, side, arm)
-    return sc, law, site
-
-
-def emit_summary(prog: str, summary: dict[str, Any], path: str | None) -> bool:
-    """Write the exit summary to ``--summary-json PATH`` (if given), then print it as one JSON
-    line on stdout; False (with a one-line error) when the file cannot be written."""
-    line = json.dumps(summary)
-    if path:
-        try:
-            Path(path).write_text(line + "\n", encoding="utf-8")
-        except OSError as e:
-            print(f"{prog}: error: cannot write --summary-json {path!r}: {e.strerror or e}",
-                  file=sys.stderr)
-            return False
-    print(line, flush=True)
-    return True
-
-
 class _StoppedBeforeStart(Exception):
     """SIGINT/SIGTERM while waiting for the peer (``--wait-peer``): exit without starting."""
-
-
-class StopFlag:
-    """Set by SIGINT/SIGTERM; the loop polls it every tick."""
-
-    def __init__(self) -> None:
-        self.set = False
-        self.signal: int | None = None
-
-    def install(self) -> None:
-        for s in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(s, self._handler)
-
-    def _handler(self, signum: int, frame: Any) -> None:
-        self.set = True
-        self.signal = signum
 
 
 def _make_tap(side: str, session_name: str, zs: Any, site: Any, law: Any, sc: Any, clock: Any,

@@ -19,6 +19,8 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from teleopnet.process import Proc, connectable, free_tcp_port, stop_all
+
 #: `teleop bench sim` targets (× real time): the floor and the aim of issue 10
 SIM_TARGETS = {"planar2": (30.0, 50.0), "sample6": (15.0, 25.0)}
 
@@ -127,7 +129,6 @@ def bare_zenoh_latency(duration_s: float = 5.0, rate_hz: float = 1000.0) -> dict
     import zenoh
 
     from teleopnet import transport
-    from teleopnet.demo import Proc, free_tcp_port, stop_all
 
     port = free_tcp_port()
     ep = f"tcp/127.0.0.1:{port}"
@@ -193,7 +194,7 @@ def _rt_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0, direct:
     import zenoh
 
     from teleopnet import transport
-    from teleopnet.demo import DemoOptions, _connectable, run_demo
+    from teleopnet.demo import DemoOptions, run_demo
 
     session = f"bench-{os.getpid()}-{int(sched_fifo)}-{round(delay_ms)}-{int(direct)}"
     probe = _Probe()
@@ -201,7 +202,7 @@ def _rt_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0, direct:
     zs_box: list[Any] = []
 
     def on_endpoint(ep: str) -> None:
-        zs = transport.open_session(transport.zenoh_config([], [_connectable(ep)]))
+        zs = transport.open_session(transport.zenoh_config([], [connectable(ep)]))
         zs_box.append(zs)
         for side in ("local", "remote"):
             key = (transport.out_key(session, transport.peer_of(side)) if direct
@@ -279,15 +280,11 @@ class _SleepBeside:
 
     def start(self) -> None:
         if self.proc is None:
-            from teleopnet.demo import Proc
-
             self.proc = Proc("sleep", _baseline_cmd("sleep", "1e6", "1000", "0.00025", "0"),
                              self.tmp / "sleep.stderr")
             self.proc.wait_ready()  # its SIGINT handler is in place: the summary is printed
 
     def stop(self) -> dict[str, Any] | None:
-        from teleopnet.demo import stop_all
-
         if self.proc is None:
             return None
         stop_all([self.proc])
@@ -310,7 +307,7 @@ def _clock_fields(v: dict[str, Any] | None) -> dict[str, Any] | None:
 def _wire_fields() -> dict[str, tuple[tuple[str, ...], tuple[str, ...], int]]:
     """What each site of :data:`RT_SCENARIO` sends and receives, and its DOF: the packets of
     the wire exchange (``bench_baselines``)."""
-    from sites.runner import build_site
+    from teleopnet.rt_site import build_site
 
     _, _, site = build_site("local", RT_SCENARIO, None, None, None)
     return {"local": (site.sends, site.receives, site.n),
@@ -328,7 +325,6 @@ def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
 
     from teleopnet import transport
     from teleopnet.bench_baselines import unpack_probe, wire_arg
-    from teleopnet.demo import Proc, free_tcp_port, stop_all
     from teleopnet.wire import peek_header
 
     session = (f"{'wire' if wire else 'bare'}-{os.getpid()}-{int(sched_fifo)}-"
@@ -524,9 +520,7 @@ def bench_pairs(n: int, duration_s: float = 20.0, sched_fifo: bool = False,
 
         def on_endpoint(ep: str) -> None:
             if i == 0:
-                from teleopnet.demo import _connectable
-
-                first_ep.append(_connectable(ep))
+                first_ep.append(connectable(ep))
                 ready0.set()
 
         def on_tick(el: float, procs: Any) -> bool:

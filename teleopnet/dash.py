@@ -360,7 +360,7 @@ def _run_seconds(text: str) -> float:
 
 
 def _fill_parser(p: argparse.ArgumentParser) -> None:
-    from sites.runner import add_zenoh_arguments
+    from teleopnet.process import add_zenoh_arguments
 
     add_zenoh_arguments(p)
     p.add_argument("--duration", type=_run_seconds, metavar="S", help="exit after S seconds")

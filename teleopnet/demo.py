@@ -29,148 +29,37 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import ctypes
-import ctypes.util
 import json
 import math
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
 from teleopnet.errors import ConfigError, TeleopError
 from teleopnet.metrics import align_on_local, tracking_metrics
+from teleopnet.process import (
+    Proc,
+    add_safety_arguments,
+    connectable,
+    die_with_parent,
+    free_tcp_port,
+    stop_all,
+)
 
-__all__ = ["DemoOptions", "Proc", "add_parser", "analyze", "cmd_demo", "free_tcp_port",
-           "run_demo"]
+__all__ = ["DemoOptions", "add_parser", "analyze", "cmd_demo", "run_demo"]
 
-READY_TIMEOUT_S = 30.0
 WARMUP_S = 1.0  # Ṫ errors are scored after the first packet + this
-PR_SET_PDEATHSIG = 1
 
 
 # -- processes ------------------------------------------------------------------------------
-
-def free_tcp_port(host: str = "127.0.0.1") -> int:
-    """A TCP port free at the time of the call (the OS picks it)."""
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
-        s.bind((host, 0))
-        return int(s.getsockname()[1])
-
-
-def _load_prctl() -> Any:
-    try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").prctl
-    except (OSError, AttributeError):
-        return None
-
-
-_PRCTL = _load_prctl()  # loaded in the parent: the child only calls it
-
-
-def _die_with_parent() -> None:
-    """In the child before exec: get SIGTERM if the demo dies (so nothing is left running)."""
-    if _PRCTL is not None:
-        _PRCTL(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
-
-
-class Proc:
-    """A child process whose stdout is read line by line: ``READY`` and the JSON summary."""
-
-    def __init__(self, name: str, argv: Sequence[str], stderr_path: Path,
-                 env: dict[str, str] | None = None, new_session: bool = True,
-                 pass_fds: Sequence[int] = ()) -> None:
-        self.name = name
-        self.argv = list(argv)
-        self.stderr_path = stderr_path
-        self._stderr: IO[bytes] = stderr_path.open("wb")
-        self.ready = threading.Event()
-        self.lines: list[str] = []
-        self.summary: dict[str, Any] | None = None
-        self.signals_sent: list[int] = []
-        self.popen = subprocess.Popen(
-            self.argv, stdout=subprocess.PIPE, stderr=self._stderr, stdin=subprocess.DEVNULL,
-            env=env, start_new_session=new_session, preexec_fn=_die_with_parent,
-            pass_fds=tuple(pass_fds),
-        )
-        self._reader = threading.Thread(target=self._read, name=f"{name}-stdout", daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.popen.stdout is not None
-        for raw in self.popen.stdout:
-            line = raw.decode("utf-8", "replace").rstrip("\n")
-            self.lines.append(line)
-            if line.startswith("READY "):
-                self.ready.set()
-            elif line.startswith("{"):
-                with contextlib.suppress(ValueError):
-                    self.summary = json.loads(line)
-        self.ready.set()  # EOF: wake any waiter (it checks poll())
-
-    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> None:
-        """Block until the READY line; a one-line TeleopError if the process exits first."""
-        ok = self.ready.wait(timeout_s)
-        ready = any(x.startswith("READY") for x in self.lines)
-        if ok and not ready:  # stdout closed without READY: the process is exiting
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                self.popen.wait(5.0)
-        if self.popen.poll() is not None and not ready:
-            raise TeleopError(f"{self.name} exited with status {self.popen.returncode} before "
-                              f"it was ready: {self.stderr_tail()}")
-        if not ok:
-            raise TeleopError(f"{self.name} not ready after {timeout_s:g} s: "
-                              f"{self.stderr_tail()}")
-
-    def stderr_tail(self, n: int = 3) -> str:
-        with contextlib.suppress(OSError):
-            if not self._stderr.closed:  # closed once the process was stopped
-                self._stderr.flush()
-            text = self.stderr_path.read_text(encoding="utf-8", errors="replace").strip()
-            if text:
-                return " | ".join(text.splitlines()[-n:])
-        return "(no output on stderr)"
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def signal(self, sig: int) -> None:
-        if self.alive():
-            with contextlib.suppress(ProcessLookupError):
-                self.popen.send_signal(sig)
-                self.signals_sent.append(sig)
-
-    def stop(self, int_timeout_s: float = 8.0, term_timeout_s: float = 3.0) -> int:
-        """SIGINT, then SIGTERM, then SIGKILL; returns the exit status (negative: a signal)."""
-        for sig, timeout in ((signal.SIGINT, int_timeout_s), (signal.SIGTERM, term_timeout_s),
-                             (signal.SIGKILL, 5.0)):
-            if sig not in self.signals_sent:  # a second SIGINT could land in the child's
-                self.signal(sig)  # interpreter shutdown (default handler: exit status -2)
-            try:
-                self.popen.wait(timeout)
-                break
-            except subprocess.TimeoutExpired:
-                continue
-        self._reader.join(timeout=2.0)
-        self._stderr.close()
-        return int(self.popen.returncode if self.popen.returncode is not None else -9)
-
-
-def stop_all(procs: Sequence[Proc], int_timeout_s: float = 8.0) -> dict[str, int]:
-    """Send SIGINT to all at once, then stop each (escalating); exit statuses by name."""
-    for p in procs:
-        p.signal(signal.SIGINT)
-    return {p.name: p.stop(int_timeout_s) for p in procs}
-
 
 # -- the demo's private folder ---------------------------------------------------------------
 #
@@ -291,14 +180,6 @@ class DemoResult:
     fault: str | None = None  # a process stopped on its own during the run (exit status 1)
 
 
-def _connectable(endpoint: str) -> str:
-    """The endpoint a local peer connects to for a listener on ``endpoint``."""
-    proto, _, addr = endpoint.partition("/")
-    host, _, port = addr.rpartition(":")
-    host = {"0.0.0.0": "127.0.0.1", "[::]": "[::1]"}.get(host, host)
-    return f"{proto}/{host}:{port}"
-
-
 def _common_args(o: DemoOptions) -> list[str]:
     a = ["--scenario", o.scenario, "--session", o.session]
     if o.zenoh_config:
@@ -339,10 +220,10 @@ def proxy_args(o: DemoOptions) -> list[str]:
 def validate(o: DemoOptions) -> tuple[Any, Any, dict[str, Any]]:
     """Load the scenario, law and impairment specs here, so a bad value is one line before
     any process starts. Returns (scenario, law, specs by direction)."""
-    from netem.proxy import build_parser as proxy_parser
-    from netem.proxy import direction_specs
     from teleopnet.arm import Arm
     from teleopnet.laws import get_law
+    from teleopnet.netem_cli import build_parser as proxy_parser
+    from teleopnet.netem_cli import direction_specs
     from teleopnet.scenario import load_scenario
     from teleopnet.transport import check_endpoint, check_session_name
 
@@ -433,7 +314,7 @@ def _run_demo(o: DemoOptions, sc: Any, law: Any, specs: Any, log_dir: Path,
             break
         if on_endpoint:
             on_endpoint(endpoint)
-        ep = _connectable(endpoint)
+        ep = connectable(endpoint)
         # the proxy also listens, on the remote endpoint's protocol (tcp, or tls with the
         # config's certificates; user/password auth covers every link), and the local connects
         # to both: Zenoh's gossip alone once left the local and the proxy unlinked for 15 s
@@ -643,8 +524,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     d.add_argument("--record", metavar="DIR",
                    help="record the three processes to DIR/local.mcap, remote.mcap, proxy.mcap "
                         "(see teleop report)")
-    from sites.runner import add_safety_arguments
-
     add_safety_arguments(d)  # --key-file, --tdpa, --wave-loss: passed to both sites
     d.add_argument("--no-dash", action="store_true",
                    help="no live dashboard (default: teleop dash runs while the demo does, "
@@ -707,7 +586,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         endpoint_seen[0] = ep
         if not quiet:
             console.print(f"teleop demo: remote listening on [bold]{ep}[/] — other peers can "
-                          f"join with --connect {_connectable(ep)} (session {o.session!r})")
+                          f"join with --connect {connectable(ep)} (session {o.session!r})")
 
     last_print = [-math.inf]  # not in a terminal: a line when the run starts, then every 5 s
 
@@ -786,7 +665,7 @@ class _DashChild:
     def start(self, endpoint: str) -> None:
         self.popen = subprocess.Popen(
             [sys.executable, "-m", "teleopnet.dash", "--session", self.session, "--connect",
-             _connectable(endpoint)], preexec_fn=_die_with_parent)
+             connectable(endpoint)], preexec_fn=die_with_parent)
 
     def stop(self) -> None:
         p = self.popen
@@ -815,9 +694,9 @@ class _ViewChild(_DashChild):
     def start(self, endpoint: str) -> None:
         self.popen = subprocess.Popen(
             [sys.executable, "-m", "teleopnet.station.cli", "--session", self.session,
-             "--connect", _connectable(endpoint), "--scenario", self.scenario,
+             "--connect", connectable(endpoint), "--scenario", self.scenario,
              *([] if self.port is None else ["--port", str(self.port)]),
-             "--host", VIEW_HOST], preexec_fn=_die_with_parent,
+             "--host", VIEW_HOST], preexec_fn=die_with_parent,
             stdin=subprocess.DEVNULL, stdout=sys.stderr if self.to_stderr else None)
 
 

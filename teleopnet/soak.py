@@ -64,6 +64,8 @@ from typing import Any
 
 import numpy as np
 
+from teleopnet.process import connectable, die_with_parent
+
 __all__ = ["analyse", "channel_accounting", "run_soak"]
 
 SCENARIO = "push-release"
@@ -103,13 +105,11 @@ class _Sampler:
         self.mono_stop_ns = 0
 
     def start_dash(self) -> None:
-        from teleopnet.demo import _connectable, _die_with_parent
-
         self.dash = subprocess.Popen(
             [sys.executable, "-m", "teleopnet.dash", "--session", self.session, "--connect",
-             _connectable(self.endpoint[0]), "--no-screen", "--refresh-hz", "4"],
+             connectable(self.endpoint[0]), "--no-screen", "--refresh-hz", "4"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent)
+            preexec_fn=die_with_parent)
 
     def __call__(self, el: float, procs: list[Any]) -> bool:
         if self.dash is None and self.endpoint:

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sites.runner import build_site
 from teleopnet.packet import Packet
+from teleopnet.rt_site import build_site
 from teleopnet.wire import FUTURE_RESYNC, Decoder, WireError, encode
 
 DELAY_TICKS = 100

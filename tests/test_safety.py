@@ -129,7 +129,7 @@ def test_a_joint_over_its_velocity_limit_enters_safe_hold() -> None:
 
 
 def test_real_time_sites_run_the_watchdog_by_default() -> None:
-    from sites.runner import build_site
+    from teleopnet.rt_site import build_site
 
     sc, _, s = build_site("remote", "push-release", None, None, None)
     assert sc.safety is not None and s.safety is not None  # push-release has no [safety]

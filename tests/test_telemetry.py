@@ -13,11 +13,11 @@ from typing import Any
 import pytest
 from rich.cells import cell_len
 
-from sites.runner import build_site
 from teleopnet import lockstep, transport
 from teleopnet.dash import Dashboard, render, sparkline
 from teleopnet.packet import Packet
 from teleopnet.rt_clock import RtClock
+from teleopnet.rt_site import build_site
 from teleopnet.telemetry import LoopTap, SiteTelemetry
 from teleopnet.wire import Decoder
 

@@ -15,9 +15,9 @@ import uuid
 
 import pytest
 
-from sites.runner import build_site
 from teleopnet import lockstep
 from teleopnet.laws import get_law
+from teleopnet.rt_site import build_site
 from teleopnet.scenario import load_scenario, parse_scenario
 from teleopnet.site import DEFAULT_WAVE_LOSS, REALTIME_WAVE_LOSS, ReceivePolicy
 

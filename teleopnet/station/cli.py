@@ -23,7 +23,7 @@ __all__ = ["add_parser", "cmd_view", "main"]
 
 
 def _fill_parser(p: argparse.ArgumentParser) -> None:
-    from sites.runner import add_zenoh_arguments
+    from teleopnet.process import add_zenoh_arguments
 
     p.add_argument("recordings", nargs="*", metavar="RUN.mcap",
                    help="replay these recordings (one run's --record files) instead of "

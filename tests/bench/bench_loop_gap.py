@@ -30,10 +30,10 @@ from typing import Any
 
 import numpy as np
 
-from sites.runner import build_site
 from teleopnet import lockstep, transport
 from teleopnet.loop_gap import LoopGap
 from teleopnet.rt_clock import RtClock, set_timer_slack
+from teleopnet.rt_site import build_site
 from teleopnet.telemetry import LoopTap, SiteTelemetry
 from teleopnet.wire import Decoder, encode
 

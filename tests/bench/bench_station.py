@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from teleopnet import transport
-from teleopnet.demo import Proc, free_tcp_port, stop_all
+from teleopnet.process import Proc, free_tcp_port, stop_all
 
 CHROMIUM = "/usr/bin/chromium"
 TICK_HZ = os.sysconf("SC_CLK_TCK")

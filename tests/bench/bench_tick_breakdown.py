@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from sites.runner import build_site
 from teleopnet.auth import Authenticator
 from teleopnet.packet import Packet
 from teleopnet.rt_clock import Histogram
+from teleopnet.rt_site import build_site
 from teleopnet.wire import PROCESS_EPOCH, Decoder, encode
 
 ROUNDS = 15

@@ -22,8 +22,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from sites.runner import build_site
 from teleopnet.rt_clock import RtClock
+from teleopnet.rt_site import build_site
 from teleopnet.wire import Decoder, encode
 
 MODES = ("sleep only", "decode", "Site.tick", "encode", "all three")

@@ -13,9 +13,9 @@ from teleopnet.scenario import Scenario
 
 
 def rt_scenario(name: str) -> Scenario:
-    """The scenario as a real-time site runs it (``sites.runner.build_site``: e.g. the safety
+    """The scenario as a real-time site runs it (``teleopnet.rt_site.build_site``: e.g. the safety
     layer it turns on when the scenario has no [safety]), for the lockstep simulator."""
-    from sites.runner import build_site
+    from teleopnet.rt_site import build_site
 
     return build_site("local", name, None, None, None)[0]  # type: ignore[no-any-return]
 

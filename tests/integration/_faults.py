@@ -16,7 +16,7 @@ import numpy as np
 import zenoh
 
 from teleopnet import transport
-from teleopnet.demo import free_tcp_port
+from teleopnet.process import free_tcp_port
 
 
 class Hub:

@@ -1,9 +1,9 @@
 """Process fixtures of the integration tests: real processes over real Zenoh.
 
-Every process is a :class:`teleopnet.demo.Proc` (its own process group, ``PR_SET_PDEATHSIG`` so
+Every process is a :class:`teleopnet.process.Proc` (its own process group, ``PR_SET_PDEATHSIG`` so
 it dies with pytest, stdout read for the ``READY`` line and the JSON summary). Ports come from
-:func:`teleopnet.demo.free_tcp_port`, readiness is the ``READY`` line (never a sleep), and the
-finalisers stop every process (:func:`teleopnet.demo.stop_all`: SIGINT, then SIGTERM, then
+:func:`teleopnet.process.free_tcp_port`, readiness is the ``READY`` line (never a sleep), and the
+finalisers stop every process (:func:`teleopnet.process.stop_all`: SIGINT, then SIGTERM, then
 SIGKILL), reap it, and check that nothing of its process group is left running.
 """
 
@@ -19,7 +19,8 @@ from typing import Any
 
 import pytest
 
-from teleopnet.demo import DemoOptions, DemoResult, Proc, run_demo, stop_all
+from teleopnet.demo import DemoOptions, DemoResult, run_demo
+from teleopnet.process import Proc, stop_all
 
 _counter = itertools.count()
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from teleopnet.demo import free_tcp_port
+from teleopnet.process import free_tcp_port
 
 from .conftest import unique_session
 

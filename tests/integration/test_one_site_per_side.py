@@ -18,7 +18,7 @@ import pytest
 import zenoh
 
 from teleopnet import transport
-from teleopnet.demo import free_tcp_port
+from teleopnet.process import free_tcp_port
 from teleopnet.transport import SideGuard, SiteConflict, SiteId, holder, keeps_session
 
 from ._faults import Hub, site_args, summary_of

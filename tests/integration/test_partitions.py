@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from teleopnet.demo import free_tcp_port
 from teleopnet.metrics import align_on_local
+from teleopnet.process import free_tcp_port
 from teleopnet.recorder import read_recording
 
 from .conftest import Procs, unique_session

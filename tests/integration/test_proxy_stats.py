@@ -38,8 +38,8 @@ import zenoh
 from netem.delay import ParetoDelay, UniformDelay
 from netem.loss import BernoulliLoss, GilbertElliottLoss
 from teleopnet import transport
-from teleopnet.demo import free_tcp_port
 from teleopnet.packet import Packet
+from teleopnet.process import free_tcp_port
 from teleopnet.scenario import load_scenario
 from teleopnet.wire import encode, peek_header
 

@@ -25,8 +25,8 @@ from mcap.reader import make_reader
 
 from teleopnet import channels
 from teleopnet.cli import main
-from teleopnet.demo import free_tcp_port
 from teleopnet.loop_gap import LoopGap
+from teleopnet.process import free_tcp_port
 from teleopnet.recorder import read_recording
 from teleopnet.report import FIGURES
 

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from teleopnet import transport
-from teleopnet.demo import free_tcp_port
+from teleopnet.process import free_tcp_port
 
 from .conftest import Procs, unique_session
 

@@ -32,7 +32,8 @@ import pytest
 
 from netem.channel import DirectionSpec
 from teleopnet import lockstep
-from teleopnet.demo import analyze, free_tcp_port
+from teleopnet.demo import analyze
+from teleopnet.process import free_tcp_port
 
 from ._analysis import rt_scenario
 from .conftest import Procs, unique_session

@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from teleopnet import transport
-from teleopnet.demo import free_tcp_port
+from teleopnet.process import free_tcp_port
 from teleopnet.station import live, scene
 from teleopnet.station.plots import WAITING_NOTE
 

@@ -79,10 +79,10 @@ class _FakeNs:
 def _site_recording(path: Path, side: str, ticks: int) -> None:
     """A real-time site's --record file, written by the site's own LoopTap + McapRecorder on a
     fake clock (the remote in the wall of `contact`: τ_e ≠ 0)."""
-    from sites.runner import build_site
     from teleopnet import transport
     from teleopnet.recorder import McapRecorder
     from teleopnet.rt_clock import RtClock
+    from teleopnet.rt_site import build_site
     from teleopnet.telemetry import LoopTap
     from teleopnet.wire import Decoder
 

@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sites.runner import build_site
 from teleopnet import lockstep, transport
 from teleopnet.channels import SCHEMAS
 from teleopnet.rt_clock import RtClock
+from teleopnet.rt_site import build_site
 from teleopnet.telemetry import LoopTap, SiteTelemetry
 from teleopnet.wire import Decoder
 

@@ -1,0 +1,118 @@
+"""The layering of the source, read with ``ast`` (nothing is imported):
+
+- ``teleopnet`` is the library: it imports neither ``sites`` (the site processes) nor
+  ``netem.proxy`` (the proxy process); of ``netem`` it imports only the impairment models listed in
+  :data:`NETEM_MODELS` (library code still living in ``netem/``, see there);
+- ``sites`` and ``netem`` never import each other (their shared plumbing is
+  ``teleopnet.process``);
+- no module imports a ``_private`` name of another module of the project, except the pairs of
+  :data:`PRIVATE_ALLOWED`.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("teleopnet", "sites", "netem")
+
+#: netem's impairment models, which the lockstep simulator, the scenario loader and the sweep run
+#: in-process: library code that has not moved into ``teleopnet`` yet (issue 26, the split of
+#: ``netem/delay.py``). Nothing else of ``netem`` (the proxy process) is imported by the library.
+NETEM_MODELS = frozenset({"netem", "netem.channel", "netem.delay", "netem.loss"})
+
+#: (importing module, imported module): the validation helpers of ``netem/delay.py`` that
+#: ``channel.py`` and ``loss.py`` share, until the typed configuration layer replaces them
+#: (issue 26, item 1).
+PRIVATE_ALLOWED = frozenset({("netem.channel", "netem.delay"), ("netem.loss", "netem.delay")})
+
+
+def _modules(root: Path) -> dict[str, Path]:
+    out: dict[str, Path] = {}
+    for pkg in PACKAGES:
+        for f in sorted((root / pkg).rglob("*.py")):
+            parts = f.relative_to(root).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            out[name] = f
+    return out
+
+
+def _imports(name: str, path: Path) -> list[tuple[int, str, list[str]]]:
+    """(line, imported module, names) of every import statement, at any depth."""
+    is_pkg = path.name == "__init__.py"
+    out: list[tuple[int, str, list[str]]] = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name, []) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            mod = node.module or ""
+            if node.level:  # relative: resolve against this module's package
+                base = name.split(".")
+                base = base[:len(base) - node.level + (1 if is_pkg else 0)]
+                mod = ".".join(base + ([mod] if mod else []))
+            out.append((node.lineno, mod, [a.name for a in node.names]))
+    return out
+
+
+def _is_private(n: str) -> bool:
+    return n.startswith("_") and not n.startswith("__")
+
+
+def violations(root: Path) -> list[str]:
+    """One line per import that breaks the layering, ``path:line: what``."""
+    modules = _modules(root)
+    bad: list[str] = []
+    for name, path in modules.items():
+        top = name.split(".")[0]
+        where = f"{path.relative_to(root)}"
+        for line, mod, names in _imports(name, path):
+            target = mod.split(".")[0]
+            if target not in PACKAGES:
+                continue
+            if top == "teleopnet" and target == "sites":
+                bad.append(f"{where}:{line}: the library imports the site process {mod}")
+            if top == "teleopnet" and target == "netem" and mod not in NETEM_MODELS:
+                bad.append(f"{where}:{line}: the library imports the proxy process {mod}")
+            if {top, target} == {"sites", "netem"}:
+                bad.append(f"{where}:{line}: {top} imports {mod} (processes never import "
+                           "each other: use teleopnet.process)")
+            if mod != name and (name, mod) not in PRIVATE_ALLOWED:
+                # `from pkg import _mod` names a private submodule, as bad as a private name
+                for n in names:
+                    if _is_private(n):
+                        bad.append(f"{where}:{line}: imports the private name {n} of {mod}")
+    return bad
+
+
+def test_the_source_is_layered() -> None:
+    assert violations(ROOT) == []
+
+
+def test_every_package_is_read() -> None:
+    mods = _modules(ROOT)
+    for m in ("teleopnet.process", "teleopnet.demo", "sites.runner", "netem.proxy",
+              "teleopnet.station.cli"):
+        assert m in mods
+
+
+@pytest.mark.parametrize(("path", "text", "what"), [
+    ("teleopnet/x.py", "def f():\n    from sites.runner import run\n", "site process"),
+    ("teleopnet/x.py", "from netem.proxy import build_parser\n", "proxy process"),
+    ("teleopnet/x.py", "import netem.proxy\n", "proxy process"),
+    ("netem/x.py", "from sites.runner import StopFlag\n", "processes never import"),
+    ("sites/x.py", "from netem import proxy\n", "processes never import"),
+    ("teleopnet/x.py", "from teleopnet.demo import _connectable\n", "private name _connectable"),
+    ("teleopnet/sub/x.py", "from ..demo import _connectable\n", "private name _connectable"),
+])
+def test_a_break_is_found(tmp_path: Path, path: str, text: str, what: str) -> None:
+    for pkg in PACKAGES:
+        (tmp_path / pkg).mkdir()
+        (tmp_path / pkg / "__init__.py").write_text("")
+    f = tmp_path / path
+    f.parent.mkdir(parents=True, exist_ok=True)
+    f.write_text(text)
+    found = violations(tmp_path)
+    assert len(found) == 1 and what in found[0], found

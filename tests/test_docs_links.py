@@ -20,8 +20,8 @@ LINK = re.compile(r"\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
 CODE_SPAN = re.compile(r"(`+)(?:(?!\1).)+?\1")
 
 
-def prose_lines(text: str) -> list[str]:
-    """The page's lines outside fenced code blocks, with code spans blanked."""
+def outside_fences(text: str) -> list[str]:
+    """The page's lines outside fenced code blocks."""
     out: list[str] = []
     fence: str | None = None
     for line in text.split("\n"):
@@ -33,8 +33,13 @@ def prose_lines(text: str) -> list[str]:
             if line.lstrip().startswith(fence) and line.strip().strip(fence[0]) == "":
                 fence = None
             continue
-        out.append(CODE_SPAN.sub("", line))
+        out.append(line)
     return out
+
+
+def prose_lines(text: str) -> list[str]:
+    """The page's lines outside fenced code blocks, with code spans blanked."""
+    return [CODE_SPAN.sub("", line) for line in outside_fences(text)]
 
 
 def slug(heading: str) -> str:
@@ -49,16 +54,7 @@ def slug(heading: str) -> str:
 def anchors(page: Path) -> frozenset[str]:
     seen: dict[str, int] = {}
     found: set[str] = set()
-    fence: str | None = None
-    for line in page.read_text(encoding="utf-8").split("\n"):
-        m = FENCE.match(line.lstrip())
-        if fence is None and m:
-            fence = m.group(1)[0] * len(m.group(1))
-            continue
-        if fence is not None:
-            if line.lstrip().startswith(fence) and line.strip().strip(fence[0]) == "":
-                fence = None
-            continue
+    for line in outside_fences(page.read_text(encoding="utf-8")):
         h = re.match(r"^#{1,6}\s+(.*?)\s*#*\s*$", line)
         if h:
             base = slug(h.group(1))

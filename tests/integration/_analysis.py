@@ -54,18 +54,27 @@ def windowed_slope(x: np.ndarray, y: np.ndarray, xq: np.ndarray, half_s: float
     return np.where(n >= 10, s, np.nan)
 
 
+#: a stall of the receiver's loop this long moved the receive times of the packets it held by
+#: more than the estimator's noise allows (a 10 ms step over its 0.2 s window: Ṫ ± 0.05)
+STALL_GAP_S = 0.010
+#: what a stall corrupts: the estimator's window (DelayRateEstimator.window_s, 0.2 s) holds the
+#: stalled receive times until they leave it
+STALL_SHADOW_S = 0.25
+
+
 def scored_rows(rx_log: dict[str, Any], warmup_s: float = 1.0) -> np.ndarray:
     """Indices of the receiver's log rows a Ṫ estimate is scored on: after the first packet +
-    ``warmup_s`` (the estimator's warm-up), and not in the 0.5 s after a stall of the
-    receiver's loop of ≥ 10 ms (the VM or other processes took the CPU: what its loop sees
-    really was delayed then, and the estimate's transient is the estimator doing its job)."""
+    ``warmup_s`` (the estimator's warm-up), and not within ``STALL_SHADOW_S`` after a stall of
+    the receiver's loop of ≥ ``STALL_GAP_S`` (the VM or other processes took the CPU: what its
+    loop sees really was delayed then, and the estimate's transient is the estimator doing its
+    job until the stalled points leave its window)."""
     got = np.isfinite(rx_log["peer_t"])
     t = rx_log["t"]
     t_first = t[np.argmax(got)]
     keep = t >= t_first + warmup_s
     gap = np.diff(t) - rx_log["meta"]["log_every"] * rx_log["meta"]["dt_s"]
-    for ts in t[1:][gap >= 0.01]:
-        keep &= ~((t >= ts) & (t < ts + 0.5))
+    for ts in t[1:][gap >= STALL_GAP_S]:
+        keep &= ~((t >= ts) & (t < ts + STALL_SHADOW_S))
     return np.nonzero(keep)[0]
 
 

@@ -22,6 +22,8 @@ import pytest
 from teleopnet.demo import DemoOptions, DemoResult, run_demo
 from teleopnet.process import Proc, stop_all
 
+from ._baseline import Baseline, SleepProbe
+
 _counter = itertools.count()
 
 
@@ -94,8 +96,10 @@ def procs(tmp_path: Path) -> Iterator[Procs]:
 class DemoRun:
     """A finished ``teleop demo`` run (remote, proxy, local) and the pids it started."""
 
-    def __init__(self, result: DemoResult, pids: list[int], duration_s: float) -> None:
+    def __init__(self, result: DemoResult, pids: list[int], duration_s: float,
+                 machine: Baseline | None = None) -> None:
         self.result = result
+        self.machine = machine  # what a bare 1 kHz loop got beside the run (_baseline.py)
         self.summary = result.summary
         self.pids = pids
         self.duration_s = duration_s
@@ -132,8 +136,9 @@ def demo_run(tmp_path_factory: pytest.TempPathFactory) -> Any:
 
             o = DemoOptions(scenario=scenario, duration_s=duration_s,
                             session=unique_session(scenario), log_dir=str(log_dir), **kw)
-            res = run_demo(o, on_tick=on_tick)
-            _DEMO_CACHE[key] = DemoRun(res, seen, duration_s)
+            with SleepProbe() as probe:
+                res = run_demo(o, on_tick=on_tick)
+            _DEMO_CACHE[key] = DemoRun(res, seen, duration_s, probe.baseline)
         return _DEMO_CACHE[key]
 
     return run

@@ -31,15 +31,19 @@ class Tmux:
     def __init__(self, name: str) -> None:
         self.name = name
 
-    def capture(self) -> str:
-        return subprocess.run(["tmux", "capture-pane", "-p", "-t", self.name],
+    def capture(self, history: bool = False) -> str:
+        """The pane as shown, or with ``history`` the 100 lines scrolled above it too (what a
+        user scrolls back to: the demo's summary is taller than 24 lines)."""
+        extra = ["-S", "-100"] if history else []
+        return subprocess.run(["tmux", "capture-pane", "-p", *extra, "-t", self.name],
                               capture_output=True, text=True, check=False).stdout
 
-    def wait_for(self, pred: Callable[[str], bool], timeout_s: float = 30.0) -> str:
+    def wait_for(self, pred: Callable[[str], bool], timeout_s: float = 30.0,
+                 history: bool = False) -> str:
         end = time.monotonic() + timeout_s
         screen = ""
         while time.monotonic() < end:
-            screen = self.capture()
+            screen = self.capture(history)
             if pred(screen):
                 return screen
             time.sleep(0.2)
@@ -127,7 +131,7 @@ def test_teleop_demo_in_a_terminal_shows_the_dashboard_then_the_summary(tmux_run
                    unique_session("demo-dash"), "--record", str(tmp_path / "rec")])
     s = tm.wait_for(lambda s: s.count("state running") == 2 and "proxy live" in s, 40)
     assert "teleop dash" in s and "PASSIVE" in s
-    end = tm.wait_for(lambda s: "DASH-EXIT" in s, 60)
+    end = tm.wait_for(lambda s: "DASH-EXIT" in s, 60, history=True)
     assert "DASH-EXIT 0" in end and "final position error" in end and "Traceback" not in end
     assert sorted(p.name for p in (tmp_path / "rec").iterdir()) == [
         "local.mcap", "proxy.mcap", "remote.mcap"]

@@ -85,7 +85,10 @@ def test_every_channel_with_its_schema_and_one_message_per_tick(recorded: Any) -
         assert all(b > a for a, b in itertools.pairwise(ts))
         tel = rec.topic(f"/{name}/telemetry")
         rate = len(tel) / (ts[-1] - ts[0])
-        assert 20 <= rate <= 45, rate  # ~40 Hz, decimated
+        # ~40 Hz, decimated: a snapshot a period of the ticks run (a stalled loop posts fewer;
+        # the share of its grid it ran is this machine's, in the same run)
+        ran = len(ticks) / span
+        assert 20 * ran <= rate <= 45, (rate, ran)
         wakes = site["recorder"]["writer_wakes"]  # the writer worked in the loop's idle gaps
         assert wakes["in_gap"] > 0 and LoopGap.share_in_gap(wakes) >= 0.8, wakes
 

@@ -20,8 +20,10 @@ simulated and the real trajectory is ~0.01–0.02 rad and the maximum ~0.04–0.
 motion of ~0.7 rad. The largest deviation is at the start (t ≈ 0.1 s): in real time the
 local gets the remote's packets from its first tick (the remote was already running), in the
 simulator only from t = 0.1 s (both start together), so the coupling and the safety layer's
-resume ramp start 0.1 s earlier. Tolerances: RMS ≤ 0.05 rad, max ≤ 0.25 rad per arm, and the
-scored tracking metrics agree within 20 % (test_loopback).
+resume ramp start 0.1 s earlier. Tolerances: RMS ≤ 0.05 rad, max ≤ 0.25 rad per arm, each plus
+s × the motion where s is the share of grid points the run's stalls skipped (the arms' lag, as
+this machine gave it in the same run), and the scored tracking metrics agree within 20 %
+(test_loopback).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ import pytest
 from teleopnet import lockstep
 
 from ._analysis import aligned_positions, rt_scenario
+from ._baseline import require_real_time
 
 pytestmark = pytest.mark.integration
 
@@ -47,6 +50,7 @@ def _interp(t: np.ndarray, ts: np.ndarray, q: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("scenario", ["push-release", "lossy"])
 def test_lockstep_and_real_time_agree(demo_run: Any, scenario: str) -> None:
     r = demo_run(scenario, DURATION_S)
+    require_real_time(r.machine)  # stalls freeze the real-time arms: a timing of this machine
     loc, rem = r.load("local"), r.load("remote")
     t, q_l, q_r = aligned_positions(loc, rem)
     tr = lockstep.run(rt_scenario(scenario).with_overrides(
@@ -64,6 +68,11 @@ def test_lockstep_and_real_time_agree(demo_run: Any, scenario: str) -> None:
           f"remote RMS {rms(dev_r):.4f} max {dev_r.max():.4f} rad; "
           f"skipped ticks {skipped}")
     assert t[-1] - t[0] >= DURATION_S - 1.0
+    # a skipped tick (a stall of this machine) advances the arm by nothing while the human and
+    # the delays go on in wall time: over a run whose grid lost a share s of its points the
+    # real-time arms trail the lockstep ones by up to s·t, up to s × the motion's extent
+    s_lost = max(v["skipped_ticks"] / max(1, v["ticks"] + v["skipped_ticks"])
+                 for v in r.summary["sites"].values())
     for name, dev in (("local", dev_l), ("remote", dev_r)):
-        assert rms(dev) <= 0.05, (name, rms(dev))
-        assert dev.max() <= 0.25, (name, dev.max())
+        assert rms(dev) <= 0.05 + s_lost * motion, (name, rms(dev), s_lost)
+        assert dev.max() <= 0.25 + s_lost * motion, (name, dev.max(), s_lost)

@@ -128,11 +128,19 @@ def open_page(browser: Any, url: str) -> Any:
 
 def canvas_png(page: Any) -> bytes:
     """The 3-D view: the largest canvas (uPlot draws on canvases too)."""
-    best, area = None, 0.0
-    for c in page.locator("canvas").all():
-        box = c.bounding_box()
-        if box is not None and box["width"] * box["height"] > area:
-            best, area = box, box["width"] * box["height"]
+    # measured in one pass in the page: the plots' canvases are rebuilt as data arrives, and a
+    # locator's bounding_box() per canvas can chase a detached one until it times out
+    best = page.evaluate("""() => {
+        let best = null, area = 0;
+        for (const c of document.querySelectorAll("canvas")) {
+            const r = c.getBoundingClientRect();
+            if (r.width * r.height > area) {
+                area = r.width * r.height;
+                best = {x: r.x, y: r.y, width: r.width, height: r.height};
+            }
+        }
+        return best;
+    }""")
     assert best is not None, "no canvas on the page"
     return bytes(page.screenshot(clip=best))  # (an element shot waits for a still canvas)
 

@@ -304,6 +304,11 @@ class SiteId:
         return cls(socket.gethostname(), time.time_ns() if start_ns is None else start_ns,
                    os.getpid(), str(session.info.zid()))
 
+    @property
+    def rank(self) -> tuple[int, str]:
+        """The order of :func:`keeps_session`: the newer start first, then the greater id."""
+        return (self.start_ns, self.zid)
+
     def key_chunks(self) -> str:
         return f"{_host_chunk(self.host)}/{self.start_ns}/{self.pid}/{self.zid}"
 
@@ -336,12 +341,12 @@ def keeps_session(me: SiteId, other: SiteId) -> bool:
     nonce), so the newer site is the one the robot already listens to; the older one's packets
     are ``old_epoch`` there from then on. A token that lingers after its process died (a Zenoh
     lease) is older than any live site, so it never displaces one."""
-    return (me.start_ns, me.zid) > (other.start_ns, other.zid)
+    return me.rank > other.rank
 
 
 def holder(sites: Iterable[SiteId]) -> SiteId:
     """Which of several sites of one side keeps the session (:func:`keeps_session`)."""
-    return max(sites, key=lambda s: (s.start_ns, s.zid))
+    return max(sites, key=lambda s: s.rank)
 
 
 class SiteConflict(TeleopError):
@@ -434,7 +439,7 @@ class SideGuard:
                                  ) from None
         with self._lock:
             found.update(self.others)
-        return sorted(found.values(), key=lambda s: (s.start_ns, s.zid))
+        return sorted(found.values(), key=lambda s: s.rank)
 
     def check_start(self, stop: Callable[[], bool] | None = None, *, quiet_s: float = 0.25,
                     max_s: float = 2.0) -> None:

@@ -170,14 +170,12 @@ def _import(spec: str) -> Source:
                           "module path and a class name, e.g. my_law.law:SymmetricPd)")
     try:
         mod = importlib.import_module(module)
-    except ModuleNotFoundError as e:
-        if e.name and (module == e.name or module.startswith(e.name + ".")):
+    except Exception as e:  # not there, or a syntax or run-time error in it: one line
+        if (isinstance(e, ModuleNotFoundError) and e.name
+                and (module == e.name or module.startswith(e.name + "."))):
             raise ConfigError(f"controller {spec!r}: no module named {e.name!r} in this Python; "
                               "install its package (pip install -e DIR) or put the folder "
                               "holding it on PYTHONPATH") from None
-        raise ConfigError(f"controller {spec!r}: importing {module!r} failed: "
-                          f"{_one_line(e)}") from None
-    except Exception as e:  # a syntax or run-time error in the user's module: one line
         raise ConfigError(f"controller {spec!r}: importing {module!r} failed: "
                           f"{_one_line(e)}") from None
     if not hasattr(mod, cls):

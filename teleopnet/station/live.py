@@ -299,12 +299,17 @@ def live_plots(server: Any) -> Any:
                  waiting=f"{WAITING_NOTE}: the plots start with the sites' first telemetry")
 
 
+def _port_fix(flag: str) -> str:
+    """The fix every port error of the station names."""
+    return f"choose another {flag} or omit {flag} for a free one"
+
+
 def check_port(host: str, port: int, flag: str = "--port") -> None:
     """A port the user asked for must be free: else a one-line ConfigError naming it (viser
     itself would silently serve on the next free one). 0 (any free port) passes."""
     if port == 0:
         return
-    fix = f"choose another {flag} or omit {flag} for a free one"
+    fix = _port_fix(flag)
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds
         try:
@@ -332,13 +337,11 @@ def open_server(host: str, port: int | None, flag: str = "--port") -> Any:
                                        verbose=False)
     except OSError as e:
         raise ConfigError(f"--host {host} {flag} {port}: cannot serve the station there "
-                          f"({e.strerror or e}); choose another {flag} or omit {flag} for a "
-                          "free one") from None
+                          f"({e.strerror or e}); {_port_fix(flag)}") from None
     if port not in (None, 0) and server.get_port() != port:  # taken since the check
         stop_server(server)
         check_port(host, int(port), flag)  # its one-line error
-        raise ConfigError(f"{flag} {port}: port {port} was taken on {host}; choose another "
-                          f"{flag} or omit {flag} for a free one")
+        raise ConfigError(f"{flag} {port}: port {port} was taken on {host}; {_port_fix(flag)}")
     return server
 
 

@@ -83,20 +83,17 @@ def _ks(x: np.ndarray, cdf: Any) -> float:
     return float(max(np.max(i / n - F), np.max(F - (i - 1) / n)))
 
 
-#: how late this process's own sleeps to the send schedule woke in the last run (s)
-WOKE_LATE_S: list[float] = []
-
-
-def _drive(session: str, endpoint: str, n_per_dir: int) -> dict[str, list[tuple[int, float]]]:
-    """Publish ``n_per_dir`` packets per direction at RATE_HZ; return what came back:
-    per receiving side, (seq, arrival monotonic s)."""
+def _drive(session: str, endpoint: str, n_per_dir: int
+           ) -> tuple[dict[str, list[tuple[int, float]]], np.ndarray]:
+    """Publish ``n_per_dir`` packets per direction at RATE_HZ; return what came back (per
+    receiving side, (seq, arrival monotonic s)) and how late this driver's own sleeps woke
+    (s): the machine's timer latency in the same run."""
     cfg = transport.zenoh_config([], [endpoint])
     # bursts of RATE_HZ/1000 puts per ms: the largest real-time queue, as the proxy has
     cfg.insert_json5("transport/link/tx/queue/size/real_time", "16")
     zs = transport.open_session(cfg)
     got: dict[str, list[tuple[int, float]]] = {"local": [], "remote": []}
-    woke = WOKE_LATE_S
-    woke.clear()
+    woke: list[float] = []  # how late this driver's sleeps to its schedule woke (s)
     lock = threading.Lock()
     ents: list[Any] = []
     try:
@@ -151,7 +148,7 @@ def _drive(session: str, endpoint: str, n_per_dir: int) -> dict[str, list[tuple[
             time.sleep(0.02)
     finally:
         transport.close_quietly(*ents, zs)
-    return got
+    return got, np.array(woke)
 
 
 def test_proxy_impairment_statistics(procs: Procs, tmp_path: Path) -> None:
@@ -163,7 +160,7 @@ def test_proxy_impairment_statistics(procs: Procs, tmp_path: Path) -> None:
         "--scenario", str(_scenario_file(tmp_path)), "--session", session,
         "--listen", endpoint, "--seed", "7", "--ground-truth", str(gt_path)])
     n = round(RATE_HZ * DURATION_S)
-    got = _drive(session, endpoint, n)
+    got, late = _drive(session, endpoint, n)
     t_stop = time.monotonic()  # CLOCK_MONOTONIC: the proxy's ground-truth clock too
     codes = procs.stop()
     assert codes == {"teleop-netem": 0}, proxy.stderr_tail()
@@ -228,7 +225,6 @@ def test_proxy_impairment_statistics(procs: Procs, tmp_path: Path) -> None:
         # by in the same run (the driver's own wake-ups: the proxy's release thread sleeps too),
         # where the machine keeps a 1 kHz schedule at all (_baseline.py)
         assert err.min() >= -1e-6, name  # never early
-        late = np.array(WOKE_LATE_S)
         late_share = float((late > 1e-3).mean()) if late.size else 0.0
         if late_share > LATE_SHARE_MAX:
             print(f"{name}: release timing not judged: this driver's sleeps woke > 1 ms late on "

@@ -90,27 +90,44 @@ def tdot_vs_model(rx_log: dict[str, Any], delay: Any, t0_src: float,
     return float(np.sqrt(np.mean(err**2))), int(rows.size)
 
 
-def tdot_vs_ground_truth(rx_log: dict[str, Any], gt: dict[str, Any], direction: str,
-                         t0_src: float, warmup_s: float = 1.0) -> tuple[float, int]:
-    """RMS error of the receiver's online Ṫ estimate (its log, 100 Hz) against the Ṫ of the
-    delays the proxy actually imposed: for each delivered packet ``T = release − send`` (both
-    on CLOCK_MONOTONIC), Ṫ is its least-squares slope against the release time over ±100 ms.
-    Returns (RMS error, number of compared log rows); rows before the first packet +
-    ``warmup_s`` are skipped (the estimator's warm-up), and so are the 0.5 s after a stall of
-    the receiver's loop of ≥ 10 ms."""
+def tdot_as_received(rx_log: dict[str, Any], warmup_s: float = 1.0
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, Ṫ) of the delays as the receiver's loop saw them: for every accepted packet
+    ``T = t_recv − t_send`` with ``t_recv`` the grid time of the tick that read it (what the
+    estimator is given), Ṫ its least-squares slope over ±100 ms, at the rows of
+    :func:`scored_rows` (nan where a window is too thin). Against the proxy's ground truth this
+    is the machine's share of the error: a tick that woke late (under the 3 periods RtClock
+    counts as a stall) stamps what it reads with its grid time, early by its lateness."""
+    tr, ts = rx_log["rx_t_recv"], rx_log["rx_t_send"]
+    order = np.argsort(tr, kind="stable")
+    tr, T = tr[order], (tr - ts)[order]
+    rows = scored_rows(rx_log, warmup_s)
+    return rows, windowed_slope(tr, T, rx_log["t"][rows], 0.1)
+
+
+def tdot_error_split(rx_log: dict[str, Any], gt: dict[str, Any], direction: str,
+                     t0_src: float, warmup_s: float = 1.0) -> dict[str, float]:
+    """The receiver's Ṫ error split in two, on the same rows: ``estimator`` (its estimate
+    against the Ṫ of what it was given, :func:`tdot_as_received`: the estimator's own error)
+    and ``machine`` (that Ṫ against the proxy's ground truth: the receiver's loop timing);
+    ``total`` is the estimate against the ground truth (≤ their sum, the triangle inequality),
+    ``n`` the rows compared."""
     rel = gt[f"{direction}_release_actual"]
     ok = ~gt[f"{direction}_dropped"] & np.isfinite(rel)
     t_rel = rel[ok]
     T = t_rel - (t0_src + gt[f"{direction}_t_send"][ok])
     order = np.argsort(t_rel)
-    t_rel, T = t_rel[order], T[order]
-    t0_dst = rx_log["meta"]["t0_mono_ns"] / 1e9
-    rows = scored_rows(rx_log, warmup_s)
-    tq = t0_dst + rx_log["t"][rows]
-    truth = windowed_slope(t_rel, T, tq, 0.1)
-    m = np.isfinite(truth)
-    err = rx_log["tdot"][rows][m] - truth[m]
-    return float(np.sqrt(np.mean(err**2))), int(m.sum())
+    rows, seen = tdot_as_received(rx_log, warmup_s)
+    tq = rx_log["meta"]["t0_mono_ns"] / 1e9 + rx_log["t"][rows]
+    truth = windowed_slope(t_rel[order], T[order], tq, 0.1)
+    m = np.isfinite(truth) & np.isfinite(seen)
+    est = rx_log["tdot"][rows][m]
+
+    def rms(x: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(x**2))) if x.size else math.nan
+
+    return {"total": rms(est - truth[m]), "estimator": rms(est - seen[m]),
+            "machine": rms(seen[m] - truth[m]), "n": float(m.sum())}
 
 
 def aligned_positions(local: dict[str, Any], remote: dict[str, Any]

@@ -142,7 +142,28 @@ def canvas_png(page: Any) -> bytes:
         return best;
     }""")
     assert best is not None, "no canvas on the page"
-    return bytes(page.screenshot(clip=best))  # (an element shot waits for a still canvas)
+    return screenshot(page, clip=best)  # (an element shot waits for a still canvas)
+
+
+#: one screenshot try: a compositor frame from SwiftShader takes seconds on a loaded runner
+SHOT_TRY_MS = 60_000
+
+
+def screenshot(page: Any, **kw: Any) -> bytes:
+    """``page.screenshot`` in tries of ``SHOT_TRY_MS``, each logged: a try that times out (a
+    loaded runner once gave no frame to one try for 300 s while the page kept running) is
+    retried, up to the page's whole UI budget, CSS animations and the caret held still."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    end = time.monotonic() + UI_TIMEOUT_MS / 1000
+    while True:
+        try:
+            return bytes(page.screenshot(timeout=SHOT_TRY_MS, animations="disabled",
+                                         caret="hide", **kw))
+        except PlaywrightTimeout as e:
+            step(f"screenshot try timed out ({str(e).splitlines()[-1].strip()}); again")
+            if time.monotonic() > end:
+                raise
 
 
 def step(what: str) -> None:
@@ -178,7 +199,7 @@ def test_live_station_in_a_browser(procs: Procs, browser: Any, tmp_path: Path) -
         assert c["blue"] > 300 and c["orange"] > 300, f"two arms not both drawn: {c}"
         out = os.environ.get("TELEOP_SCREENSHOT_DIR")
         if out:
-            page.screenshot(path=str(Path(out) / "station.png"))
+            screenshot(page, path=str(Path(out) / "station.png"))
         # move q1 with the keyboard on the slider's thumb: +0.40 rad in steps of 0.01
         thumb = page.get_by_role("slider").first
         thumb.focus()
@@ -232,10 +253,10 @@ def test_panels_wait_for_data_from_the_first_frame(procs: Procs, browser: Any,
         box = titles.nth(i).bounding_box()
         assert box is not None and box["height"] < 30, (titles.nth(i).inner_text(), box)
     shot = tmp_path / "station-waiting.png"
-    page.screenshot(path=str(shot))
+    screenshot(page, path=str(shot))
     out = os.environ.get("TELEOP_SCREENSHOT_DIR")
     if out:
-        page.screenshot(path=str(Path(out) / "station-waiting.png"))
+        screenshot(page, path=str(Path(out) / "station-waiting.png"))
     page.close()
     assert procs.stop()["teleop-view"] == 0, view.stderr_tail()
     assert sum("http://" in x for x in view.lines) == 1, view.lines  # nor at the end

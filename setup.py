@@ -16,6 +16,7 @@ RK4 runs: ``TWINS``).
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
 import sys
@@ -42,12 +43,15 @@ COMPILED = (
     "teleopnet/wire.py",
     "teleopnet/rt_clock.py",
 )
-#: The C/C++ twins of a Python reference and the source each is built from: the build records
-#: its sha256 in :data:`TWINS_MANIFEST_NAME` and ``teleopnet.native.extension`` runs a twin only
-#: while its source still has it (and while its reference is the one it states it matches).
+#: The C/C++ twins of a Python reference: the source each is built from, and the reference (its
+#: file and functions). The build records in :data:`TWINS_MANIFEST_NAME` the sha256 of the twin's
+#: source and of its reference's source as they were; ``teleopnet.native.extension`` runs a twin
+#: only while both still hold (an edited reference runs as edited until the next build).
 TWINS = {
-    "teleopnet._rk4": "teleopnet/_rk4.cpp",
-    "teleopnet.laws._ports_c": "teleopnet/laws/_ports_c.c",
+    "teleopnet._rk4": ("teleopnet/_rk4.cpp", "teleopnet/arm.py",
+                       ("Arm._rk4", "Arm.add_gravity")),
+    "teleopnet.laws._ports_c": ("teleopnet/laws/_ports_c.c", "teleopnet/laws/_ports.py",
+                                ("LocalPort._solve", "RemotePort._solve")),
 }
 TWINS_MANIFEST_NAME = "twins.json"
 #: one shared library for all of them (calls between them stay native)
@@ -59,6 +63,24 @@ MANIFEST_NAME = "compiled.json"
 
 def _sha256(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _source_digest(path: str, qualnames: tuple[str, ...]) -> str | None:
+    """``teleopnet._digest.source_digest``, loaded by path (the package cannot be imported
+    here: its dependencies are not in the build environment)."""
+    spec = importlib.util.spec_from_file_location("_teleopnet_digest", "teleopnet/_digest.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.source_digest(Path(path), qualnames)  # type: ignore[no-any-return]
+
+
+def _twin_record(name: str) -> dict[str, Any]:
+    """What the manifest keeps of a built twin: its source's sha256 and its reference's."""
+    source, ref_path, functions = TWINS[name]
+    return {"source": {source: _sha256(source)},
+            "reference": {"path": ref_path, "functions": list(functions),
+                          "sha256": _source_digest(ref_path, functions)}}
 
 
 def _cmeel_dir(relative: str) -> str | None:
@@ -178,8 +200,7 @@ class BuildExt(build_ext):  # type: ignore[misc]
         for ext in self.extensions:
             if not Path(self.get_ext_fullpath(ext.name)).is_file():
                 return False
-            if ext.name in TWINS and twins.get(ext.name) != {TWINS[ext.name]:
-                                                             _sha256(TWINS[ext.name])}:
+            if ext.name in TWINS and twins.get(ext.name) != _twin_record(ext.name):
                 return False
             if ext.name not in TWINS and ext.name not in mypyc_names:
                 return False  # an extension this check does not know
@@ -200,8 +221,7 @@ class BuildExt(build_ext):  # type: ignore[misc]
             manifest.write_text(json.dumps({"group": GROUP, "sources": sources}, indent=1))
         elif manifest.exists():
             manifest.unlink()  # a partial build: the sources run
-        twins = {name: {TWINS[name]: _sha256(TWINS[name])} for name in sorted(self._built)
-                 if name in TWINS}
+        twins = {name: _twin_record(name) for name in sorted(self._built) if name in TWINS}
         twins_manifest = manifest.parent / TWINS_MANIFEST_NAME
         if twins:
             twins_manifest.write_text(json.dumps(twins, indent=1))

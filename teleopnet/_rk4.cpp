@@ -147,11 +147,6 @@ PYBIND11_MODULE(_rk4, m)
 {
   m.doc() = "RK4 step and gravity of teleopnet.arm.Arm over libpinocchio_default (optional, see arm.py)";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
-  // what this file was written to match: teleopnet.native.reference_digest(Arm._rk4,
-  // Arm.add_gravity), the sha256 of their source; teleopnet.native runs this twin only while it
-  // still holds: after an edit of either, make this file do the same and update it (then
-  // tests/test_native_rk4.py says whether the bits agree)
-  m.attr("REFERENCE_SHA256") = "ea684b91dc0780511451e359f7f944d67abd3e1ded60324fe9f703b34820f75b";
   m.attr("EIGEN_VERSION") = std::to_string(EIGEN_WORLD_VERSION) + "."
                             + std::to_string(EIGEN_MAJOR_VERSION) + "."
                             + std::to_string(EIGEN_MINOR_VERSION);

@@ -25,7 +25,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from teleopnet.errors import ArmError
-from teleopnet.native import extension
+from teleopnet.native import TWIN_OFF, extension
 
 Vec = npt.NDArray[np.float64]
 
@@ -53,15 +53,19 @@ _N_DYN = 10  # dynamic parameters per body: m, m·c (3), I at the joint origin (
 def _native_module() -> Any | None:
     """``teleopnet._rk4``, the optional C++ RK4 step (teleopnet/_rk4.cpp), or None: when it was
     not built (no compiler at install time), when ``TELEOPNET_NATIVE=0``, when ``Arm._rk4`` or
-    ``Arm.add_gravity`` changed since it was written to match them (``native.extension``), or
-    when it was compiled against another Pinocchio than the one imported (it passes its Model to
-    that library's ABA). Imported after `import pinocchio`: the loader reuses its libraries
-    (no rpath needed).
+    ``Arm.add_gravity`` changed since it was built beside them (``native.extension``), or when
+    it was compiled against another Pinocchio release than the one imported (it passes its Model
+    to that library's ABA; the run-time ``pin`` is not pinned for it). Imported after
+    `import pinocchio`: the loader reuses its libraries (no rpath needed).
     """
     native = extension("teleopnet._rk4", Arm._rk4, Arm.add_gravity)  # their twins, as they were
     if native is None:
         return None
-    return native if native.PINOCCHIO_VERSION == pin.__version__ else None
+    if native.PINOCCHIO_VERSION != pin.__version__:
+        TWIN_OFF["teleopnet._rk4"] = (f"built for Pinocchio {native.PINOCCHIO_VERSION}, "
+                                      f"{pin.__version__} imported")
+        return None
+    return native
 
 
 def _native_rk4(model: pin.Model) -> Any | None:

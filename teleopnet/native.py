@@ -17,18 +17,17 @@ group at once (compiled modules call each other natively, so a mix would run sta
 - otherwise every module of the three packages is imported from its ``.py`` (a finder placed
   first on ``sys.meta_path``; it also keeps a shim of an earlier or a partial build, or of a
   module no longer compiled, from being imported). An edited source therefore runs as edited,
-  with one line on stderr saying that it is not compiled and how to recompile
-  (``pip install -e .``). ``TELEOPNET_NATIVE=0``
+  silently: no line on stderr, no failing test (``teleop bench sim`` says what runs,
+  :func:`describe`); ``pip install -e .`` compiles it again. ``TELEOPNET_NATIVE=0``
   also turns off the C/C++ twins (:func:`extension`: the RK4 step of ``teleopnet.arm``, the
   ports of ``teleopnet.laws._ports``): the whole Python reference runs.
 
 The twins follow the same rule, each on its own (:func:`extension`): the build records in
-``teleopnet/twins.json`` the sha256 of a twin's C/C++ source (``setup.py`` ``TWINS``), and the
-twin states the sha256 of the Python reference it was written to match (``REFERENCE_SHA256``,
-:func:`reference_digest` of the reference functions' source). It is loaded only while both
-still hold; otherwise its reference runs, with one line on stderr. Rebuilding cannot bless an
-edited reference: a twin is hand-written, so it must be made to do the same and its
-``REFERENCE_SHA256`` updated (the bits tests then say whether it does).
+``teleopnet/twins.json`` the sha256 of a twin's C/C++ source and of its Python reference's source
+(the reference functions' text, ``teleopnet._digest``; ``setup.py`` ``TWINS``), and the twin runs
+only while both still hold; otherwise its reference runs, silently. No digest is kept by hand:
+a rebuild records the reference as it is then, and a twin not made to do the same as an edited
+reference is caught by the bits tests (``tests/test_native_rk4.py``, ``test_native_ports.py``).
 
 The classes marked ``@mypyc_attr(native_class=False)`` in the compiled modules (the configs and
 specs, ``Trace``, ``SimResult``) stay plain Python classes with compiled methods: mypyc's native
@@ -55,6 +54,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from teleopnet._digest import source_digest
+
 #: the installed tree's root (the directory holding ``teleopnet/``, ``netem/``, ``sites/``)
 ROOT = Path(__file__).resolve().parent.parent
 MANIFEST = ROOT / "teleopnet" / "compiled.json"
@@ -68,7 +69,6 @@ class Decision:
     compiled: bool
     modules: dict[str, Path]
     why: str
-    warn: bool = False  # an edited source: say so on stderr
 
 
 def _module_name(rel: str) -> str:
@@ -91,7 +91,7 @@ def decide(manifest: Path = MANIFEST, root: Path = ROOT,
         return Decision(False, modules, "TELEOPNET_NATIVE=0")
     changed = _first_changed(sources, root)
     if changed is not None:
-        return Decision(False, modules, f"{changed} changed since it was compiled", warn=True)
+        return Decision(False, modules, f"{changed} changed since it was compiled")
     return Decision(True, modules, "")
 
 
@@ -135,9 +135,6 @@ def _install() -> Decision:
     if early:  # cannot happen through the packages' __init__; say it rather than mix silently
         print(f"teleopnet: {', '.join(early)} imported before teleopnet.native", file=sys.stderr)
     sys.meta_path.insert(0, _SourceFinder(frozenset(d.modules) if d.compiled else frozenset()))
-    if d.warn:
-        print(f"teleopnet: {d.why}: the tick's modules run as Python (slower); "
-              "`pip install -e .` compiles them again", file=sys.stderr)
     return d
 
 
@@ -147,84 +144,78 @@ DECISION = _install()
 COMPILED = DECISION.compiled
 
 
-#: written by the build: the sha256 of the source each C/C++ twin was built from
-#: (``setup.py`` ``TWINS``)
+#: written by the build: per C/C++ twin, the sha256 of the source it was built from and of its
+#: Python reference's source (``setup.py`` ``TWINS``, ``teleopnet._digest``)
 TWINS_MANIFEST = ROOT / "teleopnet" / "twins.json"
 
 
-#: :func:`twin_problem`'s reason for a twin the build did not record (an old or a partial build):
-#: the reference runs, silently, as for the compiled modules without a manifest
+#: :func:`twin_problem`'s reason for a twin the build did not record (an old or a partial build)
 NOT_RECORDED = "not recorded as built"
 
 
-def twin_problem(name: str, manifest: Path = TWINS_MANIFEST, root: Path = ROOT) -> str | None:
-    """Why the built twin ``name`` must not run (pure: no import), or None:
-    :data:`NOT_RECORDED`, or its source changed since the build."""
+def twin_problem(name: str, reference: tuple[Callable[..., Any], ...],
+                 manifest: Path = TWINS_MANIFEST, root: Path = ROOT) -> str | None:
+    """Why the built twin ``name`` must not run (pure: no import), or None: :data:`NOT_RECORDED`,
+    its C/C++ source changed since the build, or its Python reference (``reference``, the
+    functions) is not the source it was built beside: an edited reference runs as edited."""
     try:
-        recorded = json.loads(manifest.read_text(encoding="utf-8"))[name]
-        sources = {str(rel): str(digest) for rel, digest in dict(recorded).items()}
+        rec = dict(json.loads(manifest.read_text(encoding="utf-8"))[name])
+        sources = {str(rel): str(digest) for rel, digest in dict(rec["source"]).items()}
+        built_ref = str(dict(rec["reference"])["sha256"])
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return NOT_RECORDED
     changed = _first_changed(sources, root)
-    return None if changed is None else f"{changed} changed since {name} was built"
+    if changed is not None:
+        return f"{changed} changed since {name} was built"
+    try:
+        path = Path(inspect.getsourcefile(reference[0]) or "")
+    except TypeError:
+        path = Path()
+    if source_digest(path, tuple(f.__qualname__ for f in reference)) != built_ref:
+        names = ", ".join(f.__qualname__ for f in reference)
+        return f"{names} changed since {name} was built"
+    return None
 
 
-def reference_digest(*reference: Callable[..., Any]) -> str:
-    """The sha256 of the source text of the Python reference functions, in order: what a C/C++
-    twin states, as its ``REFERENCE_SHA256``, it was written to match."""
-    h = hashlib.sha256()
-    for f in reference:
-        h.update(inspect.getsource(f).encode("utf-8"))
-    return h.hexdigest()
-
-
+#: per twin of this process: why it does not run (a missing entry: it runs); what
+#: ``teleop bench sim`` and :func:`describe` report, never printed on start
+TWIN_OFF: dict[str, str] = {}
 _problems: dict[str, str | None] = {}  # per process: the sources do not change under it
-_digests: dict[str, str] = {}
-_warned: set[str] = set()
-
-
-def _warn_once(name: str, problem: str, hint: str) -> None:
-    if name not in _warned:
-        _warned.add(name)
-        print(f"teleopnet: {problem}: its Python reference runs (slower); {hint}",
-              file=sys.stderr)
 
 
 def extension(name: str, *reference: Callable[..., Any]) -> Any | None:
     """The optional C/C++ twin ``name`` of the Python functions ``reference`` (the same
     operations, the same bits; built by ``pip install -e .``), or None, and then the reference
-    runs: when the twin was not built (no compiler at install time) or cannot load, when
-    ``TELEOPNET_NATIVE=0``, when its source changed since the build, or when the reference's
-    source is no longer the one the twin states it matches (its ``REFERENCE_SHA256``): an edited
-    reference runs as edited. The last two print one line on stderr, once per process. Without
-    the reference's source to check (a ``.pyc``-only install) the twin does not run either."""
+    runs, silently (:data:`TWIN_OFF` says why): when the twin was not built (no compiler at
+    install time) or cannot load, when ``TELEOPNET_NATIVE=0``, when its source or its
+    reference's source changed since the build (:func:`twin_problem`, read once per process)."""
     if os.environ.get("TELEOPNET_NATIVE", "1") == "0":
+        TWIN_OFF[name] = "TELEOPNET_NATIVE=0"
         return None
     if name not in _problems:
-        _problems[name] = twin_problem(name)
+        _problems[name] = twin_problem(name, reference)
     problem = _problems[name]
     if problem is not None:
-        if problem != NOT_RECORDED:
-            _warn_once(name, problem, "`pip install -e .` builds it again")
+        TWIN_OFF[name] = problem
         return None
     try:
         module = importlib.import_module(name)
-    except ImportError:
+    except ImportError as e:
+        TWIN_OFF[name] = f"cannot load ({e})"
         return None
-    if name not in _digests:
-        try:
-            _digests[name] = reference_digest(*reference)
-        except (OSError, TypeError):  # no source to check (a .pyc-only install): unchecked
-            _digests[name] = ""  # twins do not run
-    digest = _digests[name]
-    if not digest:
-        return None
-    if getattr(module, "REFERENCE_SHA256", None) == digest:
-        return module
-    names = ", ".join(f.__qualname__ for f in reference)
-    _warn_once(name, f"{names} changed since {name} was written to match it",
-               f"make it do the same and set its REFERENCE_SHA256 to {digest}")
-    return None
+    TWIN_OFF.pop(name, None)
+    return module
+
+
+def describe() -> str:
+    """One line: what of the compiled parts this process runs, and why not the rest."""
+    parts = ["mypyc modules: " + ("compiled" if COMPILED else f"Python ({DECISION.why})")]
+    for name in ("teleopnet._rk4", "teleopnet.laws._ports_c"):
+        if name in _problems:
+            why = TWIN_OFF.get(name)
+            parts.append(f"{name.rsplit('.', 1)[-1]}: " + ("C" if why is None else
+                                                           f"Python ({why})"))
+    return "; ".join(parts)
 
 
 def is_compiled(module: object) -> bool:

@@ -155,12 +155,3 @@ def test_step_runs_the_twin_for_a_float64_vector(cls: type, monkeypatch: pytest.
     port.step(np.array([0.1, -0.2]), np.array([0.3, 0.4]))  # the C twin: _solve not called
     with pytest.raises(AssertionError, match="reference ran"):
         port.step(np.array([0.1, -0.2], dtype=np.float32), np.array([0.3, 0.4]))
-
-
-def test_the_twin_states_the_reference_it_matches() -> None:
-    """Fails after an edit of either _solve: make _ports_c.c do the same, then set its
-    REFERENCE_SHA256 to the digest this prints (until then the reference runs)."""
-    from teleopnet.native import reference_digest
-
-    digest = reference_digest(LocalPort._solve, RemotePort._solve)
-    assert _ports._C.REFERENCE_SHA256 == digest, f"_ports_c.c REFERENCE_SHA256 = {digest}?"

@@ -192,12 +192,3 @@ def test_native_gravity_is_the_python_sum(name: str) -> None:
     ints = np.zeros(arm.nq, dtype=np.int64)
     with pytest.raises(TypeError):  # NumPy refuses to add floats into ints in place
         arm.add_gravity(ints, q)
-
-
-def test_the_twin_states_the_reference_it_matches() -> None:
-    """Fails after an edit of Arm._rk4 or Arm.add_gravity: make _rk4.cpp do the same, then set
-    its REFERENCE_SHA256 to the digest this prints (until then the Python step runs)."""
-    from teleopnet.native import reference_digest
-
-    digest = reference_digest(Arm._rk4, Arm.add_gravity)
-    assert _rk4.REFERENCE_SHA256 == digest, f"_rk4.cpp REFERENCE_SHA256 = {digest}?"

@@ -16,11 +16,6 @@
  * K_d None: the velocity-driven local termination (dq_s is dq itself, as in the reference).
  * Anything else raises TypeError and the caller runs the reference. The outputs are new arrays.
  */
-/* What this file was written to match: teleopnet.native.reference_digest(LocalPort._solve,
- * RemotePort._solve), the sha256 of their source. teleopnet.native runs this twin only while it
- * still holds; after an edit of either, make this file do the same and update it (then
- * tests/test_native_ports.py says whether the bits agree). */
-#define REFERENCE_SHA256 "5747a81e96a301d73249f430d07790b421cef6be146b5ef10ff61262b39357cf"
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -208,9 +203,5 @@ PyMODINIT_FUNC PyInit__ports_c(void)
     PyObject *m;
     import_array();
     m = PyModule_Create(&module);
-    if (m != NULL && PyModule_AddStringConstant(m, "REFERENCE_SHA256", REFERENCE_SHA256) < 0) {
-        Py_DECREF(m);
-        return NULL;
-    }
     return m;
 }

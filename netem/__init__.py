@@ -2,15 +2,16 @@
 
 Pure logic, shared by the lockstep simulator (simulated time) and the Zenoh proxy (real time):
 
-- ``delay``    delay models drawn by send time, with the ground-truth T(t) and Ṫ at the receiver
-- ``loss``     Bernoulli and Gilbert–Elliott loss
-- ``channel``  :class:`Direction`, one impaired direction, and its spec :class:`DirectionSpec`
+- ``spec``          the spec tables' checks (one-line errors naming the field, value and range)
+- ``delay``         delay models drawn by send time, the ground-truth T(t) and Ṫ at the receiver
+- ``delay_traces``  the ``t_s,delay_s`` CSV traces the ``trace`` delay model replays
+- ``loss``          Bernoulli and Gilbert–Elliott loss
+- ``channel``       :class:`Direction`, one impaired direction; its spec :class:`DirectionSpec`
 """
 
 import teleopnet.native  # noqa: F401  (first: compiled or source, see it)
 from netem.channel import Direction, DirectionSpec, DirectionStats, GroundTruth
 from netem.delay import (
-    EXAMPLE_TRACE,
     ConstantDelay,
     DelayModel,
     NormalDelay,
@@ -20,8 +21,8 @@ from netem.delay import (
     TraceDelay,
     UniformDelay,
     delay_model_from_spec,
-    load_trace,
 )
+from netem.delay_traces import EXAMPLE_TRACE, load_trace
 from netem.loss import (
     BernoulliLoss,
     GilbertElliottLoss,

@@ -36,18 +36,9 @@ import numpy as np
 from mypy_extensions import mypyc_attr
 from numpy.typing import NDArray
 
-from netem.delay import (
-    ConstantDelay,
-    DelayModel,
-    _check_keys,
-    _check_range,
-    _fail,
-    _mapping,
-    _number,
-    _string,
-    delay_model_from_spec,
-)
+from netem.delay import ConstantDelay, DelayModel, delay_model_from_spec
 from netem.loss import LossModel, NoLoss, loss_model_from_spec
+from netem.spec import as_table, check_keys, check_range, fail, number, string
 
 __all__ = ["ORDERS", "Direction", "DirectionSpec", "DirectionStats", "GroundTruth"]
 
@@ -69,12 +60,12 @@ class DirectionSpec:
 
     def __post_init__(self) -> None:
         if not isinstance(self.delay, DelayModel):
-            _fail("DirectionSpec", "delay", self.delay, "must be a DelayModel")
+            fail("DirectionSpec", "delay", self.delay, "must be a DelayModel")
         if not isinstance(self.loss, LossModel):
-            _fail("DirectionSpec", "loss", self.loss, "must be a LossModel")
-        _check_range(self.duplicate_p, "DirectionSpec", "duplicate_p", ge=0.0, le=1.0)
+            fail("DirectionSpec", "loss", self.loss, "must be a LossModel")
+        check_range(self.duplicate_p, "DirectionSpec", "duplicate_p", ge=0.0, le=1.0)
         if self.order not in ORDERS:
-            _fail("DirectionSpec", "order", self.order, 'must be "fifo" or "arrival"')
+            fail("DirectionSpec", "order", self.order, 'must be "fifo" or "arrival"')
 
     @staticmethod
     def from_spec(
@@ -85,8 +76,8 @@ class DirectionSpec:
         A missing ``delay`` is constant 0, a missing ``loss`` is none. ``where`` prefixes every
         error (``channel.local_to_remote``); ``base_dir`` is where relative trace files are.
         """
-        s = _mapping(spec, where)
-        _check_keys(s, where, _SPEC_KEYS, "a channel direction")
+        s = as_table(spec, where)
+        check_keys(s, where, _SPEC_KEYS, "a channel direction")
         delay: DelayModel = (
             delay_model_from_spec(s["delay"], f"{where}.delay", base_dir)
             if "delay" in s
@@ -95,12 +86,12 @@ class DirectionSpec:
         loss: LossModel = (
             loss_model_from_spec(s["loss"], f"{where}.loss") if "loss" in s else NoLoss()
         )
-        dup = _check_range(_number(s, where, "duplicate_p", 0.0), where, "duplicate_p",
-                           ge=0.0, le=1.0)
-        order = _string(s, where, "order", "fifo")
+        dup = check_range(number(s, where, "duplicate_p", 0.0), where, "duplicate_p",
+                          ge=0.0, le=1.0)
+        order = string(s, where, "order", "fifo")
         if order not in ORDERS:
-            _fail(where, "order", order, 'must be "fifo" (never reorder) or "arrival" '
-                  "(release at each packet's own due time)")
+            fail(where, "order", order, 'must be "fifo" (never reorder) or "arrival" '
+                 "(release at each packet's own due time)")
         return DirectionSpec(delay, loss, dup, cast(Order, order))
 
 

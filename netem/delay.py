@@ -30,29 +30,40 @@ trace         file (CSV ``t_s,delay_s``, linear interpolation, held beyond the e
 
 Every bad value raises :class:`~teleopnet.errors.ConfigError` with one line naming the field,
 the value and the allowed range, prefixed by the caller's ``where`` (for instance
-``channel.local_to_remote.delay``).
+``channel.local_to_remote.delay``): the checks of :mod:`netem.spec`. Trace files are read by
+:mod:`netem.delay_traces`.
 """
+
 
 from __future__ import annotations
 
 import bisect
 import math
-import numbers
-import re
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import InitVar, dataclass, field
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 
-from teleopnet.errors import ConfigError
+from netem.delay_traces import load_trace, resolve_trace_path
+from netem.spec import (
+    MAX_DELAY_S,
+    as_float,
+    as_table,
+    check_keys,
+    check_range,
+    check_seconds,
+    fail,
+    fail_missing,
+    model_name,
+    number,
+    string,
+)
 
 __all__ = [
     "DELAY_MODELS",
-    "EXAMPLE_TRACE",
-    "TRACES_DIR",
     "ConstantDelay",
     "DelayModel",
     "NormalDelay",
@@ -62,169 +73,9 @@ __all__ = [
     "TraceDelay",
     "UniformDelay",
     "delay_model_from_spec",
-    "load_trace",
 ]
 
-#: Traces shipped with the package; a spec may name one as ``file = "builtin:<name>"``.
-TRACES_DIR = Path(__file__).resolve().parent / "traces"
-#: The example trace (``t_s,delay_s``, 0 to 20 s every 0.5 s, delay 59 to 100 ms).
-EXAMPLE_TRACE = TRACES_DIR / "example-delay.csv"
-
-_BUILTIN_PREFIX = "builtin:"
 _MEAN_GRID = 4096  # midpoint-rule points for time averages of time-varying models
-
-
-# --------------------------------------------------------------------------------------------
-# Spec helpers (shared with loss.py and channel.py)
-# --------------------------------------------------------------------------------------------
-
-_MISSING: Any = object()
-
-
-def _fmt(value: Any) -> str:
-    """A value as the user wrote it (TOML-ish), on one short line."""
-    if isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, str):
-        text = '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    elif isinstance(value, float):
-        text = repr(value)
-    else:
-        try:
-            text = repr(value)
-        except Exception:  # a hostile __repr__ must not turn into another error type
-            text = f"<{type(value).__name__}>"
-    text = text.replace("\n", "\\n").replace("\r", "\\r")
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-_PLAIN_KEY = re.compile(r"[A-Za-z0-9_\-]+(\[\d+\])*")
-
-
-def _name(where: str, key: Any) -> str:
-    key_text = key if isinstance(key, str) and _PLAIN_KEY.fullmatch(key) else _fmt(key)
-    return f"{where}.{key_text}" if where else str(key_text)
-
-
-def _fail(where: str, key: Any, value: Any, message: str) -> NoReturn:
-    """Raise the project's one-line error: ``<where>.<key> = <value>: <message>``."""
-    raise ConfigError(f"{_name(where, key)} = {_fmt(value)}: {message}")
-
-
-def _fail_missing(where: str, key: str, message: str) -> NoReturn:
-    raise ConfigError(f"{_name(where, key)}: missing; {message}")
-
-
-def _mapping(spec: Any, where: str) -> Mapping[str, Any]:
-    if not isinstance(spec, Mapping):
-        raise ConfigError(
-            f"{where or 'spec'} = {_fmt(spec)}: must be a table (dict) of keys, "
-            f"got {type(spec).__name__}"
-        )
-    return spec
-
-
-def _check_keys(spec: Mapping[Any, Any], where: str, allowed: Iterable[str], what: str) -> None:
-    allowed_set = set(allowed)
-    for key in spec:
-        if key not in allowed_set:
-            _fail(where, key, spec[key], f"unknown key for {what}; allowed: "
-                  + ", ".join(sorted(allowed_set)))
-
-
-def _as_float(value: Any, where: str, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        _fail(where, key, value, f"must be a number, got {type(value).__name__}")
-    try:
-        x = float(value)
-    except OverflowError:
-        _fail(where, key, value, "must be a finite number")
-    if not math.isfinite(x):
-        _fail(where, key, value, "must be a finite number")
-    return x
-
-
-def _number(
-    spec: Mapping[str, Any],
-    where: str,
-    key: str,
-    default: Any = _MISSING,
-    *,
-    needs: str = "",
-) -> float:
-    """``spec[key]`` as a finite float (ints accepted, bools and strings rejected)."""
-    if key not in spec:
-        if default is _MISSING:
-            _fail_missing(where, key, needs or f"{key} is required")
-        return float(default)
-    return _as_float(spec[key], where, key)
-
-
-#: largest delay, jitter, spread or ramp a model accepts (an hour: anything longer is a typo, and
-#: the models' statistics stay in floating-point range)
-MAX_DELAY_S = 3600.0
-
-
-def _check_seconds(x: float, where: str, key: str, *, ge: float | None = None,
-                   gt: float | None = None) -> float:
-    """A duration: the lower bound given, and at most :data:`MAX_DELAY_S`."""
-    _check_range(x, where, key, ge=ge, gt=gt)
-    return _check_range(x, where, key, le=MAX_DELAY_S, hint="delays are at most an hour")
-
-
-def _check_range(
-    x: float,
-    where: str,
-    key: str,
-    *,
-    ge: float | None = None,
-    gt: float | None = None,
-    le: float | None = None,
-    lt: float | None = None,
-    hint: str = "",
-) -> float:
-    """Check ``x`` against the given bounds; the message states the whole allowed range."""
-    ok = (
-        (ge is None or x >= ge)
-        and (gt is None or x > gt)
-        and (le is None or x <= le)
-        and (lt is None or x < lt)
-    )
-    if ok:
-        return x
-    if (ge is not None or gt is not None) and (le is not None or lt is not None):
-        left = f"[{ge:g}" if ge is not None else f"({gt:g}"
-        right = f"{le:g}]" if le is not None else f"{lt:g})"
-        text = f"must be in {left}, {right}"
-    elif ge is not None:
-        text = f"must be >= {ge:g}"
-    elif gt is not None:
-        text = f"must be > {gt:g}"
-    elif le is not None:
-        text = f"must be <= {le:g}"
-    else:
-        text = f"must be < {lt:g}"
-    _fail(where, key, x, text + (f" ({hint})" if hint else ""))
-
-
-def _string(spec: Mapping[str, Any], where: str, key: str, default: Any = _MISSING,
-            *, needs: str = "") -> str:
-    if key not in spec:
-        if default is _MISSING:
-            _fail_missing(where, key, needs or f"{key} is required")
-        return str(default)
-    value = spec[key]
-    if not isinstance(value, str):
-        _fail(where, key, value, f"must be a string, got {type(value).__name__}")
-    return value
-
-
-def _model_name(spec: Mapping[str, Any], where: str, allowed: Iterable[str]) -> str:
-    names = ", ".join(allowed)
-    name = _string(spec, where, "model", needs=f"set model to one of: {names}")
-    if name not in set(allowed):
-        _fail(where, "model", name, f"unknown model; allowed: {names}")
-    return name
 
 
 # --------------------------------------------------------------------------------------------
@@ -333,7 +184,7 @@ class ConstantDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "ConstantDelay"
-        _check_seconds(self.delay_s, w, "delay_s", ge=0.0)
+        check_seconds(self.delay_s, w, "delay_s", ge=0.0)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
         return self.delay_s
@@ -363,8 +214,8 @@ class UniformDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "UniformDelay"
-        _check_seconds(self.delay_s, w, "delay_s", ge=0.0)
-        _check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
+        check_seconds(self.delay_s, w, "delay_s", ge=0.0)
+        check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
         return _clipped_uniform_sample(self.delay_s, self.jitter_s, rng)
@@ -397,11 +248,11 @@ class NormalDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "NormalDelay"
-        _check_seconds(self.mean, w, "mean_s", ge=0.0)
-        _check_seconds(self.std_s, w, "std_s", ge=0.0)
+        check_seconds(self.mean, w, "mean_s", ge=0.0)
+        check_seconds(self.std_s, w, "std_s", ge=0.0)
         hi = self.mean + 4.0 * self.std_s
         if not math.isfinite(hi):
-            _fail(w, "std_s", self.std_s, "mean_s + 4·std_s must be finite")
+            fail(w, "std_s", self.std_s, "mean_s + 4·std_s must be finite")
         object.__setattr__(self, "_hi", hi)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
@@ -463,16 +314,16 @@ class ParetoDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "ParetoDelay"
-        _check_seconds(self.delay_s, w, "delay_s", ge=0.0)
-        _check_range(self.shape, w, "shape", gt=1.0, hint="alpha > 1 keeps the mean finite")
-        _check_seconds(self.scale_s, w, "scale_s", gt=0.0)
+        check_seconds(self.delay_s, w, "delay_s", ge=0.0)
+        check_range(self.shape, w, "shape", gt=1.0, hint="alpha > 1 keeps the mean finite")
+        check_seconds(self.scale_s, w, "scale_s", gt=0.0)
         if self.cap_s is None:
             cap = self.delay_s + 20.0 * self.scale_s
             if not math.isfinite(cap):
-                _fail(w, "scale_s", self.scale_s, "delay_s + 20·scale_s must be finite")
+                fail(w, "scale_s", self.scale_s, "delay_s + 20·scale_s must be finite")
         else:
-            cap = _check_range(self.cap_s, w, "cap_s", gt=self.delay_s,
-                               hint="the cap must exceed the minimum delay_s")
+            cap = check_range(self.cap_s, w, "cap_s", gt=self.delay_s,
+                              hint="the cap must exceed the minimum delay_s")
         object.__setattr__(self, "_cap", cap)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
@@ -525,19 +376,19 @@ class SinusoidDelay(DelayModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "SinusoidDelay"
-        _check_seconds(self.mean, w, "mean_s", ge=0.0)
-        _check_range(self.amplitude_s, w, "amplitude_s", ge=0.0, le=self.mean,
-                     hint="the delay mean_s ± amplitude_s must stay >= 0")
-        _check_range(self.freq_hz, w, "freq_hz", ge=0.0, le=1e6)
-        _check_range(self.phase_rad, w, "phase_rad", ge=-1e6, le=1e6)
-        _check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
+        check_seconds(self.mean, w, "mean_s", ge=0.0)
+        check_range(self.amplitude_s, w, "amplitude_s", ge=0.0, le=self.mean,
+                    hint="the delay mean_s ± amplitude_s must stay >= 0")
+        check_range(self.freq_hz, w, "freq_hz", ge=0.0, le=1e6)
+        check_range(self.phase_rad, w, "phase_rad", ge=-1e6, le=1e6)
+        check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
         omega = 2.0 * math.pi * self.freq_hz
         rate = omega * self.amplitude_s
         if not rate < 1.0:
             limit = 1.0 / omega
-            _fail(w, "amplitude_s", self.amplitude_s,
-                  f"2π·freq_hz·amplitude_s = {rate:.4g} violates A4 (|d'| < 1); "
-                  f"need amplitude_s < {limit:.4g} at freq_hz = {self.freq_hz:g}")
+            fail(w, "amplitude_s", self.amplitude_s,
+                 f"2π·freq_hz·amplitude_s = {rate:.4g} violates A4 (|d'| < 1); "
+                 f"need amplitude_s < {limit:.4g} at freq_hz = {self.freq_hz:g}")
         object.__setattr__(self, "_omega", omega)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
@@ -717,20 +568,20 @@ class StepsDelay(_PiecewiseDelay):
     def __post_init__(self, where: str) -> None:
         w = where or "StepsDelay"
         if len(self.steps) == 0:
-            _fail(w, "steps", list(self.steps), "needs at least one [t_s, delay_s] pair")
-        _check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
-        _check_seconds(self.ramp_s, w, "ramp_s", ge=0.0)
+            fail(w, "steps", list(self.steps), "needs at least one [t_s, delay_s] pair")
+        check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
+        check_seconds(self.ramp_s, w, "ramp_s", ge=0.0)
         prev_t = -math.inf
         for i, (t, d) in enumerate(self.steps):
             key = f"steps[{i}]"
             if i == 0 and t != 0.0:
-                _fail(w, key, [t, d], "the first step must start at t_s = 0")
+                fail(w, key, [t, d], "the first step must start at t_s = 0")
             if not t > prev_t:
-                _fail(w, key, [t, d], f"step times must increase (previous t_s = {prev_t:g})")
+                fail(w, key, [t, d], f"step times must increase (previous t_s = {prev_t:g})")
             if not d >= 0.0:
-                _fail(w, key, [t, d], "delay_s must be >= 0")
+                fail(w, key, [t, d], "delay_s must be >= 0")
             if d > MAX_DELAY_S:
-                _fail(w, key, [t, d], f"delay_s must be <= {MAX_DELAY_S:g} (an hour)")
+                fail(w, key, [t, d], f"delay_s must be <= {MAX_DELAY_S:g} (an hour)")
             prev_t = t
         ts: list[float] = [0.0]
         ds: list[float] = [self.steps[0][1]]
@@ -742,15 +593,15 @@ class StepsDelay(_PiecewiseDelay):
                 continue
             if r > 0.0:
                 if not r > abs(d - d_prev):
-                    _fail(w, "ramp_s", r,
-                          f"steps[{i}] changes the delay by {d - d_prev:+g} s, so |d'| = "
-                          f"{abs(d - d_prev) / r:.3g} violates A4 (|d'| < 1); need ramp_s > "
-                          f"{abs(d - d_prev):g}")
+                    fail(w, "ramp_s", r,
+                         f"steps[{i}] changes the delay by {d - d_prev:+g} s, so |d'| = "
+                         f"{abs(d - d_prev) / r:.3g} violates A4 (|d'| < 1); need ramp_s > "
+                         f"{abs(d - d_prev):g}")
                 if i + 1 < len(self.steps) and t + r > self.steps[i + 1][0]:
-                    _fail(w, "ramp_s", r,
-                          f"the ramp of steps[{i}] (t_s = {t:g}) overlaps steps[{i + 1}] "
-                          f"(t_s = {self.steps[i + 1][0]:g}); need ramp_s <= "
-                          f"{self.steps[i + 1][0] - t:g}")
+                    fail(w, "ramp_s", r,
+                         f"the ramp of steps[{i}] (t_s = {t:g}) overlaps steps[{i + 1}] "
+                         f"(t_s = {self.steps[i + 1][0]:g}); need ramp_s <= "
+                         f"{self.steps[i + 1][0] - t:g}")
             ts += [t, t + r]
             ds += [d_prev, d]
         object.__setattr__(self, "_knots", _Knots(ts, ds))
@@ -772,102 +623,22 @@ class TraceDelay(_PiecewiseDelay):
 
     def __post_init__(self, where: str) -> None:
         w = where or "TraceDelay"
-        _check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
+        check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
         if len(self.times_s) == 0 or len(self.times_s) != len(self.delays_s):
-            _fail(w, "file", self.source, "needs at least one row and as many times as delays")
+            fail(w, "file", self.source, "needs at least one row and as many times as delays")
         for k in range(len(self.times_s)):
             if not 0.0 <= self.delays_s[k] <= MAX_DELAY_S:
-                _fail(w, "file", self.source,
-                      f"row {k}: delay_s must be in [0, {MAX_DELAY_S:g}]")
+                fail(w, "file", self.source,
+                     f"row {k}: delay_s must be in [0, {MAX_DELAY_S:g}]")
             if k and not self.times_s[k] > self.times_s[k - 1]:
-                _fail(w, "file", self.source, f"row {k}: t_s must increase")
+                fail(w, "file", self.source, f"row {k}: t_s must increase")
             if k:
                 rate = (self.delays_s[k] - self.delays_s[k - 1]) / (
                     self.times_s[k] - self.times_s[k - 1])
                 if not abs(rate) < 1.0:
-                    _fail(w, "file", self.source, f"rows {k - 1}-{k}: |d'| = {abs(rate):.3g} "
-                          "violates A4 (|d'| < 1)")
+                    fail(w, "file", self.source, f"rows {k - 1}-{k}: |d'| = {abs(rate):.3g} "
+                         "violates A4 (|d'| < 1)")
         object.__setattr__(self, "_knots", _Knots(self.times_s, self.delays_s))
-
-
-# --------------------------------------------------------------------------------------------
-# Trace files
-# --------------------------------------------------------------------------------------------
-
-_HEADER = ("t_s", "delay_s")
-
-
-def _resolve_trace_path(file: str, base_dir: Path | None, where: str) -> Path:
-    if file.startswith(_BUILTIN_PREFIX):
-        name = file[len(_BUILTIN_PREFIX):]
-        if not re.fullmatch(r"[A-Za-z0-9_.\-]+\.csv", name) or name.startswith("."):
-            _fail(where, "file", file, "builtin traces are named builtin:<name>.csv")
-        return TRACES_DIR / name
-    if file == "" or "\x00" in file:
-        _fail(where, "file", file, "must be the path of a CSV file (t_s,delay_s)")
-    path = Path(file)
-    if not path.is_absolute() and base_dir is not None:
-        path = Path(base_dir) / path
-    return path
-
-
-def load_trace(path: Path, where: str = "trace", shown_as: str | None = None
-               ) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """Read a ``t_s,delay_s`` CSV: one header line, then one ``t_s,delay_s`` row per line;
-    blank lines and lines starting with ``#`` are skipped. Every problem raises
-    :class:`ConfigError` naming the file and the line. Returns ``(times_s, delays_s)``."""
-    shown = shown_as if shown_as is not None else str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        _fail(where, "file", shown, f"no such file ({path}); relative paths are taken from "
-              "the scenario file's directory")
-    except (OSError, ValueError) as exc:  # a directory, no permission, bad bytes ...
-        reason = (str(exc).splitlines() or [""])[0][:120]
-        _fail(where, "file", shown, f"cannot read {path}: {type(exc).__name__} {reason}".rstrip())
-
-    def bad(lineno: int, message: str) -> NoReturn:
-        raise ConfigError(f"{_name(where, 'file')} = {_fmt(shown)}: {path}:{lineno}: {message}")
-
-    times: list[float] = []
-    delays: list[float] = []
-    header_seen = False
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        cells = [c.strip() for c in line.split(",")]
-        if not header_seen:
-            if tuple(cells) != _HEADER:
-                bad(lineno, f"the header must be 't_s,delay_s', got {_fmt(line)}")
-            header_seen = True
-            continue
-        if len(cells) != 2:
-            bad(lineno, f"expected 2 columns t_s,delay_s, got {len(cells)}: {_fmt(line)}")
-        try:
-            t, d = float(cells[0]), float(cells[1])
-        except ValueError:
-            bad(lineno, f"not a number: {_fmt(line)}")
-        if not (math.isfinite(t) and math.isfinite(d)):
-            bad(lineno, f"values must be finite: {_fmt(line)}")
-        if d < 0.0:
-            bad(lineno, f"delay_s = {d:g} must be >= 0")
-        if d > MAX_DELAY_S:
-            bad(lineno, f"delay_s = {d:g} must be <= {MAX_DELAY_S:g} (an hour)")
-        if times:
-            if not t > times[-1]:
-                bad(lineno, f"t_s = {t:g} must be greater than the previous t_s = {times[-1]:g}")
-            rate = (d - delays[-1]) / (t - times[-1])
-            if not abs(rate) < 1.0:
-                bad(lineno, f"the delay changes at |d'| = {abs(rate):.3g} since the previous row, "
-                    "which violates A4 (|d'| < 1); smooth the trace or use jitter_s")
-        times.append(t)
-        delays.append(d)
-    if not header_seen:
-        bad(1, "empty file: expected the header 't_s,delay_s' and at least one row")
-    if not times:
-        bad(len(text.splitlines()) or 1, "no data rows after the header")
-    return tuple(times), tuple(delays)
 
 
 # --------------------------------------------------------------------------------------------
@@ -877,54 +648,54 @@ def load_trace(path: Path, where: str = "trace", shown_as: str | None = None
 
 def _steps_value(value: Any, where: str) -> tuple[tuple[float, float], ...]:
     if isinstance(value, str | bytes) or not isinstance(value, Sequence):
-        _fail(where, "steps", value, "must be a list of [t_s, delay_s] pairs")
+        fail(where, "steps", value, "must be a list of [t_s, delay_s] pairs")
     if len(value) == 0:
-        _fail(where, "steps", value, "needs at least one [t_s, delay_s] pair, starting at t_s = 0")
+        fail(where, "steps", value, "needs at least one [t_s, delay_s] pair, starting at t_s = 0")
     out: list[tuple[float, float]] = []
     for i, pair in enumerate(value):
         key = f"steps[{i}]"
         if isinstance(pair, str | bytes) or not isinstance(pair, Sequence) or len(pair) != 2:
-            _fail(where, key, pair, "must be a [t_s, delay_s] pair")
-        out.append((_as_float(pair[0], where, key + "[0]"), _as_float(pair[1], where, key + "[1]")))
+            fail(where, key, pair, "must be a [t_s, delay_s] pair")
+        out.append((as_float(pair[0], where, key + "[0]"), as_float(pair[1], where, key + "[1]")))
     return tuple(out)
 
 
 def _build_constant(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    return ConstantDelay(_number(s, w, "delay_s"), where=w)
+    return ConstantDelay(number(s, w, "delay_s"), where=w)
 
 
 def _build_uniform(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    return UniformDelay(_number(s, w, "delay_s"), _number(s, w, "jitter_s"), where=w)
+    return UniformDelay(number(s, w, "delay_s"), number(s, w, "jitter_s"), where=w)
 
 
 def _build_normal(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    return NormalDelay(_number(s, w, "mean_s"), _number(s, w, "std_s"), where=w)
+    return NormalDelay(number(s, w, "mean_s"), number(s, w, "std_s"), where=w)
 
 
 def _build_pareto(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    cap = _number(s, w, "cap_s") if "cap_s" in s else None
-    return ParetoDelay(_number(s, w, "delay_s"), _number(s, w, "shape"),
-                       _number(s, w, "scale_s"), cap, where=w)
+    cap = number(s, w, "cap_s") if "cap_s" in s else None
+    return ParetoDelay(number(s, w, "delay_s"), number(s, w, "shape"),
+                       number(s, w, "scale_s"), cap, where=w)
 
 
 def _build_sinusoid(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    return SinusoidDelay(_number(s, w, "mean_s"), _number(s, w, "amplitude_s"),
-                         _number(s, w, "freq_hz"), _number(s, w, "phase_rad", 0.0),
-                         _number(s, w, "jitter_s", 0.0), where=w)
+    return SinusoidDelay(number(s, w, "mean_s"), number(s, w, "amplitude_s"),
+                         number(s, w, "freq_hz"), number(s, w, "phase_rad", 0.0),
+                         number(s, w, "jitter_s", 0.0), where=w)
 
 
 def _build_steps(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
     if "steps" not in s:
-        _fail_missing(w, "steps", "give steps = [[0, d0_s], [t1_s, d1_s], ...]")
-    return StepsDelay(_steps_value(s["steps"], w), _number(s, w, "jitter_s", 0.0),
-                      _number(s, w, "ramp_s", 0.0), where=w)
+        fail_missing(w, "steps", "give steps = [[0, d0_s], [t1_s, d1_s], ...]")
+    return StepsDelay(_steps_value(s["steps"], w), number(s, w, "jitter_s", 0.0),
+                      number(s, w, "ramp_s", 0.0), where=w)
 
 
 def _build_trace(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    file = _string(s, w, "file", needs="give file = \"<path to a t_s,delay_s CSV>\"")
-    jitter = _number(s, w, "jitter_s", 0.0)
-    _check_seconds(jitter, w, "jitter_s", ge=0.0)
-    path = _resolve_trace_path(file, base_dir, w)
+    file = string(s, w, "file", needs="give file = \"<path to a t_s,delay_s CSV>\"")
+    jitter = number(s, w, "jitter_s", 0.0)
+    check_seconds(jitter, w, "jitter_s", ge=0.0)
+    path = resolve_trace_path(file, base_dir, w)
     times, delays = load_trace(path, w, shown_as=file)
     return TraceDelay(times, delays, jitter, source=file, where=w)
 
@@ -952,8 +723,8 @@ def delay_model_from_spec(
     directory relative trace paths are taken from (the scenario file's). Unknown keys, missing
     keys, wrong types and out-of-range values raise :class:`ConfigError`.
     """
-    s = _mapping(spec, where)
-    name = _model_name(s, where, DELAY_MODELS)
+    s = as_table(spec, where)
+    name = model_name(s, where, DELAY_MODELS)
     keys, build = DELAY_MODELS[name]
-    _check_keys(s, where, ("model", *keys), f'delay model "{name}"')
+    check_keys(s, where, ("model", *keys), f'delay model "{name}"')
     return build(s, where, base_dir)

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from netem.delay import _check_keys, _check_range, _fail, _mapping, _model_name, _number
+from netem.spec import as_table, check_keys, check_range, fail, model_name, number
 
 __all__ = [
     "LOSS_MODELS",
@@ -90,7 +90,7 @@ class BernoulliLoss(LossModel):
     name = "bernoulli"
 
     def __post_init__(self, where: str) -> None:
-        _check_range(self.p, where or "BernoulliLoss", "p", ge=0.0, le=1.0)
+        check_range(self.p, where or "BernoulliLoss", "p", ge=0.0, le=1.0)
 
     def lost(self, rng: np.random.Generator) -> bool:
         return bool(rng.random() < self.p)
@@ -116,25 +116,25 @@ class GilbertElliottLoss(LossModel):
 
     def __post_init__(self, where: str) -> None:
         w = where or "GilbertElliottLoss"
-        _check_range(self.p_gb, w, "p_gb", ge=0.0, le=1.0)
-        _check_range(self.p_bg, w, "p_bg", gt=0.0, le=1.0,
-                     hint="p_bg = 0 would make the bad state absorbing")
-        _check_range(self.loss_good, w, "loss_good", ge=0.0, le=1.0)
-        _check_range(self.loss_bad, w, "loss_bad", ge=0.0, le=1.0)
+        check_range(self.p_gb, w, "p_gb", ge=0.0, le=1.0)
+        check_range(self.p_bg, w, "p_bg", gt=0.0, le=1.0,
+                    hint="p_bg = 0 would make the bad state absorbing")
+        check_range(self.loss_good, w, "loss_good", ge=0.0, le=1.0)
+        check_range(self.loss_bad, w, "loss_bad", ge=0.0, le=1.0)
 
     @classmethod
     def from_rate(cls, rate: float, mean_burst: float, where: str = "") -> GilbertElliottLoss:
         """The chain with loss_good = 0, loss_bad = 1, stationary loss ``rate`` and mean burst
         length ``mean_burst`` packets: ``p_bg = 1/mean_burst``, ``p_gb = rate·p_bg/(1-rate)``."""
         w = where or "GilbertElliottLoss"
-        _check_range(rate, w, "rate", ge=0.0, lt=1.0)
-        _check_range(mean_burst, w, "mean_burst", ge=1.0, hint="a burst is at least 1 packet")
+        check_range(rate, w, "rate", ge=0.0, lt=1.0)
+        check_range(mean_burst, w, "mean_burst", ge=1.0, hint="a burst is at least 1 packet")
         p_bg = 1.0 / mean_burst
         p_gb = rate * p_bg / (1.0 - rate)
         if p_gb > 1.0:
-            _fail(w, "rate", rate,
-                  f"with mean_burst = {mean_burst:g} it needs p_gb = {p_gb:.3g} > 1; "
-                  f"need rate <= {mean_burst / (1.0 + mean_burst):.4g} or a longer mean_burst")
+            fail(w, "rate", rate,
+                 f"with mean_burst = {mean_burst:g} it needs p_gb = {p_gb:.3g} > 1; "
+                 f"need rate <= {mean_burst / (1.0 + mean_burst):.4g} or a longer mean_burst")
         return cls(p_gb, p_bg, 0.0, 1.0, where=where)
 
     def reset(self) -> None:
@@ -183,7 +183,7 @@ def _build_none(s: Mapping[str, Any], w: str) -> LossModel:
 
 
 def _build_bernoulli(s: Mapping[str, Any], w: str) -> LossModel:
-    return BernoulliLoss(_number(s, w, "p"), where=w)
+    return BernoulliLoss(number(s, w, "p"), where=w)
 
 
 _GE_FULL = ("p_gb", "p_bg", "loss_good", "loss_bad")
@@ -192,17 +192,17 @@ _GE_RATE = ("rate", "mean_burst")
 
 def _build_ge(s: Mapping[str, Any], w: str) -> LossModel:
     if any(k in s for k in _GE_RATE):
-        _check_keys(s, w, ("model", *_GE_RATE),
-                    'loss model "gilbert-elliott" in its rate/mean_burst form (or give p_gb, '
-                    "p_bg, loss_good, loss_bad instead)")
+        check_keys(s, w, ("model", *_GE_RATE),
+                   'loss model "gilbert-elliott" in its rate/mean_burst form (or give p_gb, '
+                   "p_bg, loss_good, loss_bad instead)")
         needs = "the rate form needs both rate and mean_burst"
         return GilbertElliottLoss.from_rate(
-            _number(s, w, "rate", needs=needs), _number(s, w, "mean_burst", needs=needs), where=w
+            number(s, w, "rate", needs=needs), number(s, w, "mean_burst", needs=needs), where=w
         )
     needs = "give p_gb and p_bg (or the convenience form rate, mean_burst)"
     return GilbertElliottLoss(
-        _number(s, w, "p_gb", needs=needs), _number(s, w, "p_bg", needs=needs),
-        _number(s, w, "loss_good", 0.0), _number(s, w, "loss_bad", 1.0), where=w,
+        number(s, w, "p_gb", needs=needs), number(s, w, "p_bg", needs=needs),
+        number(s, w, "loss_good", 0.0), number(s, w, "loss_bad", 1.0), where=w,
     )
 
 
@@ -217,8 +217,8 @@ LOSS_MODELS = {
 def loss_model_from_spec(spec: Mapping[str, Any], where: str) -> LossModel:
     """Build a loss model from a spec table (``spec["model"]`` picks it, see the module doc).
     Unknown keys, missing keys, wrong types and out-of-range values raise ``ConfigError``."""
-    s = _mapping(spec, where)
-    name = _model_name(s, where, LOSS_MODELS)
+    s = as_table(spec, where)
+    name = model_name(s, where, LOSS_MODELS)
     keys, build = LOSS_MODELS[name]
-    _check_keys(s, where, ("model", *keys), f'loss model "{name}"')
+    check_keys(s, where, ("model", *keys), f'loss model "{name}"')
     return build(s, where)

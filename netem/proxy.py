@@ -145,7 +145,7 @@ class Proxy:
         #: threads under FIFO spin in their yields and cost more CPU, measured)
         self.fifo_priority: int | None = None
         self.fifo_note: str | None = None
-        self.recorder: Any = None  # teleopnet.recorder.McapRecorder with --record
+        self.recorder: Any = None  # teleopnet.recording.writer.McapRecorder with --record
         self.record_channel = -1
         self.unix_minus_mono_ns = time.time_ns() - time.monotonic_ns()
 
@@ -265,7 +265,7 @@ def _start_telemetry(args: argparse.Namespace, zs: Any, name: str, proxy: Proxy,
                      seed: int, record_path: Path | None) -> Any:
     """The proxy's recorder (``--record``) and telemetry thread (``teleopnet.telemetry``)."""
     from teleopnet import channels
-    from teleopnet.recorder import McapRecorder, json_bytes
+    from teleopnet.recording.writer import McapRecorder, json_bytes
     from teleopnet.telemetry import ProxyTelemetry
 
     if record_path is not None:
@@ -308,29 +308,8 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
 
     name = transport.check_session_name(args.session)
     specs, seed, scenario = direction_specs(args)
-    cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
-    # the release thread publishes bursts (every packet due after a stall of the thread, or a
-    # FIFO backlog); Zenoh's default real-time queue of 2 batches drops the rest of a burst
-    # with congestion control DROP (measured: runs of 2-5 consecutive packets lost after
-    # being "released"), so the proxy gets the largest queue Zenoh allows (a --zenoh-config
-    # file decides for itself)
-    if args.zenoh_config is None:
-        cfg.insert_json5("transport/link/tx/queue/size/real_time", "16")
-        # and the proxy may wait for room (Zenoh's default 1 ms; the sites do not wait): a
-        # packet it has "released" must reach the wire, or its ground truth would be wrong
-        cfg.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop",
-                         "1000")
-    if args.ground_truth:
-        gt = Path(args.ground_truth)
-        if gt.suffix not in (".npz", ".csv"):
-            raise ConfigError(f"--ground-truth {args.ground_truth!r}: use a .npz or .csv path")
-        if not gt.parent.is_dir():
-            raise ConfigError(f"--ground-truth {args.ground_truth!r}: no such directory")
-    record_path = None
-    if args.record:
-        from teleopnet.recorder import check_record_path
-
-        record_path = check_record_path(args.record)
+    cfg = _zenoh_config(args)
+    record_path = _check_output_paths(args)
     timer_slack = set_timer_slack(1)  # inherited by the threads created below
     proxy = Proxy(name, specs, seed, record=bool(args.ground_truth))
     if args.key_file:
@@ -349,13 +328,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
             b.pub = zs.declare_publisher(transport.in_key(name, b.dst), **transport.CONTROL_QOS)
         tel = _start_telemetry(args, zs, name, proxy, scenario, seed, record_path)
         proxy.start()
-        for b in proxy.bridges:
-            def cb(sample: Any, b: Bridge = b) -> None:
-                proxy.on_sample(b, sample)
-            # indirect=False: the callback runs in Zenoh's receive thread (no extra Python
-            # thread hop); it only parses the header and pushes to the heap
-            handler = zenoh.handlers.Callback(cb, indirect=False)
-            proxy.subs.append(zs.declare_subscriber(transport.out_key(name, b.src), handler))
+        _subscribe(proxy, zs, name)
         gc.freeze()  # as the sites: a full collection stays cheap (no ~35 ms pause)
         print(f"READY proxy {name}", flush=True)
         t_end = None if args.duration is None else time.monotonic() + args.duration
@@ -380,6 +353,62 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         "sched_fifo": bool(args.sched_fifo) and proxy.fifo_note is None,
         "directions": {b.name: b.summary() for b in proxy.bridges},
     }
+    return _write_outputs(args, proxy, summary, record_path)
+
+
+def _zenoh_config(args: argparse.Namespace) -> Any:
+    """The proxy's Zenoh configuration: the flags', with a deeper real-time queue."""
+    from teleopnet import transport
+
+    cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
+    # the release thread publishes bursts (every packet due after a stall of the thread, or a
+    # FIFO backlog); Zenoh's default real-time queue of 2 batches drops the rest of a burst
+    # with congestion control DROP (measured: runs of 2-5 consecutive packets lost after
+    # being "released"), so the proxy gets the largest queue Zenoh allows (a --zenoh-config
+    # file decides for itself)
+    if args.zenoh_config is None:
+        cfg.insert_json5("transport/link/tx/queue/size/real_time", "16")
+        # and the proxy may wait for room (Zenoh's default 1 ms; the sites do not wait): a
+        # packet it has "released" must reach the wire, or its ground truth would be wrong
+        cfg.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+                         "1000")
+    return cfg
+
+
+def _check_output_paths(args: argparse.Namespace) -> Path | None:
+    """``--ground-truth`` and ``--record`` checked before anything starts (one line each);
+    returns the recording's path."""
+    if args.ground_truth:
+        gt = Path(args.ground_truth)
+        if gt.suffix not in (".npz", ".csv"):
+            raise ConfigError(f"--ground-truth {args.ground_truth!r}: use a .npz or .csv path")
+        if not gt.parent.is_dir():
+            raise ConfigError(f"--ground-truth {args.ground_truth!r}: no such directory")
+    if not args.record:
+        return None
+    from teleopnet.recording.writer import check_record_path
+
+    return check_record_path(args.record)
+
+
+def _subscribe(proxy: Proxy, zs: Any, name: str) -> None:
+    """One subscriber per direction, on the sender's output key, feeding its bridge."""
+    import zenoh
+
+    from teleopnet import transport
+
+    for b in proxy.bridges:
+        def cb(sample: Any, b: Bridge = b) -> None:
+            proxy.on_sample(b, sample)
+        # indirect=False: the callback runs in Zenoh's receive thread (no extra Python
+        # thread hop); it only parses the header and pushes to the heap
+        handler = zenoh.handlers.Callback(cb, indirect=False)
+        proxy.subs.append(zs.declare_subscriber(transport.out_key(name, b.src), handler))
+
+
+def _write_outputs(args: argparse.Namespace, proxy: Proxy, summary: dict[str, Any],
+                   record_path: Path | None) -> int:
+    """``--ground-truth``, the recording's summary, the exit summary; the exit status."""
     if args.ground_truth:
         try:
             write_ground_truth(args.ground_truth, proxy, {k: summary[k] for k in (

@@ -47,7 +47,8 @@ import resource
 import sys
 import time
 from array import array
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -181,7 +182,7 @@ def _make_tap(side: str, session_name: str, zs: Any, site: Any, law: Any, sc: An
     if record_path is None and telemetry_hz <= 0:
         return None
     from teleopnet import lockstep
-    from teleopnet.recorder import McapRecorder
+    from teleopnet.recording.writer import McapRecorder
     from teleopnet.telemetry import LoopTap, SiteTelemetry
 
     # the background threads must not hold the interpreter lock for the default 5 ms when
@@ -244,11 +245,116 @@ def run(side: str, argv: Sequence[str] | None = None) -> int:
         return 2
 
 
+@dataclass
+class _SiteRun:
+    """What one site process runs, built from its flags before any Zenoh entity exists (a bad
+    flag, scenario or key is one line before anything starts)."""
+
+    prog: str
+    side: str
+    peer: str
+    session_name: str
+    auth: Any  # teleopnet.auth.Authenticator with --key-file, else None
+    nonce: bytes | None  # this run's receiver nonce (signed runs): the peer signs over it
+    sc: Any  # the scenario
+    law: Any
+    site: Any  # teleopnet.site.Site
+    clock: Any  # teleopnet.rt_clock.RtClock
+    cfg: Any  # the Zenoh configuration
+    dec: Any  # teleopnet.wire.Decoder of the peer's packets
+    rec: Recorder  # the decimated log (--log)
+    logging: bool
+    log_every: int
+    n_ticks: int | None  # --duration in ticks
+    record_path: Path | None
+    timer_slack: bool
+    busy: Any  # teleopnet.rt_clock.Histogram, per tick: wake → packet published (µs)
+
+
+@dataclass
+class _Entities:
+    """The Zenoh session and what the site declares on it, and its background threads: each
+    None until made, closed by :meth:`close` whatever was made."""
+
+    zs: Any
+    me: Any  # transport.SiteId of this process
+    guard: Any = None  # transport.SideGuard: one site per side
+    link: Any = None  # transport.SiteLink: the control publisher and ring-buffered subscriber
+    alive: Any = None  # transport.Liveliness: this site's token, the peer's watched
+    tap: Any = None  # teleopnet.telemetry.LoopTap (telemetry, --record)
+    oplink: Any = None  # the operator's set-points and feedback (local site, operator hand)
+    fifo_note: str | None = None  # why SCHED_FIFO was not applied
+    wait_note: str | None = None  # --wait-peer ran out
+    wall0: float = field(default_factory=time.monotonic)  # reset when the loop starts
+    ru0: Any = field(default_factory=lambda: resource.getrusage(resource.RUSAGE_SELF))
+
+    def close(self) -> None:
+        from teleopnet import transport
+
+        if self.tap is not None:
+            self.tap.stop()
+        if self.oplink is not None:
+            self.oplink.close()
+        if self.alive is not None:
+            self.alive.close()
+        if self.guard is not None:
+            self.guard.close()
+        if self.link is not None:
+            self.link.close()
+        transport.close_quietly(self.zs)
+
+
+@dataclass
+class _LoopEnd:
+    """How the loop ended: the ticks it ran (each published its packet), a fault, or the
+    line saying another site of this side displaced this one."""
+
+    sent: int = 0
+    fault: str | None = None
+    displaced: str | None = None
+
+
 def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     from teleopnet import transport
+    from teleopnet.wire import PROCESS_EPOCH
+
+    r = _build(side, args)
+    zs = transport.open_session(r.cfg)
+    ents = _Entities(zs, transport.SiteId.this_process(zs, PROCESS_EPOCH))  # start = epoch
+    conflict: str | None = None  # refused at start: another site of this side is live
+    fault: str | None = None
+    end = _LoopEnd()
+    try:
+        _declare(r, args, ents, stop)
+        end = _loop(r, ents, stop)
+    except transport.SiteConflict as e:
+        conflict = str(e)
+    except TeleopError as e:
+        fault = str(e)
+    except _StoppedBeforeStart:
+        pass
+    finally:
+        wall = max(time.monotonic() - ents.wall0, 1e-9)
+        ru1 = resource.getrusage(resource.RUSAGE_SELF)
+        ents.close()
+    if conflict:  # refused at start: nothing ran, no summary
+        print(f"{r.prog}: error: {conflict}", file=sys.stderr)
+        return EXIT_SESSION_TAKEN
+    fault = end.displaced or end.fault or fault
+    ru0 = ents.ru0
+    cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall * 100.0
+    if fault:
+        print(f"{r.prog}: error: {fault}", file=sys.stderr)
+    summary = _summary(r, args, ents, stop, end, fault, wall, cpu)
+    return _write_outputs(r, args, ents, summary, end, fault)
+
+
+def _build(side: str, args: argparse.Namespace) -> _SiteRun:
+    """The site, its clock, decoder and log from the flags; nothing is declared yet."""
+    from teleopnet import transport
     from teleopnet.auth import Authenticator, key_file_warning, new_nonce
-    from teleopnet.rt_clock import Histogram, RtClock, set_timer_slack, try_sched_fifo
-    from teleopnet.wire import PROCESS_EPOCH, Decoder, WireError, encode
+    from teleopnet.rt_clock import Histogram, RtClock, set_timer_slack
+    from teleopnet.wire import Decoder
 
     prog = f"teleop-{side}"
     peer = transport.peer_of(side)
@@ -273,128 +379,178 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
     prealloc = min(n_ticks or 60 * round(sc.rate_hz), 600 * round(sc.rate_hz))  # it grows
     rec = Recorder(site.n, (prealloc // args.log_every) + 2 if logging else 16)
     timer_slack = set_timer_slack(1)
-
     record_path = None
     if args.record:
-        from teleopnet.recorder import check_record_path
+        from teleopnet.recording.writer import check_record_path
 
         record_path = check_record_path(args.record)
-    zs = transport.open_session(cfg)
-    me = transport.SiteId.this_process(zs, PROCESS_EPOCH)  # start time = the wire epoch
-    guard: transport.SideGuard | None = None
-    conflict: str | None = None  # refused at start: another site of this side is live
-    displaced: str | None = None
-    link: transport.SiteLink | None = None
-    alive: transport.Liveliness | None = None
-    tap: Any = None
-    oplink: Any = None  # the operator's set-points and feedback (local site, operator hand)
-    fault: str | None = None
-    fifo_note: str | None = None
-    wait_note: str | None = None
-    k = 0
-    busy = Histogram()  # per tick: wake → packet published (µs)
+    return _SiteRun(prog, side, peer, session_name, auth, nonce, sc, law, site, clock, cfg, dec,
+                    rec, logging, args.log_every, n_ticks, record_path, timer_slack, Histogram())
+
+
+def _declare(r: _SiteRun, args: argparse.Namespace, ents: _Entities, stop: StopFlag) -> None:
+    """One site per side checked, then the link, the liveliness token, the telemetry and the
+    operator link declared; ``READY`` printed. Raises :class:`_StoppedBeforeStart` on a stop
+    signal meanwhile, ``transport.SiteConflict`` when another site of this side is live."""
+    from teleopnet import transport
+    from teleopnet.rt_clock import try_sched_fifo
+    from teleopnet.wire import PROCESS_EPOCH
+
+    prog, side, peer, session_name, zs = r.prog, r.side, r.peer, r.session_name, ents.zs
+    # one site per side: check before declaring any token of ours (the nonce token too: a
+    # newer nonce would make the peer sign over it, i.e. cut the running site off). The
+    # check's point is the session's open plus the mesh's settling (SideGuard.wait_mesh):
+    # zenoh.open returns once the --connect endpoints are connected, but another site of
+    # this side is reached through gossip a few ms later and a peer does not forward
+    # another peer's tokens, so a query right after open would miss it. Not after
+    # --wait-peer's wait: the peer waits for our nonce token, which must come after this.
+    ents.guard = guard = transport.SideGuard(zs, session_name, side, ents.me)
+    guard.check_start(lambda: stop.set)
+    if stop.set:
+        raise _StoppedBeforeStart
+    ents.link = link = transport.SiteLink(zs, session_name, side, direct=args.direct)
+    assert link.pub is not None and link.sub is not None
+    ents.alive = transport.Liveliness(zs, session_name, side, watch=peer, nonce=r.nonce,
+                                      epoch=PROCESS_EPOCH, site=ents.me)
+    guard.arm()  # from now on a newer site of this side displaces this one
+    if args.wait_peer > 0:
+        _wait_for_peer(r, args.wait_peer, ents, stop)
+    if args.sched_fifo:  # the telemetry (and recorder) threads created next inherit
+        # FIFO one below the loop: a normal-priority Python thread preempted by other
+        # processes while it holds the GIL would stall the loop (measured: p99 jitter)
+        try_sched_fifo(max(1, args.fifo_priority - 1))
+    ents.tap = _make_tap(side, session_name, zs, r.site, r.law, r.sc, r.clock, r.dec,
+                         r.record_path, args.telemetry_hz)
+    ents.oplink = _make_operator_link(prog, session_name, zs, r.site, r.auth, r.clock)
+    if args.sched_fifo:
+        ents.fifo_note = try_sched_fifo(args.fifo_priority)
+        if ents.fifo_note:
+            print(f"{prog}: warning: {ents.fifo_note}", file=sys.stderr)
+    if stop.set:  # a signal while waiting for the peer: stop without starting
+        raise _StoppedBeforeStart
+    if not _matched(link.pub) and not ents.wait_note:  # nobody receives our packets: say it once
+        print(f"{prog}: waiting for the {peer} (no subscriber of {link.pub_key} yet); "
+              f"the arms stay uncoupled until its first packet arrives", file=sys.stderr)
+    if r.site.waves and r.sc.wave_loss_source == "real-time default":  # not the simulator's
+        print(f"{prog}: wave_loss {r.site.policy.wave_loss} (the real-time sites' default; "
+              "the scenario does not set [site] wave_loss; --wave-loss chooses)",
+              file=sys.stderr)
+    print(f"READY {side} {session_name}", flush=True)
+    ents.wall0 = time.monotonic()
+    ents.ru0 = resource.getrusage(resource.RUSAGE_SELF)
+
+
+def _wait_for_peer(r: _SiteRun, wait_s: float, ents: _Entities, stop: StopFlag) -> None:
+    """``--wait-peer``: up to ``wait_s`` for a subscriber of this site's output (and, signed,
+    the peer's nonce); running out is a warning (``wait_note``), not an error."""
+    pub, link = ents.link.pub, ents.link
+    t_end = time.monotonic() + wait_s
+    if not _matched(pub):
+        print(f"{r.prog}: waiting up to {wait_s:g} s for the {r.peer} (a subscriber "
+              f"of {link.pub_key})", file=sys.stderr, flush=True)
+    while not (_matched(pub) and _knows_nonce(ents.alive, r.nonce)) \
+            and time.monotonic() < t_end and not stop.set:
+        time.sleep(0.01)
+    if not _matched(pub) and not stop.set:  # (stopped while waiting: no READY, below)
+        ents.wait_note = (f"no subscriber of {link.pub_key} after {wait_s:g} s; "
+                          "starting anyway")
+        print(f"{r.prog}: warning: {ents.wait_note}", file=sys.stderr)
+
+
+def _run_meta(r: _SiteRun) -> dict[str, Any]:
+    """The recording's ``run`` metadata (``teleopnet.recording.writer``)."""
+    sc, law, site = r.sc, r.law, r.site
+    return {"side": r.side, "session": r.session_name, "controller": law.name,
+            "scenario": sc.name, "rate_hz": sc.rate_hz, "dt_s": sc.dt_s, "n": site.n,
+            "arm": sc.arm_local if r.side == "local" else sc.arm_remote,
+            "has_channel_energy": law.has_channel_energy(),
+            "beta_r": law.beta_r(site.gains), "sends": list(site.sends)}
+
+
+def _sender(r: _SiteRun, ents: _Entities) -> Callable[[Any], None]:
+    """``send(out)``, which ``Site.tick`` calls as soon as the law has computed the packet:
+    encode, sign (``--key-file``), publish, and time the tick's wake → published."""
+    from teleopnet.wire import PROCESS_EPOCH, encode
+
+    session_name, side, clock = r.session_name, r.side, r.clock
+    put = ents.link.pub.put
+    sign = r.auth.sign if r.auth is not None else None
+    live = ents.alive  # peer_nonce: kept current by a Zenoh callback (the peer's newest run)
+    busy_add, mono_ns = r.busy.add, time.monotonic_ns
+
+    def send(out: Any) -> None:
+        data = encode(out, session_name, side)
+        put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq, live.peer_nonce))
+        busy_add(mono_ns() - clock.wake_ns)  # wake → published: the sender's share of
+        # the one-way latency
+
+    return send
+
+
+def _displaced(r: _SiteRun, guard: Any, t: float) -> str:
+    """The line of a site displaced by a newer one of its side (module doc)."""
+    return (f"displaced at t={t:.3f} s: another {r.side} site is on session "
+            f"{r.session_name!r}, {guard.displaced_by.describe()}; the newer start keeps the "
+            f"session (the {r.peer} follows the newest run): stopping")
+
+
+def _peer_restarted(r: _SiteRun, t: float) -> None:
+    """(a new epoch in the peer's packets) Safe hold, then resume through the ramp."""
+    r.site.reset_peer(t, f"the {r.peer} restarted")
+    if r.site.peer_resets <= 5:
+        print(f"{r.prog}: the {r.peer} restarted (t={t:.3f} s): safe hold, "
+              "resuming through the ramp", file=sys.stderr)
+
+
+def _peer_gone(r: _SiteRun, t: float) -> None:
+    """(the peer's liveliness token dropped for the monitor's grace) Safe hold from the next
+    tick: the peer's process is gone."""
+    gone = f"the {r.peer} process is gone (its liveliness token was dropped)"
+    r.site.reset_peer(t, gone)
+    if r.site.peer_resets <= 5:  # a rare event: one line (the first few)
+        print(f"{r.prog}: safe hold at t={t:.3f} s: {gone}", file=sys.stderr)
+
+
+def _loop(r: _SiteRun, ents: _Entities, stop: StopFlag) -> _LoopEnd:
+    """The 1 kHz loop (module doc, steps 1–4) until a stop, the duration, a fault or a
+    displacement. Keep it lean: every name the tick uses is a local bound here, once."""
+    from teleopnet.wire import WireError
+
+    prog = r.prog
+    site, clock, dec, rec, logging, n_ticks = r.site, r.clock, r.dec, r.rec, r.logging, r.n_ticks
+    tap, oplink = ents.tap, ents.oplink
     sent = 0
-    wall0 = time.monotonic()
-    ru0 = resource.getrusage(resource.RUSAGE_SELF)
+    k = 0
+    fault: str | None = None
+    displaced: str | None = None
+    arrived: list[Any] = []
+    try_recv = ents.link.sub.try_recv
+    decode = dec.decode
+    tick = site.tick
+    send = _sender(r, ents)
+    every = r.log_every
+    vmax2 = DIVERGED_SPEED_RAD_S**2
+    rx_log = rec.rx_seq
+    rx_seq, rx_ts, rx_tr = rec.rx_seq.append, rec.rx_t_send.append, rec.rx_t_recv.append
+    # everything built so far (Pinocchio models, Zenoh entities, the modules: ~30 000
+    # objects) leaves the cyclic collector's generations: a full collection, which the
+    # telemetry's or the recorder's allocations can trigger, then costs µs, not ~35 ms
+    gc.freeze()
+    clock.start()
+    if tap is not None:
+        tap.start(_run_meta(r))
+    after_tick = tap.after_tick if tap is not None else None
+    op_poll = oplink.poll if oplink is not None else None
+    op_after = oplink.after_tick if oplink is not None else None
+    peer_gone = ents.alive.poll_gone
+    side_guard = ents.guard  # displaced_by: set once by a Zenoh callback (SideGuard)
+    assert side_guard is not None
     try:
-        # one site per side: check before declaring any token of ours (the nonce token too: a
-        # newer nonce would make the peer sign over it, i.e. cut the running site off). The
-        # check's point is the session's open plus the mesh's settling (SideGuard.wait_mesh):
-        # zenoh.open returns once the --connect endpoints are connected, but another site of
-        # this side is reached through gossip a few ms later and a peer does not forward
-        # another peer's tokens, so a query right after open would miss it. Not after
-        # --wait-peer's wait: the peer waits for our nonce token, which must come after this.
-        guard = transport.SideGuard(zs, session_name, side, me)
-        guard.check_start(lambda: stop.set)
-        if stop.set:
-            raise _StoppedBeforeStart
-        link = transport.SiteLink(zs, session_name, side, direct=args.direct)
-        pub, sub = link.pub, link.sub
-        assert pub is not None and sub is not None
-        alive = transport.Liveliness(zs, session_name, side, watch=peer, nonce=nonce,
-                                     epoch=PROCESS_EPOCH, site=me)
-        guard.arm()  # from now on a newer site of this side displaces this one
-        if args.wait_peer > 0:
-            t_end = time.monotonic() + args.wait_peer
-            if not _matched(pub):
-                print(f"{prog}: waiting up to {args.wait_peer:g} s for the {peer} (a subscriber "
-                      f"of {link.pub_key})", file=sys.stderr, flush=True)
-            while not (_matched(pub) and _knows_nonce(alive, nonce)) \
-                    and time.monotonic() < t_end and not stop.set:
-                time.sleep(0.01)
-            if not _matched(pub) and not stop.set:  # (stopped while waiting: no READY, below)
-                wait_note = (f"no subscriber of {link.pub_key} after {args.wait_peer:g} s; "
-                             "starting anyway")
-                print(f"{prog}: warning: {wait_note}", file=sys.stderr)
-        if args.sched_fifo:  # the telemetry (and recorder) threads created next inherit
-            # FIFO one below the loop: a normal-priority Python thread preempted by other
-            # processes while it holds the GIL would stall the loop (measured: p99 jitter)
-            try_sched_fifo(max(1, args.fifo_priority - 1))
-        tap = _make_tap(side, session_name, zs, site, law, sc, clock, dec, record_path,
-                        args.telemetry_hz)
-        oplink = _make_operator_link(prog, session_name, zs, site, auth, clock)
-        if args.sched_fifo:
-            fifo_note = try_sched_fifo(args.fifo_priority)
-            if fifo_note:
-                print(f"{prog}: warning: {fifo_note}", file=sys.stderr)
-        if stop.set:  # a signal while waiting for the peer: stop without starting
-            raise _StoppedBeforeStart
-        if not _matched(pub) and not wait_note:  # nobody receives our packets: say it once
-            print(f"{prog}: waiting for the {peer} (no subscriber of {link.pub_key} yet); "
-                  f"the arms stay uncoupled until its first packet arrives", file=sys.stderr)
-        if site.waves and sc.wave_loss_source == "real-time default":  # not the simulator's
-            print(f"{prog}: wave_loss {site.policy.wave_loss} (the real-time sites' default; "
-                  "the scenario does not set [site] wave_loss; --wave-loss chooses)",
-                  file=sys.stderr)
-        print(f"READY {side} {session_name}", flush=True)
-        wall0 = time.monotonic()
-        ru0 = resource.getrusage(resource.RUSAGE_SELF)
-
-        # -- the loop: keep it lean --------------------------------------------------------
-        arrived: list[Any] = []
-        put = pub.put
-        try_recv = sub.try_recv
-        decode = dec.decode
-        tick = site.tick
-        every = args.log_every
-        vmax2 = DIVERGED_SPEED_RAD_S**2
-        rx_log = rec.rx_seq
-        rx_seq, rx_ts, rx_tr = rec.rx_seq.append, rec.rx_t_send.append, rec.rx_t_recv.append
-        busy_add, mono_ns = busy.add, time.monotonic_ns
-        # everything built so far (Pinocchio models, Zenoh entities, the modules: ~30 000
-        # objects) leaves the cyclic collector's generations: a full collection, which the
-        # telemetry's or the recorder's allocations can trigger, then costs µs, not ~35 ms
-        gc.freeze()
-        clock.start()
-        if tap is not None:
-            tap.start({"side": side, "session": session_name, "controller": law.name,
-                       "scenario": sc.name, "rate_hz": sc.rate_hz, "dt_s": dt, "n": site.n,
-                       "arm": sc.arm_local if side == "local" else sc.arm_remote,
-                       "has_channel_energy": law.has_channel_energy(),
-                       "beta_r": law.beta_r(site.gains), "sends": list(site.sends)})
-        after_tick = tap.after_tick if tap is not None else None
-        op_poll = oplink.poll if oplink is not None else None
-        op_after = oplink.after_tick if oplink is not None else None
-        sign = auth.sign if auth is not None else None
-        peer_gone = alive.poll_gone
-        live = alive  # peer_nonce: kept current by a Zenoh callback (the peer's newest run)
-        assert guard is not None
-        side_guard = guard  # displaced_by: set once by a Zenoh callback (SideGuard)
-
-        def send(out: Any) -> None:
-            data = encode(out, session_name, side)
-            put(data if sign is None else sign(data, PROCESS_EPOCH, out.seq, live.peer_nonce))
-            busy_add(mono_ns() - clock.wake_ns)  # wake → published: the sender's share of
-            # the one-way latency
-
         while not stop.set:
             t = clock.wait()
             if side_guard.displaced_by is not None:  # (one attribute read) another site of
                 # this side keeps the session: stop commanding before this tick's packet
-                displaced = (f"displaced at t={t:.3f} s: another {side} site is on session "
-                             f"{session_name!r}, {side_guard.displaced_by.describe()}; the "
-                             f"newer start keeps the session (the {peer} follows the newest "
-                             "run): stopping")
+                displaced = _displaced(r, side_guard, t)
                 break
             arrived.clear()
             s = try_recv()
@@ -407,10 +563,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                 else:
                     if dec.new_epoch:  # the peer restarted: drop its previous run's packets
                         arrived.clear()
-                        site.reset_peer(t, f"the {peer} restarted")
-                        if site.peer_resets <= 5:
-                            print(f"{prog}: the {peer} restarted (t={t:.3f} s): safe hold, "
-                                  "resuming through the ramp", file=sys.stderr)
+                        _peer_restarted(r, t)
                     arrived.append(pkt)
                     if logging and len(rx_log) < RX_LOG_MAX:
                         rx_seq(pkt.seq)
@@ -432,10 +585,7 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
             # token went away (for the monitor's grace): its process is gone; the next tick
             # holds
             if peer_gone(t):
-                gone = f"the {peer} process is gone (its liveliness token was dropped)"
-                site.reset_peer(t, gone)
-                if site.peer_resets <= 5:  # a rare event: one line (the first few)
-                    print(f"{prog}: safe hold at t={t:.3f} s: {gone}", file=sys.stderr)
+                _peer_gone(r, t)
             dq = site.dq
             if not float(dq.dot(dq)) < vmax2:
                 fault = (f"diverged at t={t:.3f} s: joint speed exceeds "
@@ -443,47 +593,31 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
                 break
             if n_ticks is not None and k >= n_ticks:
                 break
-    except transport.SiteConflict as e:
-        conflict = str(e)
     except TeleopError as e:
         fault = str(e)
-    except _StoppedBeforeStart:
-        pass
-    finally:
-        wall = max(time.monotonic() - wall0, 1e-9)
-        ru1 = resource.getrusage(resource.RUSAGE_SELF)
-        if tap is not None:
-            tap.stop()
-        if oplink is not None:
-            oplink.close()
-        if alive is not None:
-            alive.close()
-        if guard is not None:
-            guard.close()
-        if link is not None:
-            link.close()
-        transport.close_quietly(zs)
-    if conflict:  # refused at start: nothing ran, no summary
-        print(f"{prog}: error: {conflict}", file=sys.stderr)
-        return EXIT_SESSION_TAKEN
-    if displaced:
-        fault = displaced
-    cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall * 100.0
-    if fault:
-        print(f"{prog}: error: {fault}", file=sys.stderr)
+    return _LoopEnd(sent, fault, displaced)
+
+
+def _summary(r: _SiteRun, args: argparse.Namespace, ents: _Entities, stop: StopFlag,
+             end: _LoopEnd, fault: str | None, wall: float, cpu: float) -> dict[str, Any]:
+    """The exit summary (one JSON line on stdout, ``--summary-json``); warns once on stderr
+    when the site never coupled."""
+    site, sc, clock, dec, auth = r.site, r.sc, r.clock, r.dec, r.auth
+    alive, guard = ents.alive, ents.guard
+    dt = sc.dt_s
     summary: dict[str, Any] = {
-        "side": side,
-        "session": session_name,
-        "controller": law.name,
+        "side": r.side,
+        "session": r.session_name,
+        "controller": r.law.name,
         "scenario": sc.name,
         "rate_hz": sc.rate_hz,
         "direct": bool(args.direct),
         "wall_s": wall,
         "cpu_percent": cpu,
         **clock.summary(),
-        **{f"tick_busy_{k}": v for k, v in busy.summary().items()},
+        **{f"tick_busy_{k}": v for k, v in r.busy.summary().items()},
         "sim_s": clock.ticks * dt,
-        "sent": sent,
+        "sent": end.sent,
         "seq_next": site.seq,  # the packets sent were numbered 0 .. seq_next − 1 (one per tick run)
         "received": dec.stats.accepted,
         "rejected": dec.stats.rejected,
@@ -507,42 +641,51 @@ def _run(side: str, args: argparse.Namespace, stop: StopFlag) -> int:
         "final_q": site.q.tolist(),
         "t0_mono_ns": clock.t0_ns,
         "last_deadline_ns": clock.deadline_ns if clock.ticks else None,  # the grid's last point
-        "timer_slack_1ns": timer_slack,
-        "sched_fifo": bool(args.sched_fifo) and fifo_note is None,
+        "timer_slack_1ns": r.timer_slack,
+        "sched_fifo": bool(args.sched_fifo) and ents.fifo_note is None,
         "stop_signal": stop.signal,
         "fault": fault,
         "displaced_by": (guard.displaced_by.describe()
-                         if displaced and guard is not None and guard.displaced_by else None),
+                         if end.displaced and guard is not None and guard.displaced_by else None),
     }
-    if oplink is not None:
-        summary["operator"] = oplink.summary()
-    if tap is not None and tap.telemetry is not None:
-        summary["telemetry"] = tap.telemetry.summary()
+    if ents.oplink is not None:
+        summary["operator"] = ents.oplink.summary()
+    if ents.tap is not None and ents.tap.telemetry is not None:
+        summary["telemetry"] = ents.tap.telemetry.summary()
     summary["coupled"] = dec.stats.accepted > 0  # False: the peer never reached us
+    wait_note = ents.wait_note
     if not summary["coupled"] and clock.ticks > 0:  # e.g. teleop-local without its remote
         reasons = ", ".join(sorted(dec.stats.rejected_by_reason))
         why = f" ({dec.stats.rejected} rejected: {reasons})" if dec.stats.rejected else ""
-        never = f"never coupled: no valid packet from the {peer} in {clock.ticks * dt:.1f} s{why}"
-        print(f"{prog}: warning: {never}", file=sys.stderr)
+        never = (f"never coupled: no valid packet from the {r.peer} in {clock.ticks * dt:.1f} s"
+                 f"{why}")
+        print(f"{r.prog}: warning: {never}", file=sys.stderr)
         wait_note = f"{wait_note}; {never}" if wait_note else never
     if wait_note:
         summary["warning"] = wait_note
+    return summary
+
+
+def _write_outputs(r: _SiteRun, args: argparse.Namespace, ents: _Entities,
+                   summary: dict[str, Any], end: _LoopEnd, fault: str | None) -> int:
+    """``--log``, the recording's summary, the exit summary; returns the exit status."""
     if args.log is not None:
         meta = {k2: summary[k2] for k2 in ("side", "session", "controller", "scenario", "rate_hz",
                                            "t0_mono_ns", "ticks", "skipped_ticks")}
-        meta.update(dt_s=dt, n=site.n, log_every=args.log_every,
-                    has_channel_energy=law.has_channel_energy(), sends=list(site.sends))
+        meta.update(dt_s=r.sc.dt_s, n=r.site.n, log_every=args.log_every,
+                    has_channel_energy=r.law.has_channel_energy(), sends=list(r.site.sends))
         try:
-            rec.save(args.log, meta)
+            r.rec.save(args.log, meta)
         except OSError as e:
-            print(f"{prog}: error: cannot write --log {args.log!r}: {e.strerror or e}",
+            print(f"{r.prog}: error: cannot write --log {args.log!r}: {e.strerror or e}",
                   file=sys.stderr)
             return 1
+    tap = ents.tap
     if tap is not None and tap.recorder is not None:
         summary["recorder"] = tap.finish(dict(summary))
-        summary["record"] = str(record_path)
-    if not emit_summary(prog, summary, args.summary_json):
+        summary["record"] = str(r.record_path)
+    if not emit_summary(r.prog, summary, args.summary_json):
         return 1
-    if displaced:
+    if end.displaced:
         return EXIT_SESSION_TAKEN
     return 1 if fault else 0

@@ -1,10 +1,10 @@
 """The recorded and telemetry channels: topic names and JSON schemas, one definition for all.
 
 The real-time sites, the proxy and the lockstep simulator write the same channels (MCAP topics,
-``teleopnet.recorder``) and publish the same telemetry (Zenoh ``teleop/<session>/<side>/telemetry``,
-``teleopnet.telemetry``); the dashboard and ``teleop report`` read them. Every message is one JSON
-object (``message_encoding = "json"``) with a JSON Schema (``encoding = "jsonschema"``), which
-Foxglove opens as it is.
+``teleopnet.recording``) and publish the same telemetry (Zenoh
+``teleop/<session>/<side>/telemetry``, ``teleopnet.telemetry``); the dashboard and ``teleop
+report`` read them. Every message is one JSON object (``message_encoding = "json"``) with a JSON
+Schema (``encoding = "jsonschema"``), which Foxglove opens as it is.
 
 Topics (``<side>`` is ``local`` or ``remote``):
 

@@ -242,7 +242,8 @@ def channel_accounting(ch: dict[str, Any], sender: dict[str, Any],
 def run_soak(minutes: float, *, sample_s: float | None = None, warmup_s: float | None = None,
              keep_dir: str | None = None) -> dict[str, Any]:
     """Run the soak; returns the figures (also ``loadavg`` before and after)."""
-    from teleopnet.demo import DemoOptions, run_demo
+    from teleopnet.demo import run_demo
+    from teleopnet.demo_supervise import DemoOptions
 
     duration_s = minutes * 60.0
     warm = warmup_s if warmup_s is not None else min(60.0, duration_s / 3)

@@ -2,7 +2,7 @@
 
 The loop calls :meth:`LoopTap.after_tick` once per tick. It does a few float operations (the
 site's shares of the energy terms, the window maxima of jitter and delay), queues the per-tick
-message when recording (:class:`teleopnet.recorder.McapRecorder`, an O(1) append), and every
+message when recording (:class:`teleopnet.recording.writer.McapRecorder`, an O(1) append), and every
 ``rate_hz / telemetry_hz`` ticks replaces one reference, ``latest``, with a tuple of the
 numbers the telemetry needs (a lock-free hand-off: a reference assignment is atomic). Nothing on
 the loop formats, serialises, publishes or waits.
@@ -45,7 +45,7 @@ import numpy as np
 
 from teleopnet import channels
 from teleopnet.loop_gap import LoopGap
-from teleopnet.recorder import McapRecorder, json_bytes, tick_encoder
+from teleopnet.recording.writer import McapRecorder, json_bytes, tick_encoder
 
 if TYPE_CHECKING:
     from teleopnet.rt_clock import RtClock

@@ -5,8 +5,7 @@
   :data:`NETEM_MODELS` (library code still living in ``netem/``, see there);
 - ``sites`` and ``netem`` never import each other (their shared plumbing is
   ``teleopnet.process``);
-- no module imports a ``_private`` name of another module of the project, except the pairs of
-  :data:`PRIVATE_ALLOWED`.
+- no module imports a ``_private`` name of another module of the project.
 """
 
 from __future__ import annotations
@@ -19,15 +18,12 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("teleopnet", "sites", "netem")
 
-#: netem's impairment models, which the lockstep simulator, the scenario loader and the sweep run
-#: in-process: library code that has not moved into ``teleopnet`` yet (issue 26, the split of
-#: ``netem/delay.py``). Nothing else of ``netem`` (the proxy process) is imported by the library.
-NETEM_MODELS = frozenset({"netem", "netem.channel", "netem.delay", "netem.loss"})
-
-#: (importing module, imported module): the validation helpers of ``netem/delay.py`` that
-#: ``channel.py`` and ``loss.py`` share, until the typed configuration layer replaces them
-#: (issue 26, item 1).
-PRIVATE_ALLOWED = frozenset({("netem.channel", "netem.delay"), ("netem.loss", "netem.delay")})
+#: netem's impairment models (and the spec checks and trace files they are built from), which the
+#: lockstep simulator, the scenario loader and the sweep run in-process. Nothing else of ``netem``
+#: (the proxy process) is imported by the library.
+NETEM_MODELS = frozenset({
+    "netem", "netem.channel", "netem.delay", "netem.delay_traces", "netem.loss", "netem.spec",
+})
 
 
 def _modules(root: Path) -> dict[str, Path]:
@@ -79,7 +75,7 @@ def violations(root: Path) -> list[str]:
             if {top, target} == {"sites", "netem"}:
                 bad.append(f"{where}:{line}: {top} imports {mod} (processes never import "
                            "each other: use teleopnet.process)")
-            if mod != name and (name, mod) not in PRIVATE_ALLOWED:
+            if mod != name:
                 # `from pkg import _mod` names a private submodule, as bad as a private name
                 for n in names:
                     if _is_private(n):
@@ -106,6 +102,7 @@ def test_every_package_is_read() -> None:
     ("sites/x.py", "from netem import proxy\n", "processes never import"),
     ("teleopnet/x.py", "from teleopnet.demo import _connectable\n", "private name _connectable"),
     ("teleopnet/sub/x.py", "from ..demo import _connectable\n", "private name _connectable"),
+    ("netem/channel.py", "from netem.spec import _PLAIN_KEY\n", "private name _PLAIN_KEY"),
 ])
 def test_a_break_is_found(tmp_path: Path, path: str, text: str, what: str) -> None:
     for pkg in PACKAGES:

@@ -266,7 +266,7 @@ def test_key_on_one_side_names_key_file() -> None:
 def test_demo_summary_fits_80_columns() -> None:
     from rich.console import Console
 
-    from teleopnet.demo import _print_summary
+    from teleopnet.demo_print import print_summary as _print_summary
 
     site = {"ticks": 3_600_000, "late_ticks": 43_000, "skipped_ticks": 22_000,
             "period_jitter_p50_us": 18.2, "period_jitter_p99_us": 648.1,
@@ -298,7 +298,7 @@ def test_demo_summary_says_what_the_sites_did_with_lost_waves() -> None:
     ``--json`` had them; the text did not); a law without waves prints no such line."""
     from rich.console import Console
 
-    from teleopnet.demo import _print_summary
+    from teleopnet.demo_print import print_summary as _print_summary
 
     def site(lost: int, scaled: int) -> dict[str, object]:
         return {"ticks": 1000, "late_ticks": 0, "skipped_ticks": 0, "period_jitter_p50_us": 1.0,
@@ -341,7 +341,7 @@ def _summary(has_E: bool, energy: float | None) -> dict[str, object]:
 def _printed(s: dict[str, object]) -> list[str]:
     from rich.console import Console
 
-    from teleopnet.demo import _print_summary
+    from teleopnet.demo_print import print_summary as _print_summary
 
     buf = io.StringIO()
     _print_summary(Console(file=buf, width=80), s)
@@ -369,7 +369,7 @@ def test_min_channel_energy_of_a_law_without_waves_is_na() -> None:
 
 
 def test_demo_json_keeps_the_local_operator_block(tmp_path: Path) -> None:
-    from teleopnet.demo import analyze
+    from teleopnet.demo_analysis import analyze
 
     op = {"setpoints": 120, "rejected": 0, "engaged_s": 3.5}
     out = analyze(tmp_path / "no.npz", tmp_path / "no.npz", None,
@@ -385,7 +385,7 @@ def test_report_counts_packets_as_the_demo_does(tmp_path: Path) -> None:
     it (fewer: the remote sends before the proxy is up) is proxy_received."""
     from types import SimpleNamespace
 
-    from teleopnet.demo import analyze
+    from teleopnet.demo_analysis import analyze
     from teleopnet.report import Run, packet_counts
 
     local = {"ticks": 5500, "sent": 5500, "received": 5300, "rejected": 0}

@@ -16,13 +16,10 @@ from mcap.reader import make_reader
 
 from teleopnet import channels
 from teleopnet.errors import ConfigError
-from teleopnet.recorder import (
-    McapRecorder,
-    check_record_path,
-    read_recording,
-    record_trace,
-    tick_encoder,
-)
+from teleopnet.recording import mcap_internals
+from teleopnet.recording.convert import record_trace
+from teleopnet.recording.reader import read_recording
+from teleopnet.recording.writer import McapRecorder, check_record_path, tick_encoder
 
 
 def _tick(k: float, n: int = 2, peer: bool = True) -> tuple[object, ...]:
@@ -217,20 +214,18 @@ def _write_stock_and_ours(path_stock: Path, path_ours: Path, n_msgs: int,
     import mcap.writer as mw
     import zstandard
 
-    from teleopnet import recorder
-
     enc = tick_encoder(2)
     msgs = [enc(_tick(k)) for k in range(n_msgs)]
 
     def write(path: Path, ours: bool) -> int:
         if ours:
-            assert recorder.reuse_zstd_context()
+            assert mcap_internals.reuse_zstd_context()
         else:
             monkeypatch.setattr(mw, "zstandard", zstandard)
         with path.open("wb") as fh:
             w = mw.Writer(fh, chunk_size=16 * 1024, compression=mw.CompressionType.ZSTD)
             if ours:
-                assert recorder.compact_chunk_index(w)
+                assert mcap_internals.compact_chunk_index(w)
             w.start(profile="teleopnet", library="teleopnet")
             sid = w.register_schema("tick", "jsonschema", b"{}")
             chans = [w.register_channel(t, "json", sid) for t in ("/local/tick", "/local/ev")]
@@ -262,8 +257,6 @@ def test_the_recorder_keeps_about_a_tenth_of_a_kilobyte_per_chunk(tmp_path: Path
     The stock writer's objects are ~1.4 KB a chunk; the recorder's record bytes ~0.1 KB."""
     import tracemalloc
 
-    from teleopnet import recorder
-
     enc = tick_encoder(2)
     msgs = [enc(_tick(k)) for k in range(300)]
     rec = McapRecorder(tmp_path / "r.mcap", chunk_size=4096)
@@ -275,7 +268,7 @@ def test_the_recorder_keeps_about_a_tenth_of_a_kilobyte_per_chunk(tmp_path: Path
     rec._thread.join()
     assert rec.compact_index and rec.zstd_one_context
     w = rec._writer
-    held = getattr(w, recorder._CHUNK_INDEX_ATTR)
+    held = getattr(w, mcap_internals.CHUNK_INDEX_ATTR)
 
     def chunks_and_memory(n_rounds: int) -> tuple[int, int]:
         for _ in range(n_rounds):
@@ -296,3 +289,25 @@ def test_the_recorder_keeps_about_a_tenth_of_a_kilobyte_per_chunk(tmp_path: Path
     assert per_chunk < 300, f"{per_chunk:.0f} B per chunk"
     rec.close()
     assert len(read_recording(tmp_path / "r.mcap").topic("/local/tick")) > 0
+
+
+def test_the_mcap_private_names_the_recorder_relies_on_still_exist(tmp_path: Path) -> None:
+    """``teleopnet.recording.mcap_internals`` reaches into ``mcap``'s writer; this fails the day
+    ``mcap`` renames what it reaches for (the recorder would then fall back to the stock writer:
+    a right file, but the memory and the chunk deferral lost)."""
+    import mcap.writer as mw
+
+    with (tmp_path / "x.mcap").open("wb") as fh:
+        w = mw.Writer(fh, compression=mw.CompressionType.ZSTD)
+        assert type(getattr(w, mcap_internals.CHUNK_INDEX_ATTR, None)) is list
+        assert mcap_internals.compact_chunk_index(w)
+        chunk = mcap_internals.chunk_in_progress(w)
+        assert chunk is not None
+        w.start(profile="teleopnet", library="teleopnet")
+        sid = w.register_schema("tick", "jsonschema", b"{}")
+        ch = w.register_channel("/local/tick", "json", sid)
+        before = chunk.count
+        w.add_message(ch, log_time=1, data=b"{}", publish_time=1, sequence=0)
+        assert chunk.count - before == mcap_internals.MESSAGE_RECORD_BYTES + 2
+        w.finish()
+    assert mcap_internals.reuse_zstd_context()

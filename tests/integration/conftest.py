@@ -19,7 +19,8 @@ from typing import Any
 
 import pytest
 
-from teleopnet.demo import DemoOptions, DemoResult, run_demo
+from teleopnet.demo import DemoResult, run_demo
+from teleopnet.demo_supervise import DemoOptions
 from teleopnet.process import Proc, stop_all
 
 from ._baseline import Baseline, SleepProbe

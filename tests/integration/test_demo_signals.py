@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 
-from teleopnet.demo import TMP_PREFIX, clean_stale_tmp
+from teleopnet.demo_supervise import TMP_PREFIX, clean_stale_tmp
 
 from .conftest import unique_session
 

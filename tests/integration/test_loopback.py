@@ -148,7 +148,9 @@ def test_constant_delay_matches_configuration(demo_run: Any) -> None:
               f"{ch['imposed_delay_mean_ms']:.3f} ms), sender tick → proxy release p50 "
               f"{ch['one_way_delay_p50_ms']:.3f} ms")
         assert ch["dropped"] == 0 and ch["loss_rate"] == 0.0, name
-        assert 100.0 <= imposed <= 101.0, (name, imposed, ch)
+        # 1e-6 ms: scheduled − arrival subtracts two CLOCK_MONOTONIC readings (~1e3–1e6 s),
+        # whose ulps leave ~1e-10 ms in the mean of exact 100 ms delays
+        assert 100.0 - 1e-6 <= imposed <= 101.0, (name, imposed, ch)
     require_real_time(r.machine)  # the rest are timings of this machine
     for name, ch in r.summary["channel"].items():
         check_release_error(gt, name, r.summary)

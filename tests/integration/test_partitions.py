@@ -29,7 +29,7 @@ import pytest
 
 from teleopnet.metrics import align_on_local
 from teleopnet.process import free_tcp_port
-from teleopnet.recorder import read_recording
+from teleopnet.recording.reader import read_recording
 
 from .conftest import Procs, unique_session
 from .test_two_hosts import NetnsPair, _ip

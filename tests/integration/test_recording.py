@@ -27,7 +27,7 @@ from teleopnet import channels
 from teleopnet.cli import main
 from teleopnet.loop_gap import LoopGap
 from teleopnet.process import free_tcp_port
-from teleopnet.recorder import read_recording
+from teleopnet.recording.reader import read_recording
 from teleopnet.report import FIGURES
 
 from .conftest import unique_session
@@ -39,7 +39,8 @@ DURATION_S = 5.0
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    from teleopnet.demo import DemoOptions, run_demo
+    from teleopnet.demo import run_demo
+    from teleopnet.demo_supervise import DemoOptions
 
     d = tmp_path_factory.mktemp("rec")
     o = DemoOptions(scenario="push-release", duration_s=DURATION_S,

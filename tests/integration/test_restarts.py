@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from teleopnet.recorder import read_recording
+from teleopnet.recording.reader import read_recording
 
 from ._faults import Hub, key_file, site_args, summary_of
 

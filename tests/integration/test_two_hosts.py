@@ -32,7 +32,7 @@ import pytest
 
 from netem.channel import DirectionSpec
 from teleopnet import lockstep
-from teleopnet.demo import analyze
+from teleopnet.demo_analysis import analyze
 from teleopnet.process import free_tcp_port
 
 from ._analysis import rt_scenario

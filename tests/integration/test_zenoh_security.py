@@ -14,7 +14,8 @@ from typing import Any
 
 import pytest
 
-from teleopnet.demo import DemoOptions, run_demo
+from teleopnet.demo import run_demo
+from teleopnet.demo_supervise import DemoOptions
 from teleopnet.process import free_tcp_port
 
 pytestmark = [

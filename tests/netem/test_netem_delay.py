@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from netem.delay import (
-    EXAMPLE_TRACE,
     ConstantDelay,
     DelayModel,
     NormalDelay,
@@ -25,8 +24,8 @@ from netem.delay import (
     TraceDelay,
     UniformDelay,
     delay_model_from_spec,
-    load_trace,
 )
+from netem.delay_traces import EXAMPLE_TRACE, load_trace
 from teleopnet.errors import ConfigError
 
 N = 20_000

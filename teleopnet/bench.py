@@ -19,50 +19,95 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from teleopnet import native
 from teleopnet.process import Proc, connectable, free_tcp_port, stop_all
 
 #: `teleop bench sim` targets (× real time): the floor and the aim of issue 10
 SIM_TARGETS = {"planar2": (30.0, 50.0), "sample6": (15.0, 25.0)}
 
 
+#: the forward-dynamics calls one lockstep tick must make: two arms × RK4's four stages
+ABA_PER_TICK = 8
+#: ``pin.aba`` calls per timed batch of the baseline (~20 ms on planar2)
+ABA_CALLS = 10_000
+
+
+def aba_cpu_us(arm: Any, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+               calls: int = ABA_CALLS) -> float:
+    """This process's CPU µs per ``pin.aba`` call from Python on ``arm`` at ``(q, v, τ)``: the
+    floor a lockstep tick is compared against (absolute figures move 2× between machines; the
+    ratio to this baseline, timed in the same run, does not)."""
+    import pinocchio as pin
+
+    model, data, aba = arm.model, arm.data, pin.aba
+    c0 = time.process_time()
+    for _ in range(calls):
+        aba(model, data, q, v, tau)
+    return 1e6 * (time.process_time() - c0) / calls
+
+
+def _sim_row(arm: str, ctrl: str, duration_s: float) -> dict[str, object]:
+    """One (arm, controller) row: 3 lockstep runs, each followed by a batch of ``pin.aba`` on
+    the same arm at the run's last state (so both see the same load); medians."""
+    from teleopnet import lockstep
+    from teleopnet.arm import Arm
+    from teleopnet.scenario import load_scenario
+
+    sc = load_scenario("push-release-vtd").with_overrides(
+        arm_local=arm, arm_remote=arm, duration_s=duration_s)
+    baseline_arm = Arm.load(arm)
+    rfs, cpus, ticks_us, abas_us = [], [], [], []
+    for _ in range(3):
+        c0 = time.process_time()
+        res = lockstep.run(sc, ctrl)
+        cpu = max(time.process_time() - c0, 1e-9)
+        m, tr = res.metrics, res.trace
+        cpus.append(m["sim_s"] / cpu)
+        rfs.append(m["realtime_factor"])
+        ticks_us.append(1e6 * cpu / max(len(tr.t), 1))
+        q, v, tau = (np.ascontiguousarray(x[-1]) for x in (tr.q_l, tr.dq_l, tr.tau_l))
+        abas_us.append(aba_cpu_us(baseline_arm, q, v, tau))
+    for xs in (rfs, cpus, ticks_us, abas_us):
+        xs.sort()
+    floor, aim = SIM_TARGETS[arm]
+    ratio = ticks_us[1] / (ABA_PER_TICK * abas_us[1]) if abas_us[1] > 0 else None
+    return {"arm": arm, "controller": ctrl, "realtime_factor_median": rfs[1],
+            "realtime_factor_min": rfs[0], "us_per_tick": 1e6 / (1000 * rfs[1]),
+            "cpu_realtime_factor_median": cpus[1], "cpu_us_per_tick": ticks_us[1],
+            "aba_cpu_us": abas_us[1],
+            "tick_over_8_aba": ratio if ratio is not None and math.isfinite(ratio) else None,
+            "target": floor, "aim": aim, "met": rfs[1] >= floor}
+
+
 def bench_sim(duration_s: float = 5.0, json_out: bool = False) -> list[dict[str, object]]:
     """Lockstep real-time factor for planar2 and sample6 pairs with pd+d and
     scattering-tracking-vtd on push-release-vtd (median of 3 runs each), by wall time (the
     ``realtime_factor`` metric) and by this process's CPU time (steadier on a shared machine:
-    other processes' load does not count); printed as a table, or one JSON object."""
-    from teleopnet import lockstep
-    from teleopnet.scenario import load_scenario
-
-    rows: list[dict[str, object]] = []
+    other processes' load does not count), and the CPU cost of one tick against the
+    :data:`ABA_PER_TICK` ``pin.aba`` calls it must make, timed in the same run on the same arm
+    and state (``tick_over_8_aba``: what the tick costs beyond Pinocchio's forward dynamics);
+    printed as a table, or one JSON object."""
     load0 = os.getloadavg()[0]
-    for arm in ("planar2", "sample6"):
-        for ctrl in ("pd+d", "scattering-tracking-vtd"):
-            sc = load_scenario("push-release-vtd").with_overrides(
-                arm_local=arm, arm_remote=arm, duration_s=duration_s)
-            rfs, cpus = [], []
-            for _ in range(3):
-                c0 = time.process_time()
-                m = lockstep.run(sc, ctrl).metrics
-                cpus.append(m["sim_s"] / max(time.process_time() - c0, 1e-9))
-                rfs.append(m["realtime_factor"])
-            rfs.sort()
-            cpus.sort()
-            floor, aim = SIM_TARGETS[arm]
-            rows.append({"arm": arm, "controller": ctrl, "realtime_factor_median": rfs[1],
-                         "realtime_factor_min": rfs[0], "us_per_tick": 1e6 / (1000 * rfs[1]),
-                         "cpu_realtime_factor_median": cpus[1], "target": floor, "aim": aim,
-                         "met": rfs[1] >= floor})
+    rows = [_sim_row(arm, ctrl, duration_s) for arm in ("planar2", "sample6")
+            for ctrl in ("pd+d", "scattering-tracking-vtd")]
     load1 = os.getloadavg()[0]
     if json_out:
         print(json.dumps({"date": time.strftime("%Y-%m-%d %H:%M"), "machine": _machine(),
                           "duration_s": duration_s, "scenario": "push-release-vtd",
+                          "aba_per_tick": ABA_PER_TICK,
                           "loadavg_1min_before": load0, "loadavg_1min_after": load1,
-                          "rows": rows}))
+                          "compiled": native.describe(), "rows": rows}))
         return rows
     title = (f"lockstep real-time factor ({duration_s:g} s simulated, median of 3; "
-             f"{_machine()}, {time.strftime('%Y-%m-%d %H:%M')}, load {load0:.2f}→{load1:.2f})")
+             f"{_machine()}, {time.strftime('%Y-%m-%d %H:%M')}, load {load0:.2f}→{load1:.2f})\n"
+             f"what ran: {native.describe()}")
     print_sim_table(Console(), title, rows)
     return rows
+
+
+def _ratio_text(r: dict[str, Any]) -> str:
+    x = r.get("tick_over_8_aba")
+    return "—" if x is None else f"{x:.1f}"
 
 
 def print_sim_table(console: Any, title: str, rows: list[dict[str, Any]]) -> None:
@@ -71,21 +116,28 @@ def print_sim_table(console: Any, title: str, rows: list[dict[str, Any]]) -> Non
     from rich import box
 
     console.print(title, overflow="fold")
-    t = Table(box=box.SIMPLE_HEAD, show_edge=False, padding=(0, 1, 0, 0), pad_edge=False)
+    t = Table(box=box.SIMPLE_HEAD, show_edge=False, padding=0, pad_edge=False)
     t.add_column("\narm", no_wrap=True)
     t.add_column("\ncontroller", no_wrap=True)
-    for col in ("× real\ntime", "\nmin", "µs per\ntick", "× by\nCPU", "target\n(aim)",
-                "\n"):
+    for col in ("× real\ntime", "\nmin", "µs per\ntick", "× by\nCPU", "÷ 8\naba",
+                "target\n(aim)", "\n"):
         t.add_column(col, justify="right", no_wrap=True)
     for r in rows:
         t.add_row(str(r["arm"]), str(r["controller"]), f"{r['realtime_factor_median']:.1f}",
                   f"{r['realtime_factor_min']:.1f}", f"{r['us_per_tick']:.1f}",
-                  f"{r['cpu_realtime_factor_median']:.1f}",
+                  f"{r['cpu_realtime_factor_median']:.1f}", _ratio_text(r),
                   f"≥ {r['target']:g} ({r['aim']:g})", "met" if r["met"] else "missed")
     console.print(t)
+    for r in rows:
+        if (r["arm"], r["controller"]) == ("planar2", "pd+d") and "aba_cpu_us" in r:
+            console.print(f"planar2 pd+d: tick = {_ratio_text(r)} × {ABA_PER_TICK} aba "
+                          f"({r['cpu_us_per_tick']:.1f} µs of CPU per tick; pin.aba "
+                          f"{r['aba_cpu_us']:.2f} µs)", overflow="fold")
     console.print("× real time: the median of 3 runs by wall time, min: the slowest; µs per "
                   "tick: the whole lockstep tick (both sites, both directions); × by CPU: "
-                  "simulated time over this process's CPU time", overflow="fold")
+                  "simulated time over this process's CPU time; ÷ 8 aba: one tick's CPU "
+                  f"over {ABA_PER_TICK} pin.aba calls (two arms × RK4's 4 stages) timed in the "
+                  "same run on the same arm and state", overflow="fold")
 
 
 # -- teleop bench rt ---------------------------------------------------------------------------
@@ -194,7 +246,8 @@ def _rt_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0, direct:
     import zenoh
 
     from teleopnet import transport
-    from teleopnet.demo import DemoOptions, run_demo
+    from teleopnet.demo import run_demo
+    from teleopnet.demo_supervise import DemoOptions
 
     session = f"bench-{os.getpid()}-{int(sched_fifo)}-{round(delay_ms)}-{int(direct)}"
     probe = _Probe()
@@ -502,7 +555,8 @@ def bench_pairs(n: int, duration_s: float = 20.0, sched_fifo: bool = False,
     ``duration_s`` once its processes are ready."""
     import threading
 
-    from teleopnet.demo import DemoOptions, run_demo
+    from teleopnet.demo import run_demo
+    from teleopnet.demo_supervise import DemoOptions
 
     load0 = os.getloadavg()
     results: dict[int, Any] = {}

@@ -153,12 +153,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
     sc = sc.with_site_policy(tdpa=args.tdpa, wave_loss=args.wave_loss)
     law = get_law(args.controller or sc.controller)
     if args.record:
-        from teleopnet.recorder import check_record_path
+        from teleopnet.recording.writer import check_record_path
 
         check_record_path(args.record)
     res = lockstep.run(sc, law.name)
     if args.record:
-        from teleopnet.recorder import record_trace
+        from teleopnet.recording.convert import record_trace
 
         record_trace(args.record, res, sc)
     from teleopnet.gain_check import warnings
@@ -167,16 +167,19 @@ def cmd_sim(args: argparse.Namespace) -> int:
         print(line, file=sys.stderr)
     if res.diverged:
         print(f"warning: {law.name} on {sc.name}: {res.diverged} (run stopped)", file=sys.stderr)
+    m = {**res.metrics, "energy_final": res.energy_final}
     if args.json:
-        print(json.dumps(res.metrics))
+        print(json.dumps(m))
     else:
-        _print_summary(res.metrics)
+        _print_summary(m)
     return 0
 
 
 def _print_summary(m: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
+
+    from teleopnet.energy import SHOWN_SUM
 
     t = Table(title=f"{m['controller']} ({m['proposition']}) on {m['scenario']}", show_header=False)
     t.add_column("metric")
@@ -195,7 +198,9 @@ def _print_summary(m: dict[str, Any]) -> None:
         ("RMS position error", fmt(m["rms_position_error"], " rad")),
         ("max |torque|", fmt(m["max_abs_torque"], " N·m")),
         ("min channel energy E(t)", fmt(m["channel_energy_min"], " J")),
-        ("max V(t) − V(0)", fmt(m["lyapunov_increase_max"], " J")),
+        ("max V(t) − V(0) (V₃ in, κ cancels)", fmt(m["lyapunov_increase_max"], " J")),
+        (f"{SHOWN_SUM} at the end (κ, V₃ left out)",
+         fmt((m.get("energy_final") or {}).get("V1_V2_E_without_kappa"), " J")),
         ("Ṫ estimate RMS error", fmt(m["tdot_rms_error"])),
         ("gain conditions", ", ".join(f"{k}: {'ok' if v else 'VIOLATED'}"
                                       for k, v in m["gain_conditions"].items()) or "none needed"),

@@ -9,9 +9,10 @@ congestion DROP at low priority).
 
 Screen (fits 80×24): both sites side by side (state, loop rate, jitter, late ticks, CPU,
 tracking error, the incoming channel: the site's delay estimate beside the proxy's ground truth,
-Ṫ̂, γ, loss, rejected), an energy panel (V₁, V₂, E(t), V, with a PASSIVE / NOT PASSIVE mark:
-E(t) ≥ 0 for the wave laws, and every gain condition the proofs support holding for the measured
-delay bound, the sites' ``gain_conditions``, see ``telemetry``),
+Ṫ̂, γ, loss, rejected), an energy panel (V₁, V₂ − κ, E(t) and their sum ``V₁+V₂+E−κ``: A1's
+κ and V₃'s coupling terms left out, so not the paper's V ≥ 0, see ``teleopnet.energy``; with a
+PASSIVE / NOT PASSIVE mark: E(t) ≥ 0 for the wave laws, and every gain condition the proofs
+support holding for the measured delay bound, the sites' ``gain_conditions``, see ``telemetry``),
 sparklines of tracking error, delay and energy over the last ~15 s, and the alerts. A site whose
 telemetry stops for ``--lost-after`` seconds is marked *silent*, one whose liveliness token
 disappears *gone*; a restarted site (new pid) starts fresh trend lines. ``q`` or Ctrl-C exits.
@@ -33,6 +34,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from teleopnet.energy import SHOWN_KEYS, SHOWN_SUM, SHOWN_SUM_KEY, SHOWN_V2, shown_terms
 from teleopnet.errors import TeleopError
 
 __all__ = ["Dashboard", "add_parser", "cmd_dash", "main", "render", "sparkline"]
@@ -126,10 +128,11 @@ class Dashboard:
                 v.hist_err.append(m.get("error_norm") if live else None)
                 v.hist_delay.append((m.get("channel") or {}).get("delay_s") if live else None)
             e = self.energy(now)
-            self.hist_energy.append(e["V"] if e else None)
+            self.hist_energy.append(e[SHOWN_SUM_KEY] if e else None)
 
     def energy(self, now: float) -> dict[str, Any] | None:
-        """V₁, V₂, E(t), V and the passivity verdict from both sites' shares."""
+        """:func:`teleopnet.energy.shown_terms` (V₁, V₂ − κ, E(t), their sum) from both sites'
+        shares, and the passivity verdict (E(t) and the gain conditions, not the sum)."""
         ml, mr = self.views["local"].msg, self.views["remote"].msg
         if ml is None or mr is None:
             return None
@@ -142,7 +145,6 @@ class Dashboard:
             E = float(el["E_port_J"]) - float(er["E_port_J"]) if has_E else None
         except (KeyError, TypeError, ValueError):
             return None
-        V = V1 + V2 + (E or 0.0)
         violated = sorted({k for m in (ml, mr) for k, ok in (m.get("gain_conditions") or {}
                                                               ).items() if not ok})
         if has_E and E is not None and E < -1e-6:
@@ -153,7 +155,7 @@ class Dashboard:
             passive, why = True, "E(t) ≥ 0 (25)"
         else:
             passive, why = True, "gain conditions hold for the measured delays"
-        return {"V1": V1, "V2": V2, "E": E, "V": V, "passive": passive, "why": why}
+        return {**shown_terms(V1, V2, E), "passive": passive, "why": why}
 
 
 # -- rendering ------------------------------------------------------------------------------
@@ -247,15 +249,16 @@ def render(d: Dashboard, now: float, width: int = 80, height: int = 24) -> Any:
                     style="bold green" if e["passive"] else "bold white on red")
         mark.append(f"  {e['why']}", style="")
         en.add_row("mark", mark)
-        en.add_row("V", f"V₁ {_f(e['V1'], '.3g', ' J')}  V₂ {_f(e['V2'], '.3g', ' J')}  "
-                        f"E(t) {_f(e['E'], '.3g', ' J')}  V {_f(e['V'], '.3g', ' J')}")
+        v1, v2, ee, tot = (_f(e[k], '.3g', ' J') for k in SHOWN_KEYS)
+        en.add_row("terms", f"V₁ {v1}  {SHOWN_V2} {v2}  E(t) {ee}  {SHOWN_SUM} {tot}")
     spark_w = max(10, width - 18)
     vl, vr = d.views["local"], d.views["remote"]
     en.add_row("|e| local", sparkline(list(vl.hist_err), spark_w))
     en.add_row("delay r→l", sparkline(list(vl.hist_delay), spark_w))
     en.add_row("delay l→r", sparkline(list(vr.hist_delay), spark_w))
-    en.add_row("V", sparkline(list(d.hist_energy), spark_w))
-    energy = Panel(en, title="energy (2), (25) and trends (15 s)", width=width, padding=(0, 1))
+    en.add_row(SHOWN_SUM, sparkline(list(d.hist_energy), spark_w))
+    energy = Panel(en, title="energy (3), (5) without κ, (25); no V₃ · trends (15 s)",
+                   width=width, padding=(0, 1))
     alerts: list[Text] = []
     for s in (*SIDES, "proxy"):
         st = d.status(s, now)

@@ -18,6 +18,28 @@ Sampled-data bookkeeping: torques are held over a tick, so the work a held torqu
 tick is exactly ``τᵀ(q_{k+1} − q_k)``; that is what ``E_h`` and ``E_e`` integrate. The channel's
 port powers are those of the tick (``Half.port_power``), times ``dt``. The delay-window integrals
 of (28) use the real age of the newest sample each side has received (the simulator knows it).
+
+What is shown (the dashboard, the station, ``teleop report``, ``teleop sim``): the same quantity
+under the same name everywhere, :data:`SHOWN_SUM` ``= V₁ + (V₂ − κ) + E(t)``, with E(t) only for
+the wave laws, from :func:`shown_terms`. It is *not* the paper's V, for two reasons, and is
+labelled for what it is rather than completed:
+
+- A1's κ is not known to the code. A1 only asserts that some κ_l, κ_r ≥ 0 exist
+  (``E_h = −∫q̇_lᵀτ_h + κ_l ≥ 0``); the code integrates the works without them. The hand models
+  give no bound it could use: the ``sine`` and ``operator`` hands supply finite energy only
+  because the run ends or their force and speed are capped (a bound that grows with the run),
+  and the ``hold-release`` spring's bound, ½K_h|q* − q(t_start)|², depends on where the arm is
+  when the hand takes it, which the real-time sites do not publish. Inventing a κ would only
+  shift the curve. So after a push the sum settles near minus the work the hand did (≈ −3.35 J
+  on p+d/push-release); the paper's V adds κ (and V₃) to it and stays ≥ 0.
+- V₃ is left out (the channel's E(t) aside): the coupling springs ½K|q_l − q_r|² or ½K|q̃|², the
+  delay windows of (28) and §6's parameter storage need the law's gains and internal state,
+  which the telemetry and the recordings do not carry. Only the simulator has them.
+
+The paper's V (κ cancels in a difference, V₃ included) is what the simulator scores:
+:meth:`EnergyMonitor.evaluate` returns ``V(t) − V(0)``, the source of ``lyapunov_increase_max``
+and ``lyapunov_rise_max``. The PASSIVE / NOT PASSIVE mark reads neither: it is about E(t) and the
+gain conditions (``teleopnet.dash``).
 """
 
 from __future__ import annotations
@@ -29,6 +51,25 @@ from teleopnet.laws.base import CouplingState
 if TYPE_CHECKING:
     from teleopnet.laws.base import Law
     from teleopnet.site import Site
+
+#: the name of the sum every display shows (what it is, see the module's docstring)
+SHOWN_SUM = "V₁+V₂+E−κ"
+#: the name of the V₂ every display shows: E_h + β_r E_e without A1's κ_l + β_r κ_r
+SHOWN_V2 = "V₂−κ"
+#: why the sum is not the paper's V, for the displays with room for it
+SHOWN_NOTE = "A1's κ and V₃'s coupling terms left out: not the paper's V ≥ 0"
+#: the keys of :func:`shown_terms` (``teleop sim --json``'s and ``metrics.json``'s
+#: ``energy_final``, the dashboard's and the station's series)
+SHOWN_KEYS = ("V1", "V2_without_kappa", "E", "V1_V2_E_without_kappa")
+#: the sum's key
+SHOWN_SUM_KEY = SHOWN_KEYS[3]
+
+
+def shown_terms(V1: Any, V2: Any, E: Any) -> dict[str, Any]:
+    """V₁ (3), V₂ − κ (5 without A1's κ), E(t) (25; None without channel energy) and their sum
+    :data:`SHOWN_SUM`, keyed by :data:`SHOWN_KEYS`; floats or NumPy arrays alike."""
+    return {"V1": V1, "V2_without_kappa": V2, "E": E,
+            SHOWN_SUM_KEY: V1 + V2 + (0.0 if E is None else E)}
 
 
 class EnergyMonitor:
@@ -114,6 +155,12 @@ class EnergyMonitor:
         if self.V0 is None:
             self.V0 = self.V
         return self.V - self.V0
+
+    def shown_now(self) -> dict[str, Any]:
+        """:func:`shown_terms` of the sites' present state (once per run, not on the tick)."""
+        loc, rem, b = self.local, self.remote, self.beta_r
+        V1 = loc.arm.kinetic_energy(loc.q, loc.dq) + b * rem.arm.kinetic_energy(rem.q, rem.dq)
+        return shown_terms(V1, self.E_h + b * self.E_e, self.E if self.has_E else None)
 
     def _applied(self, site: Site, k: int) -> int:
         """One past the tick index of the newest sample ``site`` has received by tick k."""

@@ -74,6 +74,9 @@ class SimResult:
     trace: Trace
     conditions: list[Condition] = field(default_factory=list)
     diverged: str | None = None
+    #: ``energy.shown_terms`` at the end of the run (``teleop sim``'s ``energy_final``): kept out
+    #: of ``metrics``, whose keys the golden runs fix
+    energy_final: dict[str, Any] = field(default_factory=dict)
 
 
 #: the quantile of a direction's loss-burst length that the delay bound T̄ covers
@@ -240,7 +243,8 @@ def run(sc: Scenario, controller: str | None = None) -> SimResult:
     metrics.update(dissipation_metrics(law.dissipation(gains, bounds), bounds, tr, dt,
                                        mon.k_ext_last))
     metrics.update(law.extra_metrics(local.half, remote.half))
-    return SimResult(law.name, sc.name, metrics, tr, conditions, diverged)
+    shown = {k: _f(v) for k, v in mon.shown_now().items()}
+    return SimResult(law.name, sc.name, metrics, tr, conditions, diverged, shown)
 
 
 def _truncate(tr: Trace, k: int) -> Trace:

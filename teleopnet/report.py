@@ -14,11 +14,15 @@ Output (``--out DIR``), PNG figures rendered headless (matplotlib Agg):
 - ``torques.png``: the law's torques τ_l, τ_r;
 - ``delay.png``: per direction, the receiving site's delay (age of the newest packet) and Ṫ
   estimate, against the proxy's ground truth (drawn delay per packet; its Ṫ at the receiver);
-- ``energy.png``: V₁, V₂, the channel energy E(t) (25) and V = V₁ + V₂ + E;
+- ``energy.png``: V₁ (3), V₂ − κ (5 without A1's κ), the channel energy E(t) (25) and their sum
+  ``V₁+V₂+E−κ`` (:func:`energy_terms`; κ and V₃'s coupling terms left out, so not the paper's
+  V ≥ 0: see ``teleopnet.energy``);
 
 and ``metrics.json``: per run the metric names of ``teleop sim --json`` (those a recording
 determines; the others are null) plus per-site tick counts and loop statistics from the
-recorded exit summaries. Its ``packets`` count as ``teleop demo``'s channel table does
+recorded exit summaries; ``energy_final`` holds the same four terms at the last common tick
+(the sum null when a side recorded no V₂ share: ``teleop sim --record`` does not). Its
+``packets`` count as ``teleop demo``'s channel table does
 (:func:`packet_counts`: ``sent`` by the sender, ``delivered`` accepted by the receiver) and add
 the proxy's own ``proxy_received`` / ``proxy_released``.
 """
@@ -35,12 +39,13 @@ from typing import Any
 
 import numpy as np
 
+from teleopnet.energy import SHOWN_NOTE, SHOWN_SUM, SHOWN_SUM_KEY, SHOWN_V2, shown_terms
 from teleopnet.errors import ConfigError
 from teleopnet.metrics import align_on_local, finite_or_none, tracking_metrics
-from teleopnet.recorder import Recording, read_recording
+from teleopnet.recording.reader import Recording, read_recording
 
-__all__ = ["Run", "add_parser", "cmd_report", "compute_metrics", "load_runs", "packet_counts",
-           "write_report"]
+__all__ = ["Run", "add_parser", "cmd_report", "compute_metrics", "energy_terms", "load_runs",
+           "packet_counts", "write_report"]
 
 WARMUP_S = 1.0
 MAX_PLOT_POINTS = 4000
@@ -179,6 +184,34 @@ def _aligned(run: Run) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
     return ts, {"m": m, **r}
 
 
+def energy_terms(meta: dict[str, Any], ke_l: np.ndarray, ke_r: np.ndarray, E_ext_l: np.ndarray,
+                 E_ext_r: np.ndarray, E_port_l: np.ndarray, E_port_r: np.ndarray
+                 ) -> dict[str, Any]:
+    """:func:`teleopnet.energy.shown_terms` from a run's arrays on one time axis (the local's
+    ticks, or the replay's frame grid), the same sum as the dashboard's: V₁ = ke_l + β_r ke_r,
+    V₂ − κ = E_h + β_r E_e (a gap counts 0; all NaN when a side recorded no share at all, as
+    ``teleop sim --record``), E(t) = E_port_l − E_port_r (None without channel energy). Each
+    term is the site's own integral from its loop's start, as the telemetry carries it."""
+    beta = float(meta.get("beta_r") or 1.0)
+
+    def works(e: np.ndarray) -> np.ndarray:
+        return np.nan_to_num(e) if np.isfinite(e).any() else e
+
+    E = E_port_l - E_port_r if meta.get("has_channel_energy") else None
+    return shown_terms(ke_l + beta * ke_r, works(E_ext_l) + beta * works(E_ext_r), E)
+
+
+def _run_energy(run: Run) -> tuple[np.ndarray, dict[str, Any]] | None:
+    """(local tick times, :func:`energy_terms`) where both sides ran."""
+    al = _aligned(run)
+    if al is None:
+        return None
+    ts, a = al
+    loc, mk = run.sides["local"], a["m"]
+    return ts, energy_terms(loc.meta, loc.kinetic[mk], a["ke_r"], loc.E_ext[mk], a["E_ext_r"],
+                            loc.E_port[mk], a["E_port_r"])
+
+
 def _tdot_truth(run: Run, direction: str) -> tuple[np.ndarray, np.ndarray] | None:
     """(receive time, Ṫ) of a direction from the proxy's drawn delays: T as a function of the
     receiver's time r = arrival + delay (what arrives at r was sent T(r) earlier), resampled on
@@ -271,7 +304,16 @@ def compute_metrics(run: Run) -> dict[str, Any]:
         e = np.concatenate(errs)
         m["tdot_rms_error"] = finite_or_none(np.sqrt(np.nanmean(e**2)))
     m["packets"] = packet_counts(run)
+    m["energy_final"] = _energy_final(run)
     return m
+
+
+def _energy_final(run: Run) -> dict[str, float | None]:
+    """:func:`energy_terms` at the last common tick (``teleop sim``'s ``energy_final``)."""
+    re_ = _run_energy(run)
+    if re_ is None:
+        return {}
+    return {k: None if v is None else finite_or_none(v[-1]) for k, v in re_[1].items()}
 
 
 def packet_counts(run: Run) -> dict[str, dict[str, Any]]:
@@ -414,27 +456,21 @@ def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, 
     # energy
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for ri, r in enumerate(runs):
-        al = _aligned(r)
-        if al is None:
+        re_ = _run_energy(r)
+        if re_ is None:
             continue
-        ts, a = al
-        loc = r.sides["local"]
-        mk = a["m"]
-        beta = float(loc.meta.get("beta_r") or 1.0)
-        V1 = loc.kinetic[mk] + beta * a["ke_r"]
-        V2 = np.nan_to_num(loc.E_ext[mk]) + beta * np.nan_to_num(a["E_ext_r"])
-        has_E = bool(loc.meta.get("has_channel_energy"))
-        E = ((loc.E_port[mk] - loc.E_port[mk][0]) - (a["E_port_r"] - a["E_port_r"][0])
-             if has_E else np.zeros_like(V1))
-        t, v1, v2, e = _thin(ts - r.t0_unix_s, V1, V2, E)
-        ax.plot(t, v1, styles[ri % 4], lw=1, color="C0", label=label(r, "V₁ kinetic"))
-        ax.plot(t, v2, styles[ri % 4], lw=1, color="C1", label=label(r, "V₂ = E_h + β E_e"))
-        if has_E:
-            ax.plot(t, e, styles[ri % 4], lw=1, color="C2", label=label(r, "E(t) channel"))
-        ax.plot(t, v1 + v2 + e, styles[ri % 4], lw=1.2, color="k", label=label(r, "V"))
+        ts, en = re_
+        t, v1, v2, tot = _thin(ts - r.t0_unix_s, en["V1"], en["V2_without_kappa"],
+                               en[SHOWN_SUM_KEY])
+        ls = styles[ri % 4]
+        ax.plot(t, v1, ls, lw=1, color="C0", label=label(r, "V₁ kinetic"))
+        ax.plot(t, v2, ls, lw=1, color="C1", label=label(r, f"{SHOWN_V2} = E_h + β E_e"))
+        if en["E"] is not None:
+            ax.plot(t, _thin(en["E"])[0], ls, lw=1, color="C2", label=label(r, "E(t) channel"))
+        ax.plot(t, tot, ls, lw=1.2, color="k", label=label(r, SHOWN_SUM))
     ax.set_ylabel("J")
     ax.set_xlabel("time (s)")
-    ax.set_title("energy terms (2), (25)")
+    ax.set_title(f"energy terms (3), (5), (25); {SHOWN_NOTE}", fontsize=9)
     _legend(ax, 7)
     save(fig, "energy")
     metrics = {r.name: compute_metrics(r) for r in runs}

@@ -4,8 +4,12 @@ issue-10 target beside each real-time factor; the bare baselines' packet codec."
 from __future__ import annotations
 
 import json
+import math
+import re
 import subprocess
 import sys
+
+import pytest
 
 from teleopnet.bench_baselines import PACKET, unpack_probe
 
@@ -24,6 +28,31 @@ def test_bench_sim_json_prints_one_json_object() -> None:
         assert x["target"] == {"planar2": 30.0, "sample6": 15.0}[arm]
         assert x["met"] == (x["realtime_factor_median"] >= x["target"])
     assert out["duration_s"] == 0.2 and "loadavg_1min_before" in out
+    for x in rows.values():  # the tick against its 8 pin.aba calls, timed in the same run
+        assert x["aba_cpu_us"] > 0 and x["tick_over_8_aba"] > 0
+        assert x["tick_over_8_aba"] == pytest.approx(
+            x["cpu_us_per_tick"] / (out["aba_per_tick"] * x["aba_cpu_us"]), rel=1e-12)
+        # the same run's by-CPU figure: 1 ms simulated per tick
+        assert x["cpu_us_per_tick"] == pytest.approx(1e3 / x["cpu_realtime_factor_median"],
+                                                     rel=1e-9)
+
+
+def test_bench_sim_prints_the_tick_against_8_aba(capsys: pytest.CaptureFixture[str]) -> None:
+    """The planar2 pd+d tick's CPU over its 8 forward-dynamics calls (two arms × RK4's 4
+    stages), a finite ratio printed beside the by-CPU figure; an untimed (zero) aba baseline
+    would leave it undefined ("—")."""
+    from teleopnet.bench import bench_sim
+
+    rows = bench_sim(0.2)
+    text = capsys.readouterr().out
+    got = re.search(r"planar2 pd\+d: tick = (\S+) × 8 aba", text)
+    assert got is not None, text
+    ratio = float(got.group(1))
+    assert math.isfinite(ratio) and ratio > 0
+    row = next(r for r in rows if (r["arm"], r["controller"]) == ("planar2", "pd+d"))
+    assert ratio == pytest.approx(float(row["tick_over_8_aba"]), abs=0.05)  # type: ignore[arg-type]
+    line = next(ln for ln in text.splitlines() if ln.startswith("planar2 pd+d "))
+    assert re.search(rf" {row['cpu_realtime_factor_median']:.1f} +{ratio:.1f} ", line), line
 
 
 def test_bare_exchange_packet_is_teleop_sized_and_round_trips() -> None:

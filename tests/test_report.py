@@ -48,6 +48,10 @@ def test_report_writes_figures_and_the_sim_metrics(tmp_path: Path,
         assert m[k] == pytest.approx(sim_m[k], rel=2e-3, abs=1e-6), k
     assert m["channel_energy_min"] == pytest.approx(sim_m["channel_energy_min"], abs=1e-3)
     assert m["sites"]["local"]["messages"] == m["sites"]["remote"]["messages"] == 2000
+    # a sim recording carries no V₂ share (τ_h, τ_e are not kept): the sum is not made up
+    ef = m["energy_final"]
+    assert ef["V2_without_kappa"] is None and ef["V1_V2_E_without_kappa"] is None
+    assert ef["E"] == pytest.approx(sim_m["energy_final"]["E"], abs=1e-3)
 
 
 def test_report_compares_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -229,6 +229,8 @@ def test_dashboard_fits_80x24_and_shows_both_sites() -> None:
     assert "proxy 50.0" in text  # ground truth beside the estimate
     assert "PASSIVE" in text and "NOT PASSIVE" not in text  # E = 0.3 − 0.1 ≥ 0
     assert "E(t) 0.2 J" in text
+    # V₁ 1 J, V₂ − κ 0.2 J, E 0.2 J: their sum, under its own name (A1's κ is not known)
+    assert "V₂−κ 0.2 J" in text and "V₁+V₂+E−κ 1.4 J" in text and " V 1.4" not in text
 
 
 def test_dashboard_marks_not_passive_silent_gone_and_restart() -> None:

@@ -35,6 +35,7 @@ import threading
 import time
 from typing import Any
 
+from teleopnet.energy import SHOWN_SUM_KEY
 from teleopnet.errors import ConfigError
 
 __all__ = ["DEFAULT_PORT", "LiveFeed", "LiveStation", "add_status", "check_port", "open_server",
@@ -268,7 +269,7 @@ class LiveStation:
             "delay_lr": est(mr), "delay_lr_proxy": truth("local_to_remote"),
             "tdot_l": ((ml or {}).get("channel") or {}).get("tdot"),
             "tdot_r": ((mr or {}).get("channel") or {}).get("tdot"),
-            "E": e["E"] if e else None, "V": e["V"] if e else None,
+            "E": e["E"] if e else None, SHOWN_SUM_KEY: e[SHOWN_SUM_KEY] if e else None,
             "felt": self.felt_N if heard else None,
             "contact": self.contact_N if heard else None})
 

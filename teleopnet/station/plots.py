@@ -3,7 +3,8 @@
 Plots, one point per sample of :meth:`Plots.append` over a sliding window (live) or the whole run
 (replay): the tracking error ``|q_l − q_r|``; the delay each way, each receiving site's estimate
 beside the proxy's ground truth; the Ṫ estimates (Remark 4) of both sites; the channel energy
-``E(t)`` (25) and ``V = V₁ + V₂ + E``; the felt and contact force magnitudes. Missing values
+``E(t)`` (25) and the sum ``V₁+V₂+E−κ`` (A1's κ and V₃'s coupling terms left out: not the
+paper's V ≥ 0, see ``teleopnet.energy``); the felt and contact force magnitudes. Missing values
 (a site not heard yet, no proxy) are drawn flat at the last known value (uPlot's autoscale does
 not take NaN).
 """
@@ -18,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from teleopnet.energy import SHOWN_KEYS, SHOWN_NOTE, SHOWN_SUM, SHOWN_SUM_KEY, SHOWN_V2
+
 __all__ = ["PLOTS", "WAITING_NOTE", "Plots", "status_html"]
 
 #: shown in the Status and Plots panels until the first value arrives
@@ -30,7 +33,8 @@ PLOTS: dict[str, list[tuple[str, str, str]]] = {
         ("r→l site", "#d62728", "delay_rl"), ("r→l proxy", "#ff9896", "delay_rl_proxy"),
         ("l→r site", "#2ca02c", "delay_lr"), ("l→r proxy", "#98df8a", "delay_lr_proxy")],
     "Ṫ estimates": [("local", "#1f77b4", "tdot_l"), ("remote", "#ff7f0e", "tdot_r")],
-    "energy (J): E(t) (25) and V": [("E(t)", "#9467bd", "E"), ("V", "#8c564b", "V")],
+    f"energy (J): E(t) (25) and {SHOWN_SUM} (κ, V₃ left out)": [
+        ("E(t)", "#9467bd", "E"), (SHOWN_SUM, "#8c564b", SHOWN_SUM_KEY)],
     "force (N): felt and contact": [("felt", "#c71585", "felt"),
                                     ("contact", "#d62728", "contact")],
 }
@@ -142,10 +146,10 @@ def status_html(d: Any, now: float, extra: Sequence[str] = ()) -> str:
         rows.append(_span("energy: waiting for both sites", "#57606a", bold=False))
     else:
         mark = _span("PASSIVE", "#1a7f37") if e["passive"] else _span("NOT PASSIVE", "#cf222e")
-        ee = "—" if e["E"] is None else f"{e['E']:.3g} J"
+        v1, v2, ee, tot = ("—" if e[k] is None else f"{e[k]:.3g} J" for k in SHOWN_KEYS)
         rows.append(f"{mark} <small>{html.escape(e['why'])}</small><br>"
-                    f"<small>V₁ {e['V1']:.3g} J · V₂ {e['V2']:.3g} J · E(t) {ee} · "
-                    f"V {e['V']:.3g} J</small>")
+                    f"<small>V₁ {v1} · {SHOWN_V2} {v2} · E(t) {ee} · {SHOWN_SUM} {tot}"
+                    f"<br>({html.escape(SHOWN_NOTE)})</small>")
     prox = d.status("proxy", now)
     rows.append(f"<small>proxy: {html.escape(prox)}</small>")
     alerts = []

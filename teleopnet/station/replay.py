@@ -8,7 +8,8 @@ time: files of several runs are refused with a one-line error.
 
 The run is resampled on a frame grid (50 Hz) once, at start: each side's pose, τ_h / τ_e (the
 force arrows: ``−J⁺ᵀ τ`` at the end effector) and the plot series (tracking error, delays each
-way with the proxy's drawn delays, Ṫ estimates, E(t) and V, as ``teleop report`` computes them).
+way with the proxy's drawn delays, Ṫ estimates, E(t) and ``V₁+V₂+E−κ``, as ``teleop report``
+computes them: :func:`teleopnet.report.energy_terms`).
 Controls: **Play / Pause**, a **speed** slider (0.1–4×) and a **time** slider (s since the run's
 start): dragging it seeks; while playing it follows the playback.
 """
@@ -26,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from teleopnet.energy import SHOWN_SUM_KEY
 from teleopnet.errors import ConfigError
 
 __all__ = ["ReplayData", "ReplayPlayer", "load_replay", "run_replay"]
@@ -64,7 +66,7 @@ def _interp_rows(grid: np.ndarray, t: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 def _tau_ext(path: Path, side: str) -> tuple[np.ndarray, np.ndarray] | None:
     """(site clock, τ_ext) of ``side`` from the tick channel (``teleop report`` skips it)."""
-    from teleopnet.recorder import read_recording
+    from teleopnet.recording.reader import read_recording
 
     rec = read_recording(path, topics={f"/{side}/tick"})
     msgs = rec.topic(f"/{side}/tick")
@@ -131,14 +133,13 @@ def _series(run: Any, data: ReplayData, grid: np.ndarray, t0: float) -> None:
     if lo is not None and re is not None:
         ql, qr = data.q["local"], data.q["remote"]
         s["error"] = np.linalg.norm(ql - qr, axis=1)
-        beta = float(lo.meta.get("beta_r") or 1.0)
-        V1 = on_grid(lo, lo.kinetic) + beta * on_grid(re, re.kinetic)
-        V2 = (np.nan_to_num(on_grid(lo, lo.E_ext)) + beta * np.nan_to_num(on_grid(re, re.E_ext)))
-        has_E = bool(lo.meta.get("has_channel_energy"))
-        E = (on_grid(lo, lo.E_port - lo.E_port[0]) - on_grid(re, re.E_port - re.E_port[0])
-             if has_E else np.zeros(grid.size))
-        s["E"] = E if has_E else nan.copy()
-        s["V"] = V1 + V2 + E
+        from teleopnet.report import energy_terms
+
+        e = energy_terms(lo.meta, on_grid(lo, lo.kinetic), on_grid(re, re.kinetic),
+                         on_grid(lo, lo.E_ext), on_grid(re, re.E_ext),
+                         on_grid(lo, lo.E_port), on_grid(re, re.E_port))
+        s["E"] = nan.copy() if e["E"] is None else e["E"]
+        s[SHOWN_SUM_KEY] = e[SHOWN_SUM_KEY]
     for side, key, tkey in (("local", "delay_rl", "tdot_l"), ("remote", "delay_lr", "tdot_r")):
         sd = run.sides.get(side)
         s[key] = 1e3 * on_grid(sd, sd.delay) if sd is not None else nan.copy()

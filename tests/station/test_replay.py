@@ -13,7 +13,7 @@ import pytest
 
 from teleopnet import lockstep
 from teleopnet.errors import ConfigError
-from teleopnet.recorder import record_trace
+from teleopnet.recording.convert import record_trace
 from teleopnet.scenario import load_scenario
 from teleopnet.station.replay import FRAME_HZ, ReplayPlayer, load_replay
 from teleopnet.station.scene import Scene
@@ -80,7 +80,7 @@ def _site_recording(path: Path, side: str, ticks: int) -> None:
     """A real-time site's --record file, written by the site's own LoopTap + McapRecorder on a
     fake clock (the remote in the wall of `contact`: τ_e ≠ 0)."""
     from teleopnet import transport
-    from teleopnet.recorder import McapRecorder
+    from teleopnet.recording.writer import McapRecorder
     from teleopnet.rt_clock import RtClock
     from teleopnet.rt_site import build_site
     from teleopnet.telemetry import LoopTap

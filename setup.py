@@ -41,6 +41,7 @@ COMPILED = (
     "teleopnet/waves.py",
     "netem/channel.py",
     "teleopnet/wire.py",
+    "teleopnet/envelope.py",
     "teleopnet/rt_clock.py",
 )
 #: The C/C++ twins of a Python reference: the source each is built from, and the reference (its

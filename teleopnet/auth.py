@@ -6,10 +6,11 @@ A signed packet is the wire format's msgpack map followed by a fixed 64-byte tra
         || tag (32 bytes)
     tag = HMAC-SHA256(key, DOMAIN || nonce || epoch || seq || body)
 
-The receiver (``wire.Decoder`` with an :class:`Authenticator`) checks the tag over the whole
-packet with a constant-time comparison *before* msgpack reads a byte, then that the packet was
-signed over *its own* nonce, then runs its replay window on the trailer's (epoch, seq), decodes,
-and requires the header to carry the same epoch and sequence number. A packet without a valid
+The receiver (``teleopnet.envelope.open_signed``, used by ``wire.Decoder`` and the operator
+messages' decoders) checks the tag over the whole packet with a constant-time comparison
+*before* msgpack reads a byte, then that the packet was signed over *its own* nonce, then runs
+its replay window on the trailer's (epoch, seq), decodes, and requires the header to carry the
+same epoch and sequence number. A packet without a valid
 tag is counted (``unsigned`` when it is too short to carry a trailer, ``bad_tag`` otherwise) and
 dropped. The epoch (the sender's start time) makes a recording of an earlier run of the
 *sender* useless: its epoch is older than the current one (``old_epoch``).
@@ -41,10 +42,10 @@ import stat
 import struct
 from pathlib import Path
 
-from teleopnet.errors import ConfigError
-from teleopnet.wire import TRAILER_BYTES, WireError
+from teleopnet.errors import ConfigError, WireError
 
-__all__ = ["MIN_KEY_BYTES", "NONCE_BYTES", "NO_NONCE", "Authenticator", "load_key", "new_nonce"]
+__all__ = ["MIN_KEY_BYTES", "NONCE_BYTES", "NO_NONCE", "TRAILER_BYTES", "Authenticator", "load_key",
+           "new_nonce"]
 
 MIN_KEY_BYTES = 16
 MAX_KEY_BYTES = 4096
@@ -53,7 +54,8 @@ NONCE_BYTES = 16
 NO_NONCE = bytes(NONCE_BYTES)  # signed before the receiver's nonce was known: never accepted
 _HEAD = struct.Struct(f">{NONCE_BYTES}sQQ")
 _TAG = 32
-assert _HEAD.size + _TAG == TRAILER_BYTES
+#: length of the trailer of a signed message: the receiver's nonce, epoch, seq, tag
+TRAILER_BYTES = _HEAD.size + _TAG
 
 
 def new_nonce() -> bytes:

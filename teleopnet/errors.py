@@ -23,6 +23,16 @@ class DecodeError(TeleopError, ValueError):
     """A packet failed validation; it is counted and dropped, never applied."""
 
 
+class WireError(DecodeError):
+    """A received message (a site packet, an operator message) failed validation. ``reason`` is
+    a short code (``teleopnet.wire.REASONS``, ``teleopnet.operator.messages.REASONS``): the key
+    its rejection is counted under; the message is one line naming the field and the fix."""
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
 class Diverged(TeleopError, ArithmeticError):
     """The simulated teleoperator left its bounded region (state too large or not finite)."""
 

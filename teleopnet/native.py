@@ -32,8 +32,8 @@ reference is caught by the bits tests (``tests/test_native_rk4.py``, ``test_nati
 The classes marked ``@mypyc_attr(native_class=False)`` in the compiled modules (the configs and
 specs, ``Trace``, ``SimResult``) stay plain Python classes with compiled methods: mypyc's native
 classes check argument types in their constructor (a TypeError instead of the one-line
-``ConfigError``), have no ``__dict__`` and do not pickle as they were. ``WireError`` is native with
-``allow_interpreted_subclasses=True`` (the operator messages' error subclasses it).
+``ConfigError``), have no ``__dict__`` and do not pickle as they were. ``WireError`` is a plain
+class of ``teleopnet.errors`` (not compiled; the operator messages' error subclasses it).
 
 Nothing here is on the tick: it runs once per process, before any compiled module is imported.
 """

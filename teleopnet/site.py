@@ -6,8 +6,9 @@ with the packets that arrived since the last tick. A tick is:
 
 1. *receive*: every arrived packet feeds the Ṫ estimator (Remark 4); the newest by sender time
    wins, older ones (reordered, duplicated) are ignored;
-   every sequence number is used at most once (a duplicate or a packet too late for the window
-   of :data:`SEQ_WINDOW` counts as ignored);
+   every sequence number is used at most once (``teleopnet.envelope.ReplayWindow``, the
+   receivers' one window: a duplicate or a packet too late for the window of
+   :data:`SEQ_WINDOW` counts as ignored);
 2. *peer view*: the newest payload; a wave older than ``wave_hold_s`` at the receiver is lost
    and, with ``wave_loss = "zero"`` (the simulator's default, passive under loss; the
    real-time sites default to ``energy-bounded``, see :data:`REALTIME_WAVE_LOSS`), replaced by
@@ -47,6 +48,7 @@ import numpy as np
 from mypy_extensions import mypyc_attr
 
 from teleopnet.delay_rate import DelayRateConfig, DelayRateEstimator
+from teleopnet.envelope import ReplayWindow
 from teleopnet.errors import ConfigError
 from teleopnet.laws.base import Half, Law, Measurement, PeerView, Side
 from teleopnet.packet import Packet, Vec
@@ -158,8 +160,7 @@ class Site:
         self.waves_lost_ticks = 0
         self.waves_scaled_ticks = 0  # energy-bounded: the held wave was scaled down
         self.peer_resets = 0
-        self._max_seq = -1
-        self._seen = 0  # bit i: seq _max_seq − i was received
+        self._window = ReplayWindow(SEQ_WINDOW)  # each sequence number used once
         self._budget = 0.0  # energy-bounded: wave energy received and not yet output
         self._newest_wave_energy = 0.0  # energy-bounded: ½ dt Σ|s|² of the newest's waves
         self._energy_bounded = self.policy.wave_loss == "energy-bounded"
@@ -194,17 +195,9 @@ class Site:
     # -- receive -----------------------------------------------------------------------------
     def receive(self, t_recv_s: float, packet: Packet) -> None:
         """Feed one arrived packet (any order, duplicates allowed: each is used once)."""
-        seq = packet.seq
-        d = self._max_seq - seq
-        if d < 0:
-            self._seen = ((self._seen << -d) | 1) & ((1 << SEQ_WINDOW) - 1) \
-                if -d < SEQ_WINDOW else 1
-            self._max_seq = seq
-        elif d >= SEQ_WINDOW or (self._seen >> d) & 1:
+        if not self._window.take(packet.seq):
             self.ignored_old += 1  # a duplicate, or too late to tell
             return
-        else:
-            self._seen |= 1 << d
         self.received += 1
         self.estimator.update(t_recv_s, packet.t_send_s)
         e = 0.0
@@ -229,7 +222,8 @@ class Site:
         self.newest = None
         self._applied = None
         self._zeroed = False
-        self._max_seq, self._seen, self._budget = -1, 0, 0.0
+        self._window.reset()
+        self._budget = 0.0
         self.view.values.update(self._defaults)
         self.view.received = False
         self.estimator = DelayRateEstimator(self.policy.delay_rate)

@@ -103,6 +103,7 @@ def test_feedback_round_trip(auth: Authenticator | None) -> None:
     (good_map(seq=2**64 - 1), "range"),
     (good_map(seq=1.0), "type"),
     (good_map(t=1), "type"),
+    (good_map(t=True), "type"),
     (good_map(t=float("nan")), "non_finite"),
     (good_map(t=1e12), "range"),
     (good_map(mode="polar"), "mode"),
@@ -112,6 +113,7 @@ def test_feedback_round_trip(auth: Authenticator | None) -> None:
     (good_map(mode="cartesian"), "dimension"),
     (good_map(target=[]), "dimension"),  # an engaged set-point needs its target
     (good_map(target=[1, 2]), "type"),
+    (good_map(target=["1", "2"]), "type"),
     (good_map(target=[True, 0.0]), "type"),
     (good_map(target=[0.1, float("inf")]), "non_finite"),
     (good_map(target=[float("nan"), 0.0]), "non_finite"),
@@ -130,14 +132,52 @@ def test_malformed_setpoint_rejected_with_reason(obj: Any, why: str) -> None:
     (b"\xc1", "not_msgpack"),
     (b"", "not_msgpack"),
     (b"\x00" * (MAX_MESSAGE_BYTES + 1), "too_large"),
-    (pack({"v": 1, "ses": "x" * 65}), "not_msgpack"),  # string cap before decoding
-    (pack({"v": 1, "target": [0.0] * 65}), "not_msgpack"),  # array cap before decoding
-    (pack({str(i): i for i in range(17)}), "not_msgpack"),  # map cap before decoding
-    (pack({"v": 1, "b": b"\x00"}), "not_msgpack"),  # no binaries
+    (pack({"v": 1, "ses": "x" * 65}), "range"),  # the string bound, before the keys
+    (pack({"v": 1, "target": [0.0] * 65}), "dimension"),  # the array bound
+    (pack({str(i): i for i in range(17)}), "keys"),  # an unknown key: refused there
+    (pack({**good_map(), "target": b"\x00"}), "type"),  # no binaries
     (pack(good_map()) + b"\x00", "not_msgpack"),
 ])
 def test_bytes_rejected_before_decoding(data: Any, why: str) -> None:
     assert reason(data) == why
+
+
+def test_a_rejection_names_the_field_its_value_and_its_bound() -> None:
+    with pytest.raises(OperatorMessageError) as ei:
+        decode_setpoint(pack(good_map(t=1e12)), SES, N)
+    msg = str(ei.value)
+    assert ei.value.reason == "range" and "set-point field 't' = 1000000000000.0" in msg
+    assert "1e10" in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize("auth", [None, Authenticator(KEY)])
+def test_the_bytes_are_the_golden_ones(auth: Authenticator | None) -> None:
+    """The encoders' bytes, pinned (signed: the trailer over the all-zero nonce)."""
+    s = Setpoint("cartesian", (0.3, 0.1, 0.0), True, 7, 0.07, EP)
+    fb = Feedback("joint", True, False, (0.5, -1.0), (2.0, 0.0, -1.5), (0.1, 0.2), (0.0, -0.3),
+                  (0.4, 0.2, 0.0), (0.1, 0.2), 9, 12.5, EP)
+    signed = auth is not None
+    assert encode_setpoint(s, SES, auth).hex() == (GOLDEN_SP_SIGNED if signed else GOLDEN_SP)
+    assert encode_feedback(fb, SES, auth).hex() == (GOLDEN_FB_SIGNED if signed else GOLDEN_FB)
+
+
+GOLDEN_SP = (
+    "89a17601a3736573a36f7031a46b696e64a8736574706f696e74a26570cf17979cfe362a0000a373657107a1"
+    "74cb3fb1eb851eb851eca46d6f6465a963617274657369616ea674617267657493cb3fd3333333333333cb3f"
+    "b999999999999acb0000000000000000a7656e6761676564c3")
+GOLDEN_SP_SIGNED = GOLDEN_SP + (
+    "0000000000000000000000000000000017979cfe362a0000000000000000000726c5bf91cccf61173bfab5af"
+    "4a662ce4074165e96b31d6752364cf342a21906d")
+GOLDEN_FB = (
+    "8fa17601a3736573a36f7031a46b696e64a8666565646261636ba26570cf17979cfe362a0000a373657109a1"
+    "74cb4029000000000000a46d6f6465a56a6f696e74a7656e6761676564c3a57374616c65c2a57461755f6892"
+    "cb3fe0000000000000cbbff0000000000000a5666f72636593cb4000000000000000cb0000000000000000cb"
+    "bff8000000000000a17192cb3fb999999999999acb3fc999999999999aa2647192cb0000000000000000cbbf"
+    "d3333333333333a17893cb3fd999999999999acb3fc999999999999acb0000000000000000a6746172676574"
+    "92cb3fb999999999999acb3fc999999999999a")
+GOLDEN_FB_SIGNED = GOLDEN_FB + (
+    "0000000000000000000000000000000017979cfe362a000000000000000000093b01426720e301fcbb7d4ac8"
+    "e69fab8809da12797111d189241b685f45275004")
 
 
 def test_empty_target_when_let_go() -> None:

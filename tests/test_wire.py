@@ -101,16 +101,18 @@ HOSTILE: list[tuple[str, Any, str]] = [
     ("truncated", pack(good_map())[:-3], "not_msgpack"),
     ("trailing bytes", pack(good_map()) + b"\x00", "not_msgpack"),
     ("reserved byte 0xc1", b"\xc1", "not_msgpack"),
-    ("array header claiming 2**32-1 items", b"\xdd\xff\xff\xff\xff", "not_msgpack"),
+    ("array header claiming 2**32-1 items", b"\xdd\xff\xff\xff\xff", "not_map"),
     ("map header claiming 2**32-1 items", b"\xdf\xff\xff\xff\xff", "not_msgpack"),
     ("str header claiming 2**32-1 bytes", b"\xdb\xff\xff\xff\xff", "not_msgpack"),
-    ("long string value", pack(good_map(ses="x" * 1000)), "not_msgpack"),
-    ("binary blob", pack(good_map(ses=b"pair1")), "not_msgpack"),
-    ("ext type", pack(good_map(t=msgpack.ExtType(5, b"abcd"))), "not_msgpack"),
-    ("deep nesting", b"\x91" * 5000 + b"\xc0", "not_msgpack"),
+    ("long string value", pack(good_map(ses="x" * 1000)), "range"),
+    ("binary blob", pack(good_map(ses=b"pair1")), "type"),
+    ("ext type", pack(good_map(t=msgpack.ExtType(5, b"abcd"))), "type"),
+    ("deep nesting", b"\x91" * 5000 + b"\xc0", "not_map"),
     ("vector over MAX_DOF", pack(good_map(p={"s_plus": [0.0] * (MAX_DOF + 1), "q": [0.0] * 2})),
-     "not_msgpack"),
-    ("int map key", pack({1: 2}), "not_msgpack"),
+     "dimension"),
+    ("payload name over 64 characters", pack(good_map(p={"s" * 65: [0.0] * 2, "q": [0.0] * 2})),
+     "keys"),
+    ("int map key", pack({1: 2}), "keys"),
     ("array, not map", pack([1, 2, 3]), "not_map"),
     ("a bare int", pack(5), "not_map"),
     ("no version", pack(good_map(v=DEL)), "keys"),
@@ -167,6 +169,26 @@ def test_float32_vector_is_accepted_as_float() -> None:
     data = msgpack.packb(good_map(), use_single_float=True)
     pkt = decode(data, **KW)
     assert pkt.payload["q"].dtype == np.float64
+
+
+def test_the_bytes_are_the_golden_ones() -> None:
+    """The encoder's bytes, pinned: recordings, other peers and docs depend on them."""
+    pkt = Packet(300, 1.25, {"s_plus": np.array([0.5, -1.0]), "q": np.array([3.0, 1e-300])})
+    assert encode(pkt, "pair1", "local", 1_700_000_000_000_000_000).hex() == GOLDEN_PACKET
+
+
+GOLDEN_PACKET = (
+    "87a17602a3736573a57061697231a473696465a56c6f63616ca26570cf17979cfe362a0000a3736571cd012ca1"
+    "74cb3ff4000000000000a17082a6735f706c757392cb3fe0000000000000cbbff0000000000000a17192cb4008"
+    "000000000000cb01a56e1fc2f8f359")
+
+
+def test_a_rejection_names_the_field_its_value_and_its_bound() -> None:
+    with pytest.raises(WireError) as ei:
+        decode(pack(good_map(t=1e300)), **KW)
+    assert ei.value.reason == "range"
+    msg = str(ei.value)
+    assert "'t' = 1e+300" in msg and "1e10" in msg and "s" in msg
 
 
 def test_version_message_says_what_to_do() -> None:

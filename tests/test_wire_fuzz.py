@@ -133,7 +133,7 @@ def hostile_unsigned() -> list[tuple[str, Any, str]]:
     g = GENUINE
     big = pack(raw_map(p={"s_plus": [1.0] * 10_000}))
     return [
-        ("random bytes", bytes(range(256)) * 3, "not_msgpack"),
+        ("random bytes", bytes(range(256)) * 3, "not_map"),  # 0x00: the int 0
         ("empty", b"", "not_msgpack"),
         ("not bytes", "a str", "not_bytes"),
         ("None", None, "not_bytes"),
@@ -142,9 +142,9 @@ def hostile_unsigned() -> list[tuple[str, Any, str]]:
         ("too large", b"\x00" * (MAX_PACKET_BYTES + 1), "too_large"),
         ("huge array", big, "too_large" if len(big) > MAX_PACKET_BYTES else "not_msgpack"),
         ("huge array under the size cap", pack(raw_map(p={"s_plus": [1.0] * 1000})),
-         "not_msgpack"),
-        ("huge string", pack(raw_map(ses="x" * 5000)), "not_msgpack"),
-        ("binary payload", pack(raw_map(p={"s_plus": b"\x00" * 16})), "not_msgpack"),
+         "dimension"),
+        ("huge string", pack(raw_map(ses="x" * 5000)), "range"),
+        ("binary payload", pack(raw_map(p={"s_plus": b"\x00" * 16})), "type"),
         ("unknown version", pack(raw_map(v=WIRE_VERSION + 1)), "version"),
         ("version as str", pack(raw_map(v="2")), "type"),
         ("wrong session", pack(raw_map(ses="other")), "session"),
@@ -157,11 +157,13 @@ def hostile_unsigned() -> list[tuple[str, Any, str]]:
         ("epoch as str", pack(raw_map(ep="now")), "type"),
         ("epoch far ahead", pack(raw_map(ep=2**62)), "range"),
         ("time as int", pack(raw_map(t=1)), "type"),
+        ("time as bool", pack(raw_map(t=True)), "type"),
         ("time NaN", pack(raw_map(t=math.nan)), "non_finite"),
         ("time huge", pack(raw_map(t=1e300)), "range"),
         ("payload NaN", pack(raw_map(p={"s_plus": [math.nan, 0.0]})), "non_finite"),
         ("payload Inf", pack(raw_map(p={"s_plus": [math.inf, 0.0]})), "non_finite"),
         ("payload ints", pack(raw_map(p={"s_plus": [1, 2]})), "type"),
+        ("payload strings", pack(raw_map(p={"s_plus": ["1", "2"]})), "type"),
         ("payload bools", pack(raw_map(p={"s_plus": [True, False]})), "type"),
         ("payload wrong dimension", pack(raw_map(p={"s_plus": [1.0, 2.0, 3.0]})), "dimension"),
         ("payload wrong field", pack(raw_map(p={"dq": [1.0, 2.0]})), "fields"),

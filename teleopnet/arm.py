@@ -180,14 +180,23 @@ class Arm:
         """Load ``"planar2"`` (the URDF shipped in ``teleopnet/data``), ``"sample6"``
         (``pinocchio.buildSampleModelManipulator()``) or a path to a ``.urdf`` file.
 
-        The arm is named ``planar2``, ``sample6`` or the file's stem. Unknown names, missing
-        files, unparsable URDF and unsupported joints raise :class:`ArmError` with the message
-        ``cannot load arm 'X': <why>; use planar2, sample6 or a path to a .urdf file``.
+        ``SPEC*S`` (e.g. ``planar2*10``) is that arm with every body's mass and inertia
+        multiplied by ``S > 0``: the same geometry and limits, ``M(q)``, ``C(q, q̇)`` and
+        ``g(q)`` all × S, so the same law sees an arm S times heavier (the inertia study of
+        ``teleop sweep``). A file whose name contains ``*`` is loaded as a file.
+
+        The arm is named ``planar2``, ``sample6``, the file's stem, or ``NAME*S``. Unknown
+        names, missing files, unparsable URDF and unsupported joints raise :class:`ArmError`
+        with the message ``cannot load arm 'X': <why>; use planar2, sample6 or a path to a
+        .urdf file``.
         """
 
         def fail(why: str) -> ArmError:
             return ArmError(f"cannot load arm '{spec}': {why}; {_LOAD_HINT}")
 
+        base, star, factor = spec.rpartition("*")
+        if star and base and not Path(spec).exists():
+            return cls._scaled(base, factor, ee_frame, fail)
         if spec == "sample6":
             name, model = "sample6", pin.buildSampleModelManipulator()
         else:
@@ -219,6 +228,20 @@ class Arm:
         if ee_frame is not None and not model.existFrame(ee_frame):
             raise fail(f"no frame named '{ee_frame}'")
         return cls(name, model, ee_frame)
+
+    @classmethod
+    def _scaled(cls, base: str, factor: str, ee_frame: str | None, fail: Any) -> Arm:
+        """``base`` loaded, its inertias × ``factor`` (see :meth:`load`)."""
+        try:
+            s = float(factor)
+        except ValueError:
+            s = math.nan
+        if not (math.isfinite(s) and s > 0):
+            raise fail(f"the inertia scale after '*' must be a number > 0, got {factor!r}")
+        arm = cls.load(base, ee_frame)
+        scaled = arm.with_parameters(s * arm.dynamic_parameters())
+        scaled.name = f"{arm.name}*{factor}"
+        return scaled
 
     def with_parameters(self, theta: npt.ArrayLike) -> Arm:
         """A copy of this arm whose body inertias are set from the dynamic-parameter vector

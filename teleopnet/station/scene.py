@@ -107,8 +107,13 @@ def tinted(gm: Any, rgba: Sequence[float]) -> Any:
 
 
 def visual_model(arm: Arm, spec: str) -> Any:
-    """The visual geometry model of ``arm``, loaded as ``spec`` (planar2, sample6, a .urdf)."""
+    """The visual geometry model of ``arm``, loaded as ``spec`` (planar2, sample6, a .urdf; a
+    scaled-inertia ``NAME*S`` has the geometry of ``NAME``)."""
     import pinocchio as pin
+
+    base, star, _ = spec.rpartition("*")
+    if star and base and not Path(spec).exists():
+        spec = base
 
     try:
         if spec == "sample6":

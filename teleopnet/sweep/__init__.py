@@ -13,11 +13,16 @@ Modules, one job each:
   a point applied to them;
 - :mod:`~teleopnet.sweep.plan`: the sweep's identity (manifest), points, keys and seeds;
 - :mod:`~teleopnet.sweep.outcome`: converged / decaying / marginal / active channel / diverged,
-  from the envelope's fitted growth rate (checked on :mod:`~teleopnet.sweep.difference_mode`);
+  from the envelope's fitted growth rate (checked on P+d's 1-DOF difference mode,
+  :mod:`~teleopnet.sweep.difference_mode`, which also gives PD+d's);
 - :mod:`~teleopnet.sweep.runner`: one point → one row (in a worker);
 - :mod:`~teleopnet.sweep.executors`: local worker processes or a Dask cluster;
 - :mod:`~teleopnet.sweep.table`: the row journal (resume) and the Parquet/CSV table;
-- :mod:`~teleopnet.sweep.maps`: the PNG maps and the conservatism / violation summary;
-- :mod:`~teleopnet.sweep.studies`: the three shipped studies;
+- :mod:`~teleopnet.sweep.findings`: the conservatism / violation summary per panel;
+- :mod:`~teleopnet.sweep.lines`: the conditions' exact boundaries and the difference mode's;
+- :mod:`~teleopnet.sweep.labels`: axis and metric units, the fixed parameters of a map;
+- :mod:`~teleopnet.sweep.maps`: the PNG maps;
+- :mod:`~teleopnet.sweep.layout`: the maps' layout check (nothing clipped, nothing over data);
+- :mod:`~teleopnet.sweep.studies`: the shipped studies;
 - :mod:`~teleopnet.sweep.cli`: the ``teleop sweep`` command.
 """

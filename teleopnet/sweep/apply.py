@@ -19,7 +19,8 @@ Channel (both directions alike):
 Sites, hand, arm, run: ``wave_loss`` (``zero``, ``hold``, ``energy-bounded``, or ``X+tdpa``: with
 the time-domain passivity controller), ``tdpa`` (``true``/``false``), ``human_stiffness``
 (N·m/rad) and ``human_damping`` (N·m·s/rad) of the hand's spring-damper, ``arm`` (both sides:
-``planar2``, ``sample6`` or a .urdf path), ``seed`` (the channel seed; by default each point's
+``planar2``, ``sample6``, a .urdf path, or ``NAME*S``: that arm's masses and inertias × S),
+``seed`` (the channel seed; by default each point's
 seed is derived from the point, see :mod:`teleopnet.sweep.plan`), ``controller``.
 
 A value out of range (a negative gain, an amplitude that breaks A4) is not an error of the axis:
@@ -57,7 +58,7 @@ OTHER_AXES: dict[str, str] = {
     "tdpa": "time-domain passivity controller: true or false",
     "human_stiffness": "the hand's stiffness (N·m/rad)",
     "human_damping": "the hand's damping (N·m·s/rad)",
-    "arm": "both arms: planar2, sample6 or a .urdf path",
+    "arm": "both arms: planar2, sample6 or a .urdf path; NAME*S: its inertia × S",
     "seed": "channel seed (default: derived from the point)",
     "controller": "control law (see teleop controllers)",
 }

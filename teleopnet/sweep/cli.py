@@ -42,7 +42,8 @@ def add_parser(sub: Any) -> None:
                                         "scenario's); several become a controller axis")
     p.add_argument("--scenario", default="push-release",
                    help="shipped scenario name or .toml path (default: push-release)")
-    p.add_argument("--arm", help="arm for both sides: planar2, sample6 or a .urdf path")
+    p.add_argument("--arm", help="arm for both sides: planar2, sample6 or a .urdf path "
+                                 "(NAME*S: its masses and inertias × S)")
     p.add_argument("--duration", type=positive_float, help="simulated seconds per run")
     p.add_argument("--seed", type=nonneg_int,
                    help="base seed: of the random design and of the per-point channel seeds "
@@ -208,7 +209,8 @@ def _finish(plan: Any, out: Path, rows: list[dict[str, Any]], fmt: str, metrics:
     summary = summarize(rows, plan.axes)
     summary.update(points=len(plan.jobs), done=n, run_now=n_run, wall_s=round(wall, 3))
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
-    pngs = draw_maps(rows, plan.axes, out, metrics, title, summary) if maps and n else []
+    pngs = (draw_maps(rows, plan.axes, out, metrics, title, summary, base=plan.scenario)
+            if maps and n else [])
     rate = f", {n_run / wall:.2f} runs/s" if n_run and wall > 0 else ""
     print(f"teleop sweep: {n} of {len(plan.jobs)} points ({n_run} run now in {wall:.1f} s"
           f"{rate}, {skipped} from before); table {table}", file=sys.stderr)

@@ -1,4 +1,5 @@
-"""The 1-DOF difference mode of P+d: characteristic roots, stability boundary, and a simulation.
+"""The 1-DOF difference mode of P+d and PD+d: characteristic roots, stability boundary, and a
+simulation.
 
 Derivation. P+d (30) on two equal 1-DOF arms (inertia m, A2: gravity compensated, free motion:
 τ_h = τ_e = 0), equal gains K_l = K_r = K, B_l = B_r = B and a symmetric constant delay
@@ -14,11 +15,21 @@ Subtracting, the coordination error x = q_l − q_r obeys the scalar retarded DD
 (the sum q_l + q_r gets ``K(1 − e^{−sT})``, with a root at s = 0: where the pair rests). On a
 multi-DOF arm with M ≈ const the same holds per eigen-direction of M with m its eigen-inertia.
 
-Boundary. A root crosses the imaginary axis at s = iω when ``K(1 + cos ωT) = mω²`` and
-``Bω = K sin ωT``. The first has one root ω* in (0, π/T) (its left side minus the right falls
-monotonically from 2K), and the crossing damping is ``B* = K sin(ω*T)/ω*``: the mode is stable
-for B > B* (and B* → K·T as m → ∞: the proof's ``4B² > (2T)²K²`` is nearly tight on heavy arms;
-the printed ``4B² > 2T²K²`` admits B* > B ≥ KT/√2 there).
+PD+d (29) with γ = 1 (a constant delay) adds ``K_d(q̇_l − q̇_r(t − T))`` to τ_l and its mirror to
+τ_r, so ``m ẍ + (B + K_d) ẋ + K_d ẋ(t − T) + K x + K x(t − T) = 0``:
+``f(s) = m s² + B s + (K + K_d s)(1 + e^{−sT})``. Every function here takes ``K_d`` (default 0:
+P+d).
+
+Boundary. A root crosses the imaginary axis at s = iω when (real and imaginary parts of f)
+``K(1 + cos ωT) + K_d ω sin ωT = mω²`` and ``B = K sin(ωT)/ω − K_d(1 + cos ωT)``. For P+d the
+first has one root ω* in (0, π/T) (its left side minus the right falls monotonically from 2K),
+and the crossing damping is ``B* = K sin(ω*T)/ω*``: the mode is stable for B > B* (and B* → K·T
+as m → ∞: the proof's ``4B² > (2T)²K²`` is nearly tight on heavy arms; the printed
+``4B² > 2T²K²`` admits B* > B ≥ KT/√2 there). Roots with ωT > π need ``mω² ≤ 2K`` and give
+B ≤ 0 up to ωT = 2π, so for T < 2π·√(m/2K) there is no other crossing with B > 0. With K_d
+the crossings are found by scanning ω up to where ``mω² > 2K + K_d ω`` (no crossing beyond) and
+B* is the largest crossing damping; at low frequency the K_d term adds ≈ 2K_d of damping, so
+B* ≈ K·T − 2K_d on a heavy arm (≤ 0: stable at every B ≥ 0).
 
 Roots. :func:`roots` takes the (N, N) Padé approximant of e^{−sT}, whose numerator makes a
 polynomial of degree N + 2, finds its roots and polishes every one by Newton's method on the
@@ -42,13 +53,14 @@ import numpy as np
 __all__ = ["char", "critical_damping", "rightmost_root", "roots", "simulate"]
 
 
-def char(s: complex, m: float, B: float, K: float, T: float) -> complex:
-    """``f(s) = m s² + B s + K(1 + e^{−sT})``."""
-    return complex(m * s * s + B * s + K * (1.0 + np.exp(-s * T)))
+def char(s: complex, m: float, B: float, K: float, T: float, K_d: float = 0.0) -> complex:
+    """``f(s) = m s² + B s + (K + K_d s)(1 + e^{−sT})``."""
+    return complex(m * s * s + B * s + (K + K_d * s) * (1.0 + np.exp(-s * T)))
 
 
-def _dchar(s: complex, m: float, B: float, K: float, T: float) -> complex:
-    return complex(2.0 * m * s + B - K * T * np.exp(-s * T))
+def _dchar(s: complex, m: float, B: float, K: float, T: float, K_d: float = 0.0) -> complex:
+    e = np.exp(-s * T)
+    return complex(2.0 * m * s + B + K_d * (1.0 + e) - T * (K + K_d * s) * e)
 
 
 def _pade_coeffs(n: int) -> np.ndarray:
@@ -58,32 +70,27 @@ def _pade_coeffs(n: int) -> np.ndarray:
                      for k in range(n + 1)])
 
 
-def roots(m: float, B: float, K: float, T: float, order: int = 24) -> list[complex]:
+def roots(m: float, B: float, K: float, T: float, order: int = 24, K_d: float = 0.0
+          ) -> list[complex]:
     """The characteristic roots near the origin (see module), polished on the exact f,
     duplicates removed, sorted by real part, largest first."""
-    if not (m > 0 and B >= 0 and K > 0 and T >= 0):
-        raise ValueError("difference mode: need m > 0, B ≥ 0, K > 0, T ≥ 0")
+    if not (m > 0 and B >= 0 and K > 0 and T >= 0 and K_d >= 0):
+        raise ValueError("difference mode: need m > 0, B ≥ 0, K > 0, T ≥ 0, K_d ≥ 0")
     if T == 0:
-        cand = list(np.roots([m, B, 2.0 * K]))
+        cand = list(np.roots([m, B + 2.0 * K_d, 2.0 * K]))
     else:
         c = _pade_coeffs(order)
         # P(sT) and P(−sT) as polynomials in s (highest power first for numpy)
         p_pos = np.array([c[k] * T**k for k in range(order + 1)])[::-1]
         p_neg = np.array([c[k] * (-T) ** k for k in range(order + 1)])[::-1]
-        poly = np.polyadd(np.polymul([m, B, K], p_pos), K * p_neg)
+        # f·P(sT) ≈ (m s² + B s) P(sT) + (K_d s + K)(P(sT) + P(−sT))
+        poly = np.polyadd(np.polymul([m, B, 0.0], p_pos),
+                          np.polymul([K_d, K], np.polyadd(p_pos, p_neg)))
         cand = list(np.roots(poly))
     out: list[complex] = []
     for s0 in cand:
-        s = complex(s0)
-        for _ in range(60):
-            d = _dchar(s, m, B, K, T)
-            if d == 0:
-                break
-            step = char(s, m, B, K, T) / d
-            s -= step
-            if abs(step) < 1e-13 * max(1.0, abs(s)):
-                break
-        if abs(char(s, m, B, K, T)) > 1e-8 * (K + m * abs(s) ** 2):
+        s = _newton(complex(s0), m, B, K, T, K_d)
+        if abs(char(s, m, B, K, T, K_d)) > 1e-8 * (K + (K_d + m * abs(s)) * abs(s)):
             continue  # Newton did not land on a root of f (a spurious Padé root far out)
         if all(abs(s - r) > 1e-7 * max(1.0, abs(s)) for r in out):
             out.append(s)
@@ -92,25 +99,56 @@ def roots(m: float, B: float, K: float, T: float, order: int = 24) -> list[compl
     return sorted(out, key=lambda z: -z.real)
 
 
-def rightmost_root(m: float, B: float, K: float, T: float) -> complex:
+def _newton(s: complex, m: float, B: float, K: float, T: float, K_d: float) -> complex:
+    for _ in range(60):
+        d = _dchar(s, m, B, K, T, K_d)
+        if d == 0:
+            break
+        step = char(s, m, B, K, T, K_d) / d
+        s -= step
+        if abs(step) < 1e-13 * max(1.0, abs(s)):
+            break
+    return s
+
+
+def rightmost_root(m: float, B: float, K: float, T: float, K_d: float = 0.0) -> complex:
     """The root with the largest real part (its imaginary part ≥ 0)."""
-    r = roots(m, B, K, T)[0]
+    r = roots(m, B, K, T, K_d=K_d)[0]
     return complex(r.real, abs(r.imag))
 
 
-def critical_damping(m: float, K: float, T: float) -> float:
-    """B* (N·m·s/rad): the mode is stable for B > B*, unstable for B < B* (see module)."""
+def critical_damping(m: float, K: float, T: float, K_d: float = 0.0) -> float:
+    """B* (N·m·s/rad): the mode is stable for B > B*, unstable just below (see module); ≤ 0
+    (PD+d on a heavy arm): stable at every B ≥ 0."""
     if T <= 0:
-        return 0.0
-    lo, hi = 0.0, math.pi / T
-    for _ in range(200):  # K(1 + cos ωT) − mω² falls monotonically on (0, π/T)
+        return -2.0 * K_d
+    if K_d == 0.0:  # the one crossing with B > 0 lies in (0, π/T), see module
+        w = _bisect_crossing(m, K, T, 0.0, 0.0, math.pi / T)
+        return K * math.sin(w * T) / w
+    w_max = (K_d + math.sqrt(K_d * K_d + 8.0 * m * K)) / (2.0 * m)  # mω² > 2K + K_d ω beyond
+    grid = np.linspace(0.0, w_max, 4001)[1:]
+    g = K * (1.0 + np.cos(grid * T)) + K_d * grid * np.sin(grid * T) - m * grid * grid
+    best = -math.inf
+    for i in np.flatnonzero(np.sign(g[1:]) != np.sign(g[:-1])):
+        w = _bisect_crossing(m, K, T, K_d, float(grid[i]), float(grid[i + 1]))
+        best = max(best, K * math.sin(w * T) / w - K_d * (1.0 + math.cos(w * T)))
+    return best if math.isfinite(best) else -2.0 * K_d
+
+
+def _bisect_crossing(m: float, K: float, T: float, K_d: float, lo: float, hi: float) -> float:
+    """The ω in [lo, hi] where ``K(1 + cos ωT) + K_d ω sin ωT − mω²`` changes sign."""
+    def g(w: float) -> float:
+        return K * (1.0 + math.cos(w * T)) + K_d * w * math.sin(w * T) - m * w * w
+    g_lo = g(lo)
+    for _ in range(200):
+        if hi - lo <= 1e-14 * hi:
+            break
         mid = 0.5 * (lo + hi)
-        if K * (1.0 + math.cos(mid * T)) - m * mid * mid > 0:
+        if (g(mid) > 0) == (g_lo > 0):
             lo = mid
         else:
             hi = mid
-    w = 0.5 * (lo + hi)
-    return K * math.sin(w * T) / w
+    return 0.5 * (lo + hi)
 
 
 def simulate(m: Sequence[float], B: Sequence[float], K: Sequence[float], T: Sequence[float],

@@ -350,6 +350,147 @@ def _thin(*arrays: np.ndarray) -> list[np.ndarray]:
     return [a[::step] for a in arrays]
 
 
+_STYLES = ["-", "--", ":", "-."]
+
+
+@dataclass
+class _Figures:
+    """What every figure of one report shares: the runs, the output folder, the line style
+    per run, the legend labels (prefixed by the run's name when several are compared) and the
+    saving of each figure (``written``: name → path)."""
+
+    runs: list[Run]
+    out: Path
+    plt: Any
+    progress: Any = None
+    written: dict[str, Path] = field(default_factory=dict)
+
+    def style(self, ri: int) -> str:
+        return _STYLES[ri % len(_STYLES)]
+
+    def label(self, run: Run, what: str) -> str:
+        return f"{run.name}: {what}" if len(self.runs) > 1 else what
+
+    def save(self, fig: Any, name: str) -> None:
+        fig.tight_layout()
+        p = self.out / f"{name}.png"
+        fig.savefig(p, dpi=90)
+        self.plt.close(fig)
+        self.written[name] = p
+        if self.progress is not None:
+            self.progress()
+
+
+def _fig_positions(f: _Figures) -> None:
+    n = max(sd.q.shape[1] for r in f.runs for sd in r.sides.values())
+    fig, axes = f.plt.subplots(n, 1, figsize=(8, 1.8 + 1.6 * n), sharex=True, squeeze=False)
+    for ri, r in enumerate(f.runs):
+        for s, sd in r.sides.items():
+            t, q = _thin(sd.t - r.t0_unix_s, sd.q)
+            for j in range(sd.q.shape[1]):
+                axes[j, 0].plot(t, q[:, j], f.style(ri), lw=1,
+                                color="C0" if s == "local" else "C1",
+                                label=f.label(r, f"q_{s[0]}") if j == 0 else None)
+    for j in range(n):
+        axes[j, 0].set_ylabel(f"q[{j}] (rad)")
+    _legend(axes[0, 0], 8)
+    axes[-1, 0].set_xlabel("time (s)")
+    axes[0, 0].set_title("joint positions: local vs remote")
+    f.save(fig, "positions")
+
+
+def _fig_error(f: _Figures) -> None:
+    fig, ax = f.plt.subplots(figsize=(8, 3))
+    for ri, r in enumerate(f.runs):
+        al = _aligned(r)
+        if al is None:
+            continue
+        ts, a = al
+        err = np.linalg.norm(r.sides["local"].q[a["m"]] - a["q_r"], axis=1)
+        t, e = _thin(ts - r.t0_unix_s, err)
+        ax.plot(t, e, f.style(ri), lw=1, label=f.label(r, "|q_l − q_r|"))
+    ax.set_ylabel("rad")
+    ax.set_xlabel("time (s)")
+    ax.set_title("position error")
+    _legend(ax, 8)
+    f.save(fig, "error")
+
+
+def _fig_torques(f: _Figures) -> None:
+    fig, axes = f.plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for ri, r in enumerate(f.runs):
+        for k, s in enumerate(("local", "remote")):
+            ts_ = r.sides.get(s)
+            if ts_ is None:
+                continue
+            t, tau = _thin(ts_.t - r.t0_unix_s, ts_.tau)
+            for j in range(tau.shape[1]):
+                axes[k].plot(t, tau[:, j], f.style(ri), lw=1,
+                             label=f.label(r, f"τ_{s[0]}[{j}]"))
+    for k, s in enumerate(("local", "remote")):
+        axes[k].set_ylabel(f"τ_{s[0]} (N·m)")
+        _legend(axes[k], 7)
+    axes[1].set_xlabel("time (s)")
+    axes[0].set_title("torques of the law")
+    f.save(fig, "torques")
+
+
+def _fig_delay(f: _Figures) -> None:
+    """Per direction: the receiver's age of the newest packet and the proxy's drawn delay
+    (top), the receiver's Ṫ estimate and the ground truth (bottom)."""
+    fig, axes = f.plt.subplots(2, 2, figsize=(10, 5.5), sharex=True)
+    for ri, r in enumerate(f.runs):
+        ls = f.style(ri)
+        for c, (direction, dst) in enumerate((("remote_to_local", "local"),
+                                              ("local_to_remote", "remote"))):
+            rx = r.sides.get(dst)
+            if rx is not None:
+                t, d, td = _thin(rx.t - r.t0_unix_s, rx.delay, rx.tdot)
+                axes[0, c].plot(t, d * 1e3, ls, lw=0.8,
+                                label=f.label(r, f"{dst}: age of newest packet"))
+                axes[1, c].plot(t, td, ls, lw=0.8, label=f.label(r, f"{dst}: Ṫ estimate"))
+            pk = r.proxy.get(direction)
+            if pk is not None and pk["arrival"].size:
+                t, d = _thin(pk["arrival"] - r.t0_unix_s, pk["delay"])
+                axes[0, c].plot(t, d * 1e3, ls, lw=0.8, color="k",
+                                label=f.label(r, "proxy: drawn delay"))
+            truth = _tdot_truth(r, direction)
+            if truth is not None:
+                axes[1, c].plot(truth[0] - r.t0_unix_s, truth[1], ls, lw=0.8, color="k",
+                                label=f.label(r, "ground truth"))
+            axes[0, c].set_title(direction.replace("_", " "))
+    for c in range(2):
+        axes[0, c].set_ylabel("delay (ms)")
+        axes[1, c].set_ylabel("Ṫ")
+        axes[1, c].set_xlabel("time (s)")
+        for k in range(2):
+            _legend(axes[k, c], 7)
+    f.save(fig, "delay")
+
+
+def _fig_energy(f: _Figures) -> None:
+    fig, ax = f.plt.subplots(figsize=(8, 3.5))
+    for ri, r in enumerate(f.runs):
+        re_ = _run_energy(r)
+        if re_ is None:
+            continue
+        ts, en = re_
+        t, v1, v2, tot = _thin(ts - r.t0_unix_s, en["V1"], en["V2_without_kappa"],
+                               en[SHOWN_SUM_KEY])
+        ls = f.style(ri)
+        ax.plot(t, v1, ls, lw=1, color="C0", label=f.label(r, "V₁ kinetic"))
+        ax.plot(t, v2, ls, lw=1, color="C1", label=f.label(r, f"{SHOWN_V2} = E_h + β E_e"))
+        if en["E"] is not None:
+            ax.plot(t, _thin(en["E"])[0], ls, lw=1, color="C2",
+                    label=f.label(r, "E(t) channel"))
+        ax.plot(t, tot, ls, lw=1.2, color="k", label=f.label(r, SHOWN_SUM))
+    ax.set_ylabel("J")
+    ax.set_xlabel("time (s)")
+    ax.set_title(f"energy terms (3), (5), (25); {SHOWN_NOTE}", fontsize=9)
+    _legend(ax, 7)
+    f.save(fig, "energy")
+
+
 def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, Path]:
     """Write the figures and metrics.json into ``out``; returns name → path."""
     import matplotlib
@@ -360,125 +501,15 @@ def write_report(runs: list[Run], out: Path, progress: Any = None) -> dict[str, 
     from teleopnet.argtypes import make_output_dir
 
     make_output_dir(str(out), "--out")
-    styles = ["-", "--", ":", "-."]
-    multi = len(runs) > 1
-    written: dict[str, Path] = {}
-
-    def label(run: Run, what: str) -> str:
-        return f"{run.name}: {what}" if multi else what
-
-    def save(fig: Any, name: str) -> None:
-        fig.tight_layout()
-        p = out / f"{name}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        written[name] = p
-        if progress is not None:
-            progress()
-
-    n = max(sd.q.shape[1] for r in runs for sd in r.sides.values())
-    # positions
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 + 1.6 * n), sharex=True, squeeze=False)
-    for ri, r in enumerate(runs):
-        for s, sd in r.sides.items():
-            t, q = _thin(sd.t - r.t0_unix_s, sd.q)
-            for j in range(sd.q.shape[1]):
-                axes[j, 0].plot(t, q[:, j], styles[ri % 4], lw=1,
-                                color="C0" if s == "local" else "C1",
-                                label=label(r, f"q_{s[0]}") if j == 0 else None)
-    for j in range(n):
-        axes[j, 0].set_ylabel(f"q[{j}] (rad)")
-    _legend(axes[0, 0], 8)
-    axes[-1, 0].set_xlabel("time (s)")
-    axes[0, 0].set_title("joint positions: local vs remote")
-    save(fig, "positions")
-    # error
-    fig, ax = plt.subplots(figsize=(8, 3))
-    for ri, r in enumerate(runs):
-        al = _aligned(r)
-        if al is None:
-            continue
-        ts, a = al
-        err = np.linalg.norm(r.sides["local"].q[a["m"]] - a["q_r"], axis=1)
-        t, e = _thin(ts - r.t0_unix_s, err)
-        ax.plot(t, e, styles[ri % 4], lw=1, label=label(r, "|q_l − q_r|"))
-    ax.set_ylabel("rad")
-    ax.set_xlabel("time (s)")
-    ax.set_title("position error")
-    _legend(ax, 8)
-    save(fig, "error")
-    # torques
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    for ri, r in enumerate(runs):
-        for k, s in enumerate(("local", "remote")):
-            ts_ = r.sides.get(s)
-            if ts_ is None:
-                continue
-            t, tau = _thin(ts_.t - r.t0_unix_s, ts_.tau)
-            for j in range(tau.shape[1]):
-                axes[k].plot(t, tau[:, j], styles[ri % 4], lw=1,
-                             label=label(r, f"τ_{s[0]}[{j}]"))
-    for k, s in enumerate(("local", "remote")):
-        axes[k].set_ylabel(f"τ_{s[0]} (N·m)")
-        _legend(axes[k], 7)
-    axes[1].set_xlabel("time (s)")
-    axes[0].set_title("torques of the law")
-    save(fig, "torques")
-    # delay and Ṫ
-    fig, axes = plt.subplots(2, 2, figsize=(10, 5.5), sharex=True)
-    for ri, r in enumerate(runs):
-        for c, (direction, dst) in enumerate((("remote_to_local", "local"),
-                                              ("local_to_remote", "remote"))):
-            rx = r.sides.get(dst)
-            if rx is not None:
-                t, d, td = _thin(rx.t - r.t0_unix_s, rx.delay, rx.tdot)
-                axes[0, c].plot(t, d * 1e3, styles[ri % 4], lw=0.8,
-                                label=label(r, f"{dst}: age of newest packet"))
-                axes[1, c].plot(t, td, styles[ri % 4], lw=0.8,
-                                label=label(r, f"{dst}: Ṫ estimate"))
-            pk = r.proxy.get(direction)
-            if pk is not None and pk["arrival"].size:
-                t, d = _thin(pk["arrival"] - r.t0_unix_s, pk["delay"])
-                axes[0, c].plot(t, d * 1e3, styles[ri % 4], lw=0.8, color="k",
-                                label=label(r, "proxy: drawn delay"))
-            truth = _tdot_truth(r, direction)
-            if truth is not None:
-                axes[1, c].plot(truth[0] - r.t0_unix_s, truth[1], styles[ri % 4], lw=0.8,
-                                color="k", label=label(r, "ground truth"))
-            axes[0, c].set_title(direction.replace("_", " "))
-    for c in range(2):
-        axes[0, c].set_ylabel("delay (ms)")
-        axes[1, c].set_ylabel("Ṫ")
-        axes[1, c].set_xlabel("time (s)")
-        for k in range(2):
-            _legend(axes[k, c], 7)
-    save(fig, "delay")
-    # energy
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    for ri, r in enumerate(runs):
-        re_ = _run_energy(r)
-        if re_ is None:
-            continue
-        ts, en = re_
-        t, v1, v2, tot = _thin(ts - r.t0_unix_s, en["V1"], en["V2_without_kappa"],
-                               en[SHOWN_SUM_KEY])
-        ls = styles[ri % 4]
-        ax.plot(t, v1, ls, lw=1, color="C0", label=label(r, "V₁ kinetic"))
-        ax.plot(t, v2, ls, lw=1, color="C1", label=label(r, f"{SHOWN_V2} = E_h + β E_e"))
-        if en["E"] is not None:
-            ax.plot(t, _thin(en["E"])[0], ls, lw=1, color="C2", label=label(r, "E(t) channel"))
-        ax.plot(t, tot, ls, lw=1.2, color="k", label=label(r, SHOWN_SUM))
-    ax.set_ylabel("J")
-    ax.set_xlabel("time (s)")
-    ax.set_title(f"energy terms (3), (5), (25); {SHOWN_NOTE}", fontsize=9)
-    _legend(ax, 7)
-    save(fig, "energy")
+    figs = _Figures(runs, out, plt, progress)
+    for draw in (_fig_positions, _fig_error, _fig_torques, _fig_delay, _fig_energy):
+        draw(figs)
     metrics = {r.name: compute_metrics(r) for r in runs}
     mpath = out / "metrics.json"
     doc: Any = next(iter(metrics.values())) if len(metrics) == 1 else {"runs": metrics}
     mpath.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-    written["metrics"] = mpath
-    return written
+    figs.written["metrics"] = mpath
+    return figs.written
 
 
 # -- command line ---------------------------------------------------------------------------

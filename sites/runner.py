@@ -63,6 +63,7 @@ from teleopnet.argtypes import (
     wait_seconds,
 )
 from teleopnet.errors import ConfigError, TeleopError
+from teleopnet.plant.flags import add_plant_arguments
 from teleopnet.process import StopFlag, add_safety_arguments, add_zenoh_arguments, emit_summary
 from teleopnet.rt_site import build_site
 
@@ -113,6 +114,7 @@ def build_parser(side: str) -> OneLineParser:
                    help="decimated telemetry on teleop/<session>/<side>/telemetry for teleop "
                         "dash (default: 40; 0: off)")
     add_safety_arguments(p)
+    add_plant_arguments(p)
     return p
 
 
@@ -283,6 +285,7 @@ class _Entities:
     alive: Any = None  # transport.Liveliness: this site's token, the peer's watched
     tap: Any = None  # teleopnet.telemetry.LoopTap (telemetry, --record)
     oplink: Any = None  # the operator's set-points and feedback (local site, operator hand)
+    plant: Any = None  # teleopnet.plant.external.PlantLink (--plant external)
     fifo_note: str | None = None  # why SCHED_FIFO was not applied
     wait_note: str | None = None  # --wait-peer ran out
     wall0: float = field(default_factory=time.monotonic)  # reset when the loop starts
@@ -301,6 +304,8 @@ class _Entities:
             self.guard.close()
         if self.link is not None:
             self.link.close()
+        if self.plant is not None:
+            self.plant.close()
         transport.close_quietly(self.zs)
 
 
@@ -370,7 +375,11 @@ def _build(side: str, args: argparse.Namespace) -> _SiteRun:
     dt = sc.dt_s
     phase = args.phase_offset_s if args.phase_offset_s is not None else (
         0.0 if side == "local" else dt / 2)
-    clock = RtClock(sc.rate_hz, phase_offset_s=phase)
+    clock: Any = RtClock(sc.rate_hz, phase_offset_s=phase)
+    if args.plant == "external":  # the plant's states drive the ticks (teleopnet.plant)
+        from teleopnet.plant.external import external_site
+
+        clock = external_site(site, session_name, side, auth, args)
     cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
     n_ticks = round(args.duration * sc.rate_hz) if args.duration else None
     dec = Decoder(session=session_name, expect_side=peer, fields=site.receives, n=site.n,
@@ -412,6 +421,10 @@ def _declare(r: _SiteRun, args: argparse.Namespace, ents: _Entities, stop: StopF
     assert link.pub is not None and link.sub is not None
     ents.alive = transport.Liveliness(zs, session_name, side, watch=peer, nonce=r.nonce,
                                       epoch=PROCESS_EPOCH, site=ents.me)
+    if args.plant == "external":
+        from teleopnet.plant.external import attach
+
+        ents.plant = attach(zs, session_name, side, r.clock, r.site.arm)
     guard.arm()  # from now on a newer site of this side displaces this one
     if args.wait_peer > 0:
         _wait_for_peer(r, args.wait_peer, ents, stop)
@@ -527,6 +540,10 @@ def _loop(r: _SiteRun, ents: _Entities, stop: StopFlag) -> _LoopEnd:
     try_recv = ents.link.sub.try_recv
     decode = dec.decode
     tick = site.tick
+    if ents.plant is not None:  # the plant's state in front of each tick
+        from teleopnet.plant.external import plant_tick
+
+        tick = plant_tick(site, clock, site.arm, tick)
     send = _sender(r, ents)
     every = r.log_every
     vmax2 = DIVERGED_SPEED_RAD_S**2
@@ -650,6 +667,8 @@ def _summary(r: _SiteRun, args: argparse.Namespace, ents: _Entities, stop: StopF
     }
     if ents.oplink is not None:
         summary["operator"] = ents.oplink.summary()
+    if ents.plant is not None:
+        summary["plant"] = r.clock.plant_summary()
     if ents.tap is not None and ents.tap.telemetry is not None:
         summary["telemetry"] = ents.tap.telemetry.summary()
     summary["coupled"] = dec.stats.accepted > 0  # False: the peer never reached us

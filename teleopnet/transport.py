@@ -42,6 +42,10 @@ Operator messages (``teleopnet.operator.messages``) use ``teleop/<session>/opera
 (operators → the local site) and ``teleop/<session>/operator/feedback`` (the local site →
 operators), with :data:`OPERATOR_QOS`: express, ``Priority.INTERACTIVE_HIGH``, dropped rather
 than queued, best effort.
+
+An external arm (``teleopnet.plant``) uses ``teleop/<session>/<side>/plant/state`` (the plant →
+its site) and ``teleop/<session>/<side>/plant/command`` (the site → its plant), with
+:data:`CONTROL_QOS`.
 """
 
 from __future__ import annotations
@@ -84,6 +88,8 @@ __all__ = [
     "open_session",
     "out_key",
     "peer_of",
+    "plant_command_key",
+    "plant_state_key",
     "setpoint_key",
     "telemetry_key",
     "zenoh_config",
@@ -167,6 +173,16 @@ def setpoint_key(session: str) -> str:
 def feedback_key(session: str) -> str:
     """Where the local site publishes what the operator's hand feels."""
     return f"teleop/{check_session_name(session)}/operator/feedback"
+
+
+def plant_state_key(session: str, side: str) -> str:
+    """Where the plant of ``side``'s arm publishes the arm's state (``teleopnet.plant``)."""
+    return f"teleop/{check_session_name(session)}/{side}/plant/state"
+
+
+def plant_command_key(session: str, side: str) -> str:
+    """Where ``side``'s site publishes its commands for its plant (``teleopnet.plant``)."""
+    return f"teleop/{check_session_name(session)}/{side}/plant/command"
 
 
 def nonce_key(session: str, side: str, epoch: int | None = None, nonce: bytes | None = None

@@ -1,0 +1,201 @@
+"""``teleop-plant``: the arm of one side as an external plant, simulated by MuJoCo.
+
+It loads the side's arm as its site does (``--scenario``, ``--arm``: ``planar2``, ``sample6``
+or a URDF; the scenario's initial position) into MuJoCo (``teleopnet.plant.mujoco_arm``: the
+same ``M`` and ``g``, RK4 at the period), prints ``READY plant <side> <session>``, publishes
+its first state and then, on the absolute schedule of ``teleopnet.rt_clock.RtClock``
+(``--rate-hz``, default the scenario's), each tick:
+
+1. drains the command subscriber (keep-latest ring; each command validated, counted by reason
+   when refused, ``teleopnet.plant.messages``) and keeps the newest;
+2. computes the torque (``teleopnet.plant.command``): the newest command's impedance or effort,
+   or its hold — damping with gravity compensated — before the first command and when none
+   arrived for ``--hold-timeout-s``;
+3. steps MuJoCo one period with that torque held;
+4. publishes the new state on ``teleop/<session>/<side>/plant/state``.
+
+A command answers a state (its ``ref``): the state it was computed from is the one this tick
+steps from when it arrived within the period (command age 0 ticks), so the plant's step is the
+in-process arm's step with the same torque. ``--gravity-compensated``: the plant adds ``g(q)``
+itself (as a Franka does; MuJoCo alone does not) and says so in its states.
+
+SIGINT/SIGTERM stop it; it prints one JSON summary line (``--summary-json``): ticks, commands
+accepted and refused by reason, command age (in plant ticks), holds, the loop's jitter. Exit
+status 0, 1 on a fault, 2 on a bad flag (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from teleopnet.argtypes import OneLineParser, nonneg_float, positive_float, rate_hz, run_seconds
+from teleopnet.errors import TeleopError
+from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary
+
+PROG = "teleop-plant"
+
+
+def build_parser() -> OneLineParser:
+    p = OneLineParser(prog=PROG, description=(
+        "One side's arm as an external plant simulated by MuJoCo: publishes the arm's state "
+        "every tick and applies the site's newest command (teleop-local/teleop-remote "
+        "--plant external)."))
+    p.add_argument("--side", choices=("local", "remote"), default="remote",
+                   help="whose arm this is (default: remote)")
+    p.add_argument("--scenario", default="push-release",
+                   help="shipped scenario name or .toml path: the arm and its initial position "
+                        "(default: push-release)")
+    p.add_argument("--arm", help="the arm: planar2, sample6 or a .urdf path (default: the "
+                                 "scenario's)")
+    p.add_argument("--rate-hz", type=rate_hz, help="plant rate (default: the scenario's)")
+    add_zenoh_arguments(p)
+    p.add_argument("--key-file", metavar="FILE",
+                   help="pre-shared key: sign the states, refuse unsigned or forged commands "
+                        "(the sites' file)")
+    p.add_argument("--gravity-compensated", action="store_true",
+                   help="the plant compensates gravity itself (commands exclude g(q))")
+    p.add_argument("--hold-timeout-s", type=positive_float, default=0.05, metavar="S",
+                   help="hold (damp to rest) when no command arrived for S seconds "
+                        "(default: 0.05)")
+    p.add_argument("--hold-damping", type=nonneg_float, default=2.0, metavar="B",
+                   help="damping of the hold, N·m·s/rad (default: 2)")
+    p.add_argument("--duration", type=run_seconds, metavar="S",
+                   help="run this many seconds, then exit (default: until SIGINT/SIGTERM)")
+    p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary there")
+    return p
+
+
+@dataclass
+class _Plant:
+    """What the loop runs, built from the flags before any Zenoh entity exists."""
+
+    args: argparse.Namespace
+    core: Any  # teleopnet.plant.core.PlantCore
+    clock: Any  # teleopnet.rt_clock.RtClock
+    n_ticks: int | None
+
+
+def _build(args: argparse.Namespace) -> _Plant:
+    from teleopnet import transport
+    from teleopnet.auth import Authenticator
+    from teleopnet.envelope import PROCESS_EPOCH
+    from teleopnet.errors import ConfigError
+    from teleopnet.lockstep import initial_positions
+    from teleopnet.plant.core import PlantCore
+    from teleopnet.rt_clock import RtClock, set_timer_slack
+    from teleopnet.rt_site import build_site
+
+    try:
+        from teleopnet.plant.mujoco_arm import MujocoArm
+    except ImportError as e:
+        raise ConfigError(f"MuJoCo is not installed ({e.name}): pip install "
+                          "'teleopnet[plant]'") from None
+    session = transport.check_session_name(args.session)
+    auth = Authenticator.from_file(args.key_file) if args.key_file else None
+    sc, _, site = build_site(args.side, args.scenario, None, args.arm, args.rate_hz)
+    q_l, q_r = initial_positions(sc, site.n)
+    sim = MujocoArm(site.arm, sc.dt_s, gravity_compensated=args.gravity_compensated)
+    sim.set_state(q_l if args.side == "local" else q_r, np.zeros(site.n))
+    set_timer_slack(1)
+    core = PlantCore(sim, session, args.side, PROCESS_EPOCH, auth=auth,
+                     hold_ticks=max(1, round(args.hold_timeout_s * sc.rate_hz)),
+                     hold_damping=args.hold_damping)
+    n_ticks = round(args.duration * sc.rate_hz) if args.duration else None
+    return _Plant(args, core, RtClock(sc.rate_hz), n_ticks)
+
+
+def _loop(p: _Plant, sub: Any, put: Any, stop: StopFlag) -> None:
+    """The plant's ticks (module doc, steps 1–4) until a stop or the duration."""
+    core, clock, n_ticks = p.core, p.clock, p.n_ticks
+    samples: list[bytes] = []
+    reported: set[str] = set()
+    put(core.state())
+    clock.start()
+    k = 0
+    while not stop.set and (n_ticks is None or k < n_ticks):
+        clock.wait()
+        samples.clear()
+        s = sub.try_recv()
+        while s is not None:
+            samples.append(s.payload.to_bytes())
+            s = sub.try_recv()
+        put(core.tick(samples))
+        k += 1
+        if len(core.first_refusal) > len(reported):  # a new reason: say it once
+            for reason, line in core.first_refusal.items():
+                if reason not in reported:
+                    reported.add(reason)
+                    print(f"{PROG}: refused a command ({reason}): {line}", file=sys.stderr)
+
+
+def _summary(p: _Plant, stop: StopFlag, wall: float, cpu: float, fault: str | None
+             ) -> dict[str, Any]:
+    core = p.core
+    st = core.dec.stats.as_dict()
+    return {"prog": PROG, "side": core.side, "session": core.session, "arm": core.sim.name,
+            "rate_hz": 1.0 / core.sim.dt_s, "integrator": "RK4",
+            "gravity_compensated": core.sim.gravity_compensated, "wall_s": wall,
+            "cpu_percent": cpu, **p.clock.summary(), "states_sent": core.seq + 1,
+            "commands_accepted": st["accepted"], "commands_rejected": st["rejected"],
+            "commands_rejected_by_reason": st["rejected_by_reason"],
+            "site_restarts": st["peer_restarts"], **core.age_summary(), "holds": core.holds,
+            "status": core.status, "final_q": core.sim.q.tolist(),
+            "authenticated": core.auth is not None, "stop_signal": stop.signal, "fault": fault}
+
+
+def _run(args: argparse.Namespace, stop: StopFlag) -> int:
+    from teleopnet import transport
+
+    p = _build(args)
+    zs = transport.open_session(transport.zenoh_config(args.listen, args.connect,
+                                                       args.zenoh_config))
+    pub = sub = None
+    fault: str | None = None
+    wall0, ru0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF)
+    try:
+        import zenoh
+
+        session, side = p.core.session, p.core.side
+        pub = zs.declare_publisher(transport.plant_state_key(session, side),
+                                   **transport.CONTROL_QOS)
+        sub = zs.declare_subscriber(transport.plant_command_key(session, side),
+                                    zenoh.handlers.RingChannel(64))
+        print(f"READY plant {side} {session}", flush=True)
+        wall0, ru0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF)
+        _loop(p, sub, pub.put, stop)
+    except TeleopError as e:
+        fault = str(e)
+    finally:
+        wall = max(time.monotonic() - wall0, 1e-9)
+        ru1 = resource.getrusage(resource.RUSAGE_SELF)
+        transport.close_quietly(sub, pub, zs)
+    cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall * 100.0
+    if fault:
+        print(f"{PROG}: error: {fault}", file=sys.stderr)
+    if not emit_summary(PROG, _summary(p, stop, wall, cpu, fault), args.summary_json):
+        return 1
+    return 1 if fault else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``teleop-plant``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    stop = StopFlag()
+    stop.install()
+    try:
+        return _run(args, stop)
+    except TeleopError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -173,6 +173,7 @@ BAD_FLAG = {
     "teleop-netem": (["--delay-ms", "-5"], "teleop-netem"),
     "teleop-dash": (["--refresh-hz", "x"], "teleop-dash"),
     "teleop-view": (["--port", "x"], "teleop-view"),
+    "teleop-ros2": (["--poll-hz", "-1"], "teleop-ros2"),
     "teleop-plant": (["--hold-timeout-s", "-1"], "teleop-plant"),
 }
 

@@ -1,0 +1,281 @@
+"""``teleop-ros2``: the sites of one session seen from ROS 2, through rmw_zenoh's conventions.
+
+One ROS 2 node (``--node-name``, default ``teleop_bridge``, in ``--namespace``, default
+``/teleop``, on ``ROS_DOMAIN_ID`` or ``--domain-id``), on one Zenoh session that reaches both the
+teleoperation peers (``--connect``/``--listen``) and the ROS 2 router (``--router``, default
+``tcp/localhost:7447``, where ``rmw_zenohd`` listens):
+
+=============================  ======  ==========================  ==========================
+topic (in the namespace)       dir.    type                        from / to
+=============================  ======  ==========================  ==========================
+``local/joint_states``         pub     ``sensor_msgs/JointState``  the local site's telemetry
+``remote/joint_states``        pub     ``sensor_msgs/JointState``  the remote site's telemetry
+``operator/wrench``            pub     ``geometry_msgs/WrenchStamped``  the operator feedback
+``operator/joint_setpoint``    sub     ``sensor_msgs/JointState``  joint-mode set-points
+``operator/pose_setpoint``     sub     ``geometry_msgs/PoseStamped``  Cartesian set-points
+=============================  ======  ==========================  ==========================
+
+Why the arms' state comes from the telemetry and not from the operator feedback: the telemetry
+is published by *both* sites, always, and carries the three fields of a JointState — ``q`` (rad),
+``dq`` (rad/s) and ``tau``, the joint torque the control law applies (N·m: a ros2_control robot's
+commanded effort) — at ``--telemetry-hz`` (40 Hz by default: what ``ros2 topic echo``, RViz and a
+recorder need). The feedback exists only at a local site with ``[human] profile = "operator"``
+and its torque is the hand's coupling torque τ_h alone, not the joint effort; it is the source of
+the felt force (``force``, N, at the end effector in the arm model's world frame, the protocol's
+field unchanged), published as a WrenchStamped with zero torque.
+
+Set-points: the newest accepted ROS 2 message of each poll (``--poll-hz``) becomes one operator
+set-point (``teleopnet.operator.messages``, engaged, signed with ``--key-file``); a rejected one
+is counted by reason (``teleopnet.ros2.inbound``) and never forwarded. A ROS 2 driver lets go by
+stopping: the local site's stale bound (0.2 s) releases the hand. On exit the bridge sends one
+let-go set-point.
+
+Nothing here touches the sites' 1 kHz path: the bridge is a process of its own that reads what
+the sites already publish for watchers and publishes set-points as any operator does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from teleopnet import transport
+from teleopnet.argtypes import OneLineParser, positive_float, run_seconds
+from teleopnet.errors import TeleopError
+from teleopnet.operator.messages import Setpoint, decode_feedback, encode_setpoint
+from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary
+from teleopnet.ros2 import messages, names
+from teleopnet.ros2.inbound import Inbound
+from teleopnet.ros2.node import Node, Publisher
+
+__all__ = ["DEFAULT_ROUTER", "build_parser", "main"]
+
+PROG = "teleop-ros2"
+DEFAULT_ROUTER = "tcp/localhost:7447"
+SIDES = ("local", "remote")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = OneLineParser(prog=PROG, description="Show the sites of a session to ROS 2 (rmw_zenoh): "
+                      "joint states, felt force, set-points from ROS 2.")
+    add_zenoh_arguments(p)
+    p.add_argument("--router", default=DEFAULT_ROUTER, metavar="ENDPOINT",
+                   help=f"the ROS 2 Zenoh router to connect to (default {DEFAULT_ROUTER}: "
+                        "rmw_zenohd's); 'none' for no router")
+    p.add_argument("--namespace", default="/teleop", help="ROS namespace of the topics "
+                   "(default /teleop)")
+    p.add_argument("--node-name", default="teleop_bridge", help="ROS node name")
+    p.add_argument("--domain-id", default=None, help="ROS domain id (default: ROS_DOMAIN_ID, "
+                   "else 0)")
+    p.add_argument("--scenario", default="operate", help="the sites' scenario: the arms' "
+                   "joint names (default operate)")
+    p.add_argument("--arm", help="the arm of both sites instead (planar2, sample6, a .urdf)")
+    p.add_argument("--frame-id", default="world", help="frame of the arm model's world: "
+                   "PoseStamped set-points must be in it; the wrench is given in it")
+    p.add_argument("--key-file", metavar="FILE", help="the sites' key: sign the set-points "
+                   "and verify the feedback")
+    p.add_argument("--poll-hz", type=positive_float, default=200.0, metavar="HZ",
+                   help="how often the bridge drains what arrived (default 200)")
+    p.add_argument("--duration", type=run_seconds, default=None, metavar="S",
+                   help="stop after S seconds (default: run until Ctrl-C)")
+    p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary here")
+    return p
+
+
+def _joint_names(args: argparse.Namespace) -> dict[str, tuple[str, ...]]:
+    from teleopnet.arm import Arm
+    from teleopnet.scenario import load_scenario
+
+    if args.arm:
+        specs = {s: args.arm for s in SIDES}
+    else:
+        sc = load_scenario(args.scenario)
+        specs = {"local": sc.arm_local, "remote": sc.arm_remote}
+    return {s: tuple(list(Arm.load(spec).model.names)[1:]) for s, spec in specs.items()}
+
+
+@dataclass
+class Counts:
+    """What the bridge did, for the exit summary."""
+
+    published: dict[str, int] = field(default_factory=dict)
+    telemetry_rejected: int = 0
+    feedback_rejected: int = 0
+    setpoints_forwarded: int = 0
+    put_errors: int = 0
+
+
+class Bridge:
+    """The node, the teleop subscriptions and publishers, and one :meth:`poll` step."""
+
+    def __init__(self, zs: zenoh.Session, args: argparse.Namespace, session: str,
+                 joints: dict[str, tuple[str, ...]], domain: int) -> None:
+        self.session = session
+        self.joints = joints
+        self.frame_id = args.frame_id
+        self.auth: Any = None
+        if args.key_file:
+            from teleopnet.auth import Authenticator
+
+            self.auth = Authenticator.from_file(args.key_file)
+        self.counts = Counts()
+        self.inbound = Inbound(joints["local"], args.frame_id)
+        self.epoch, self.seq = time.time_ns(), 0
+        self.forwarded_any = False
+        self.node = Node(zs, args.node_name, args.namespace, domain)
+        self.js: dict[str, Publisher] = {s: self.node.publisher(f"{s}/joint_states",
+                                                                messages.JOINT_STATE)
+                                         for s in SIDES}
+        self.wrench = self.node.publisher("operator/wrench", messages.WRENCH_STAMPED)
+        self.ros_in = [self.node.subscription("operator/joint_setpoint", messages.JOINT_STATE),
+                       self.node.subscription("operator/pose_setpoint", messages.POSE_STAMPED)]
+        ring = zenoh.handlers.RingChannel
+        self.tel = {s: zs.declare_subscriber(transport.telemetry_key(session, s), ring(2))
+                    for s in SIDES}
+        self.fb = zs.declare_subscriber(transport.feedback_key(session), ring(2))
+        self.sp = zs.declare_publisher(transport.setpoint_key(session), **transport.OPERATOR_QOS)
+
+    def poll(self) -> None:
+        for side, sub in self.tel.items():
+            s = _newest(sub)
+            if s is not None:
+                self._joint_state(side, s.payload.to_bytes())
+        s = _newest(self.fb)
+        if s is not None:
+            self._wrench(s.payload.to_bytes())
+        newest = None
+        for rs in self.ros_in:
+            for sample in rs.drain():
+                newest = self.inbound.accept(rs, sample) or newest
+        if newest is not None:
+            self._setpoint(newest[0], newest[1], True)
+
+    def _joint_state(self, side: str, data: bytes) -> None:
+        names_ = self.joints[side]
+        try:
+            tel = json.loads(data)
+            q, dq, tau = tel["q"], tel["dq"], tel["tau"]
+            stamp = round(float(tel["wall_unix_s"]) * 1e9)
+            if not all(len(v) == len(names_) for v in (q, dq, tau)):
+                raise ValueError("dimension")
+            cdr = messages.joint_state(stamp, names_, q, dq, tau)
+        except (ValueError, KeyError, TypeError):
+            self.counts.telemetry_rejected += 1
+            return
+        self._put(self.js[side], cdr, f"{side}/joint_states")
+
+    def _wrench(self, data: bytes) -> None:
+        try:
+            fb = decode_feedback(data, self.session, self.auth)
+        except TeleopError:
+            self.counts.feedback_rejected += 1
+            return
+        self._put(self.wrench, messages.wrench_stamped(time.time_ns(), self.frame_id, fb.force),
+                  "operator/wrench")
+
+    def _put(self, pub: Publisher, cdr: bytes, name: str) -> None:
+        try:
+            pub.put(cdr)
+        except zenoh.ZError:
+            self.counts.put_errors += 1
+            return
+        self.counts.published[name] = self.counts.published.get(name, 0) + 1
+
+    def _setpoint(self, mode: str, target: tuple[float, ...], engaged: bool) -> None:
+        sp = Setpoint(mode, target, engaged, self.seq, time.monotonic(), self.epoch)
+        self.seq += 1
+        try:
+            self.sp.put(encode_setpoint(sp, self.session, self.auth))
+        except zenoh.ZError:
+            self.counts.put_errors += 1
+            return
+        if engaged:
+            self.counts.setpoints_forwarded += 1
+            self.forwarded_any = True
+
+    def close(self) -> None:
+        if self.forwarded_any:  # let go, as any operator does when it stops
+            self._setpoint("joint", (), False)
+        transport.close_quietly(*self.tel.values(), self.fb, self.sp)
+        self.node.close()
+
+    def summary(self) -> dict[str, Any]:
+        c, inb = self.counts, self.inbound
+        return {"published": dict(c.published), "telemetry_rejected": c.telemetry_rejected,
+                "feedback_rejected": c.feedback_rejected, "put_errors": c.put_errors,
+                "setpoints_accepted": inb.accepted, "setpoints_forwarded": c.setpoints_forwarded,
+                "setpoints_rejected": sum(inb.rejected.values()),
+                "setpoints_rejected_by_reason": dict(inb.rejected)}
+
+
+def _newest(sub: Any) -> Any:
+    s = last = sub.try_recv()
+    while s is not None:
+        last = s
+        s = sub.try_recv()
+    return last
+
+
+def _config(args: argparse.Namespace) -> Any:
+    connect = list(args.connect)
+    if args.router != "none":
+        connect.append(transport.check_endpoint(args.router, "--router"))
+    return transport.zenoh_config(args.listen, connect, args.zenoh_config)
+
+
+def _run(args: argparse.Namespace, stop: StopFlag) -> int:
+    session = transport.check_session_name(args.session)
+    domain = names.domain_id(args.domain_id)
+    ns = names.namespace(args.namespace)
+    joints = _joint_names(args)
+    messages.store()  # the ros2 extra is there (one-line error otherwise)
+    cfg = _config(args)
+    zs = transport.open_session(cfg)
+    bridge: Bridge | None = None
+    wall0, ru0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF)
+    try:
+        bridge = Bridge(zs, args, session, joints, domain)
+        print(f"READY ros2 {session} domain {domain} namespace {ns}", flush=True)
+        period = 1.0 / args.poll_hz
+        t_end = None if args.duration is None else time.monotonic() + args.duration
+        while not stop.set and (t_end is None or time.monotonic() < t_end):
+            bridge.poll()
+            time.sleep(period)
+    except zenoh.ZError as e:
+        raise transport.TransportError(f"cannot declare the bridge's keys: {e}") from None
+    finally:
+        wall = max(time.monotonic() - wall0, 1e-9)
+        ru1 = resource.getrusage(resource.RUSAGE_SELF)
+        if bridge is not None:
+            bridge.close()
+        transport.close_quietly(zs)
+    cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall * 100.0
+    summary = {"side": "ros2", "session": session, "domain_id": domain, "namespace": ns,
+               "node": args.node_name, "router": args.router, "wall_s": wall,
+               "cpu_percent": cpu, "stop_signal": stop.signal,
+               **(bridge.summary() if bridge is not None else {})}
+    return 0 if emit_summary(PROG, summary, args.summary_json) else 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    stop = StopFlag()
+    stop.install()
+    try:
+        return _run(args, stop)
+    except TeleopError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+

@@ -199,7 +199,7 @@ def _make_tap(side: str, session_name: str, zs: Any, site: Any, law: Any, sc: An
 
 
 def _make_operator_link(prog: str, session_name: str, zs: Any, site: Any, auth: Any,
-                        clock: Any) -> Any:
+                        clock: Any, nonce: bytes | None) -> Any:
     """The set-point subscriber and feedback thread (``teleopnet.operator.link``) when the
     local site's hand is the operator (``[human] profile = "operator"``), else None."""
     from teleopnet.operator.hand import OperatorHand
@@ -208,7 +208,8 @@ def _make_operator_link(prog: str, session_name: str, zs: Any, site: Any, auth: 
     if not isinstance(site.human, OperatorHand):
         return None
     sys.setswitchinterval(1e-4)  # as for the telemetry thread
-    link = OperatorLink(zs, session_name, site, site.human, auth=auth, prog=prog, clock=clock)
+    link = OperatorLink(zs, session_name, site, site.human, auth=auth, prog=prog, clock=clock,
+                        nonce=nonce)
     link.start()
     return link
 
@@ -434,7 +435,7 @@ def _declare(r: _SiteRun, args: argparse.Namespace, ents: _Entities, stop: StopF
         try_sched_fifo(max(1, args.fifo_priority - 1))
     ents.tap = _make_tap(side, session_name, zs, r.site, r.law, r.sc, r.clock, r.dec,
                          r.record_path, args.telemetry_hz)
-    ents.oplink = _make_operator_link(prog, session_name, zs, r.site, r.auth, r.clock)
+    ents.oplink = _make_operator_link(prog, session_name, zs, r.site, r.auth, r.clock, r.nonce)
     if args.sched_fifo:
         ents.fifo_note = try_sched_fifo(args.fifo_priority)
         if ents.fifo_note:

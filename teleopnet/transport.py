@@ -71,6 +71,8 @@ __all__ = [
     "CONTROL_QOS",
     "OPERATOR_QOS",
     "Liveliness",
+    "NonceFollower",
+    "NonceWatch",
     "SideGuard",
     "SiteConflict",
     "SiteId",
@@ -485,6 +487,62 @@ class SideGuard:
         self.sub = None
 
 
+class NonceFollower:
+    """The receiver nonce of a site's newest live run, from its nonce tokens
+    (``nonce_key(session, side, epoch, nonce)``): ``nonce`` is that of the live token with the
+    highest epoch (a killed run's token may linger until its lease ends); when none is live the
+    last one is kept; :data:`~teleopnet.auth.NO_NONCE` before any. ``seen``: runs announced."""
+
+    def __init__(self) -> None:
+        from teleopnet.auth import NO_NONCE
+
+        self.nonce: bytes = NO_NONCE
+        self.seen = 0
+        self._live: dict[int, bytes] = {}  # live tokens: epoch → nonce
+
+    def on_sample(self, sample: Any) -> None:
+        """(Zenoh thread) a nonce token appeared or went."""
+        try:
+            *_, ep_text, hex_text = str(sample.key_expr).split("/")
+            ep, nonce = int(ep_text), bytes.fromhex(hex_text)
+        except ValueError:
+            return  # not one of ours
+        if sample.kind == zenoh.SampleKind.PUT:
+            if len(nonce) != len(self.nonce):
+                return
+            if ep not in self._live:
+                self.seen += 1
+            self._live[ep] = nonce
+        else:
+            self._live.pop(ep, None)
+        if self._live:
+            self.nonce = self._live[max(self._live)]
+
+
+class NonceWatch:
+    """An operator's view of the local site's receiver nonce, which it signs its set-points
+    over (``teleopnet.operator.messages.encode_setpoint``): a liveliness subscriber (with
+    history) to ``teleop/<session>/<side>/nonce/*/*``; ``nonce`` is read when a set-point is
+    encoded. Close it with :meth:`close`."""
+
+    def __init__(self, session: zenoh.Session, name: str, side: str = "local") -> None:
+        self._follower = NonceFollower()
+        try:
+            self.sub: Any = session.liveliness().declare_subscriber(
+                nonce_key(name, side), self._follower.on_sample, history=True)
+        except zenoh.ZError as e:
+            raise TransportError(f"cannot follow the {side} site's nonce tokens: {_zerr(e)}"
+                                 ) from None
+
+    @property
+    def nonce(self) -> bytes:
+        return self._follower.nonce
+
+    def close(self) -> None:
+        close_quietly(self.sub)
+        self.sub = None
+
+
 class Liveliness:
     """This process's liveliness token at ``alive_key(session, side, site)`` (``site``: by
     default this process, started now) and, with ``watch``, a subscriber (with history) to the
@@ -523,7 +581,7 @@ class Liveliness:
         self.nonce_sub: Any = None
         self.peer_nonce: bytes = NO_NONCE  #: the peer's current receiver nonce (read by send)
         self.peer_nonces_seen = 0  #: nonce announcements of the peer (one per run)
-        self._peer_nonces: dict[int, bytes] = {}  # live tokens: epoch → nonce
+        self._follower = NonceFollower()
         try:
             self.token = session.liveliness().declare_token(self.key)
             if nonce is not None:
@@ -542,21 +600,9 @@ class Liveliness:
 
     def _on_nonce(self, sample: Any) -> None:
         """(Zenoh thread) a peer nonce token appeared or went."""
-        try:
-            *_, ep_text, hex_text = str(sample.key_expr).split("/")
-            ep, nonce = int(ep_text), bytes.fromhex(hex_text)
-        except ValueError:
-            return  # not one of ours
-        if sample.kind == zenoh.SampleKind.PUT:
-            if len(nonce) != len(self.peer_nonce):
-                return
-            if ep not in self._peer_nonces:
-                self.peer_nonces_seen += 1
-            self._peer_nonces[ep] = nonce
-        else:
-            self._peer_nonces.pop(ep, None)
-        if self._peer_nonces:  # the newest live run; when none is live, keep the last one
-            self.peer_nonce = self._peer_nonces[max(self._peer_nonces)]
+        self._follower.on_sample(sample)
+        self.peer_nonce = self._follower.nonce  # one attribute, read by the loop's send
+        self.peer_nonces_seen = self._follower.seen
 
     def poll_gone(self, t_s: float) -> bool:
         """Drain the peer-token events (``t_s``: the caller's clock); True once, when the token

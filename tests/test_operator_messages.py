@@ -238,6 +238,21 @@ def test_signed_decoder_rejects_unsigned_forged_and_mismatched() -> None:
     assert reason(good, _fresh(dec)) == "replay"
 
 
+def test_a_site_with_its_nonce_takes_only_set_points_signed_over_it() -> None:
+    """A set-point signed over another nonce (16 zero bytes, or a recording of an operator made
+    for the site's previous run) is ``stale_nonce``; over the site's own it is accepted; a
+    decoder without a nonce (the unsigned and the nonce-less paths) takes any."""
+    auth = Authenticator(KEY)
+    mine, old = bytes(range(1, 17)), bytes(range(2, 18))
+    assert reason(encode_setpoint(sp(1), SES, auth),
+                  SetpointDecoder(SES, N, auth, nonce=mine)) == "stale_nonce"
+    assert reason(encode_setpoint(sp(2), SES, auth, old),
+                  SetpointDecoder(SES, N, auth, nonce=mine)) == "stale_nonce"
+    dec = SetpointDecoder(SES, N, auth, nonce=mine)
+    assert dec.decode(encode_setpoint(sp(3), SES, auth, mine)) == sp(3)
+    assert SetpointDecoder(SES, N, auth).decode(encode_setpoint(sp(1), SES, auth, old)) == sp(1)
+
+
 def test_signed_feedback_checked() -> None:
     auth = Authenticator(KEY)
     fb = Feedback("joint", False, False, (0.0, 0.0), (0.0,) * 3, (0.0, 0.0), (0.0, 0.0),

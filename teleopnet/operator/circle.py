@@ -19,7 +19,7 @@ import zenoh
 
 from teleopnet import transport
 from teleopnet.argtypes import OneLineParser, positive_float
-from teleopnet.auth import Authenticator
+from teleopnet.auth import NO_NONCE, Authenticator
 from teleopnet.errors import TeleopError
 from teleopnet.operator.messages import (
     Feedback,
@@ -62,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
                 rejected.add(e.reason)
                 print(f"{p.prog}: feedback rejected ({e.reason}): {e}", file=sys.stderr)
 
+    # signed set-points go over the local site's receiver nonce (its liveliness token)
+    watch = transport.NonceWatch(zs, a.session) if auth is not None else None
     sub = zs.declare_subscriber(transport.feedback_key(a.session), on_feedback)
     pub = zs.declare_publisher(transport.setpoint_key(a.session), **transport.OPERATOR_QOS)
     epoch, seq = time.time_ns(), 0
@@ -69,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     def send(target: tuple[float, ...], engaged: bool) -> None:
         nonlocal seq
         sp = Setpoint("cartesian", target, engaged, seq, time.monotonic(), epoch)
-        pub.put(encode_setpoint(sp, a.session, auth))
+        pub.put(encode_setpoint(sp, a.session, auth,
+                                NO_NONCE if watch is None else watch.nonce))
         seq += 1
 
     try:
@@ -103,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for _ in range(3):
             send((), False)  # let go
+        if watch is not None:
+            watch.close()
         transport.close_quietly(sub, pub, zs)
     return 0
 

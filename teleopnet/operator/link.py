@@ -65,7 +65,8 @@ class OperatorLink:
 
     def __init__(self, zs: zenoh.Session, session: str, site: Site, hand: OperatorHand, *,
                  auth: Authenticator | None = None, prog: str = "teleop-local",
-                 feedback_hz: float = FEEDBACK_HZ, clock: LoopClock | None = None) -> None:
+                 feedback_hz: float = FEEDBACK_HZ, clock: LoopClock | None = None,
+                 nonce: bytes | None = None) -> None:
         self.session = session
         self.site = site
         self.hand = hand
@@ -73,7 +74,8 @@ class OperatorLink:
         self.prog = prog
         self.setpoint_key = setpoint_key(session)
         self.feedback_key = feedback_key(session)
-        self.dec = SetpointDecoder(session, hand.n, auth)
+        # signed set-points must be signed over this run's receiver nonce (``nonce``)
+        self.dec = SetpointDecoder(session, hand.n, auth, nonce=nonce)
         self.feedback_hz = feedback_hz
         # the thread's wakes in the loop's idle gap (``teleopnet.loop_gap``; the site's clock)
         self.gap = LoopGap(clock, 1.0 / feedback_hz)

@@ -67,9 +67,13 @@ starts the window over.
 
 Signed messages (``--key-file``): the trailer of site packets (``teleopnet.auth``,
 ``teleopnet.envelope``): ``map || nonce (16 B) || epoch (8 B) || seq (8 B) || HMAC-SHA256 tag
-(32 B)``, the nonce all zeros (``teleopnet.auth.NO_NONCE``: an operator message is signed for any
-receiver, and accepted over any nonce); the tag is checked before msgpack reads a byte
-(``unsigned`` / ``bad_tag``), and the map's ``ep``/``seq`` must equal the signed ones
+(32 B)``. A set-point is signed over the local site's receiver nonce (its liveliness token
+``teleop/<session>/local/nonce/<epoch>/<hex>``, followed by ``teleopnet.transport.NonceWatch``):
+the site refuses one over another nonce (``stale_nonce``: a recording of an operator made
+before the site's run started), so an operator's first set-points, before it has seen the
+token, are refused. Feedback is signed over 16 zero bytes (``teleopnet.auth.NO_NONCE``: many
+operators read it). The tag is checked before msgpack reads a byte (``unsigned`` /
+``bad_tag``), and the map's ``ep``/``seq`` must equal the signed ones
 (``auth_mismatch``). With a key, an unsigned or forged set-point is counted and never applied.
 The ``kind`` field keeps a signed feedback (or site packet) from passing for a set-point.
 """
@@ -82,6 +86,7 @@ from typing import TYPE_CHECKING, Any
 import msgspec
 
 from teleopnet import envelope, schemas
+from teleopnet.auth import NO_NONCE
 from teleopnet.envelope import LATE, REPLAY_WINDOW, Stream, WireStats
 from teleopnet.errors import WireError
 from teleopnet.schemas import MAX_DOF, FeedbackMessage, SetpointMessage
@@ -119,7 +124,7 @@ REASONS = (
     # stream checks (SetpointDecoder)
     "replay", "late", "old_seq", "old_epoch",
     # signed messages
-    "unsigned", "bad_tag", "auth_mismatch",
+    "unsigned", "bad_tag", "stale_nonce", "auth_mismatch",
 )
 
 
@@ -164,16 +169,19 @@ def _floats(v: Any) -> list[float]:
     return [float(x) for x in v]
 
 
-def _pack(obj: dict[str, Any], epoch: int, seq: int, auth: Authenticator | None) -> bytes:
-    return envelope.seal(schemas.ENCODER.encode(obj), auth, epoch, seq)
+def _pack(obj: dict[str, Any], epoch: int, seq: int, auth: Authenticator | None,
+          nonce: bytes = NO_NONCE) -> bytes:
+    return envelope.seal(schemas.ENCODER.encode(obj), auth, epoch, seq, nonce)
 
 
-def encode_setpoint(sp: Setpoint, session: str, auth: Authenticator | None = None) -> bytes:
-    """The bytes of ``sp`` (signed with ``auth`` when given)."""
+def encode_setpoint(sp: Setpoint, session: str, auth: Authenticator | None = None,
+                    nonce: bytes = NO_NONCE) -> bytes:
+    """The bytes of ``sp`` (signed with ``auth`` when given, over the local site's receiver
+    ``nonce``: ``teleopnet.transport.NonceWatch`` follows it)."""
     return _pack({"v": OPERATOR_VERSION, "ses": session, "kind": "setpoint", "ep": sp.epoch,
                   "seq": sp.seq, "t": float(sp.t_s), "mode": sp.mode,
                   "target": _floats(sp.target), "engaged": bool(sp.engaged)},
-                 sp.epoch, sp.seq, auth)
+                 sp.epoch, sp.seq, auth, nonce)
 
 
 def encode_feedback(fb: Feedback, session: str, auth: Authenticator | None = None) -> bytes:
@@ -310,13 +318,16 @@ class SetpointDecoder:
     policy of its own — a set-point older than the newest accepted is ``late`` (the newer one
     is in use) — and :attr:`stats` (``accepted``, ``rejected_by_reason``)."""
 
-    __slots__ = ("auth", "n", "new_epoch", "session", "stats", "stream", "window")
+    __slots__ = ("auth", "n", "new_epoch", "nonce", "session", "stats", "stream", "window")
 
     def __init__(self, session: str, n: int, auth: Authenticator | None = None,
-                 window: int = REPLAY_WINDOW) -> None:
+                 window: int = REPLAY_WINDOW, nonce: bytes | None = None) -> None:
         self.session = session
         self.n = n
         self.auth = auth
+        #: the local site's receiver nonce: a signed set-point over another is ``stale_nonce``
+        #: (a recording of an operator of an earlier run of this site); None accepts any
+        self.nonce = nonce
         self.window = window
         self.stats = WireStats()
         self.new_epoch = False  #: the last accepted set-point opened a newer epoch
@@ -343,7 +354,8 @@ class SetpointDecoder:
     def _decode(self, data: Any) -> Setpoint:
         b = _check_size(data)
         if self.auth is not None:  # the tag before msgpack reads a byte
-            body, t_ep, t_seq = envelope.open_signed(b, self.auth, None, OperatorMessageError)
+            body, t_ep, t_seq = envelope.open_signed(b, self.auth, self.nonce,
+                                                     OperatorMessageError)
             self._check_stream(t_ep, t_seq)
             sp = _setpoint(body, self.session, self.n)
             envelope.check_signed_header(sp.epoch, sp.seq, t_ep, t_seq, OperatorMessageError)

@@ -49,6 +49,7 @@ import zenoh
 
 from teleopnet import transport
 from teleopnet.argtypes import OneLineParser, positive_float, run_seconds
+from teleopnet.auth import NO_NONCE
 from teleopnet.errors import TeleopError
 from teleopnet.operator.messages import Setpoint, decode_feedback, encode_setpoint
 from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary
@@ -142,6 +143,8 @@ class Bridge:
                     for s in SIDES}
         self.fb = zs.declare_subscriber(transport.feedback_key(session), ring(2))
         self.sp = zs.declare_publisher(transport.setpoint_key(session), **transport.OPERATOR_QOS)
+        # signed set-points go over the local site's receiver nonce (its liveliness token)
+        self.watch = transport.NonceWatch(zs, session) if self.auth is not None else None
 
     def poll(self) -> None:
         for side, sub in self.tel.items():
@@ -193,7 +196,8 @@ class Bridge:
         sp = Setpoint(mode, target, engaged, self.seq, time.monotonic(), self.epoch)
         self.seq += 1
         try:
-            self.sp.put(encode_setpoint(sp, self.session, self.auth))
+            nonce = NO_NONCE if self.watch is None else self.watch.nonce
+            self.sp.put(encode_setpoint(sp, self.session, self.auth, nonce))
         except zenoh.ZError:
             self.counts.put_errors += 1
             return
@@ -204,6 +208,8 @@ class Bridge:
     def close(self) -> None:
         if self.forwarded_any:  # let go, as any operator does when it stops
             self._setpoint("joint", (), False)
+        if self.watch is not None:
+            self.watch.close()
         transport.close_quietly(*self.tel.values(), self.fb, self.sp)
         self.node.close()
 

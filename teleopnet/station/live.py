@@ -369,7 +369,7 @@ class _Stop:
 def run_live(args: argparse.Namespace) -> int:
     from teleopnet import transport
     from teleopnet.arm import Arm
-    from teleopnet.auth import Authenticator
+    from teleopnet.auth import NO_NONCE, Authenticator
     from teleopnet.dash import Dashboard
     from teleopnet.operator.messages import encode_setpoint
     from teleopnet.scenario import load_scenario
@@ -394,6 +394,7 @@ def run_live(args: argparse.Namespace) -> int:
     station: LiveStation | None = None
     sp: SetpointPublisher | None = None
     pub: Any = None
+    watch: Any = None  # the local site's receiver nonce (signed set-points go over it)
     try:
         # the panels first (status, operate, plots, each with its waiting note): the page may
         # be opened while the scene is drawn and the Zenoh session opens (seconds on a loaded
@@ -408,7 +409,10 @@ def run_live(args: argparse.Namespace) -> int:
                 if pub is not None:
                     pub.put(data)
 
-            sp = SetpointPublisher(put, lambda s: encode_setpoint(s, name, auth), arm.nq,
+            def encode(s: Any) -> bytes:
+                return encode_setpoint(s, name, auth, NO_NONCE if watch is None else watch.nonce)
+
+            sp = SetpointPublisher(put, encode, arm.nq,
                                    args.setpoint_hz)
             controls = OperateControls(server, sp, joint_ranges(arm), handle_scale=None)
         plots = live_plots(server)
@@ -418,6 +422,8 @@ def run_live(args: argparse.Namespace) -> int:
         zs = transport.open_session(cfg)
         feed = LiveFeed(zs, name, auth)
         if sp is not None:
+            if auth is not None:
+                watch = transport.NonceWatch(zs, name)
             pub = zs.declare_publisher(transport.setpoint_key(name), **transport.OPERATOR_QOS)
             sp.start()
         station = LiveStation(server, scene, feed, Dashboard(name, args.lost_after), controls,
@@ -435,6 +441,8 @@ def run_live(args: argparse.Namespace) -> int:
             station.stop()
         if feed is not None:
             feed.close()
+        if watch is not None:
+            watch.close()
         transport.close_quietly(pub, zs)
         stop_server(server)
     return 0

@@ -85,6 +85,7 @@ def _run(scenario: str, tmp: Path) -> Run:
 
     sub = hub.zs.declare_subscriber(transport.feedback_key(session), on_feedback)
     pub = hub.zs.declare_publisher(transport.setpoint_key(session), **transport.OPERATOR_QOS)
+    watch = transport.NonceWatch(hub.zs, session)  # signed set-points: over the local's nonce
     marks: dict[str, float] = {}
     circle_out = ""
     try:
@@ -98,6 +99,9 @@ def _run(scenario: str, tmp: Path) -> Run:
         while not got and time.monotonic() < t_end:  # the local's feedback: it runs
             time.sleep(0.02)
         assert got, "no feedback from the local site within 30 s"
+        t_end = time.monotonic() + 10
+        while watch.nonce == bytes(16) and time.monotonic() < t_end:
+            time.sleep(0.02)
         if scenario == "operate":  # the example driver first (its epoch is older than ours)
             out = subprocess.run(
                 [sys.executable, "-m", "teleopnet.operator.circle", "--session", session,
@@ -113,14 +117,14 @@ def _run(scenario: str, tmp: Path) -> Run:
             k = 0
             while time.monotonic() - t0 < dur:
                 pub.put(encode_setpoint(Setpoint(mode, target, True, seq, time.monotonic(),
-                                                 epoch), session, auth))
+                                                 epoch), session, auth, watch.nonce))
                 seq += 1
                 k += 1
                 time.sleep(max(0.0, t0 + k / RATE_HZ - time.monotonic()))
         marks["release"] = time.monotonic()
         for _ in range(3):
             pub.put(encode_setpoint(Setpoint("joint", (), False, seq, time.monotonic(), epoch),
-                                    session, auth))
+                                    session, auth, watch.nonce))
             seq += 1
         rogue = 0
         while time.monotonic() - marks["release"] < ROGUE_S:  # unsigned, newer epoch
@@ -134,6 +138,7 @@ def _run(scenario: str, tmp: Path) -> Run:
     finally:
         codes = procs.stop()
         left = procs.leftovers()
+        watch.close()
         transport.close_quietly(sub, pub)
         hub.close()
     assert not left, f"process groups left running after stop: {left}"

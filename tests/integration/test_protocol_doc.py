@@ -204,12 +204,12 @@ def test_worked_examples_follow_from_the_page() -> None:
     c = constants()
     ex = c["example"]
     signer = Signer((ex["key"] + "\n").encode(), c)
-    zero = bytes.fromhex(c["signing"]["operator_nonce"])
+    site_nonce = bytes.fromhex(ex["site_nonce"])  # the set-point's: the local site's nonce
     body = setpoint_body(c, "demo", ex["epoch"], 7, 12.5, "joint", (0.5, -0.25), True)
     assert body.hex() == fenced("text setpoint-body").strip()
-    signed = signer.sign(body, ex["epoch"], 7, zero)
+    signed = signer.sign(body, ex["epoch"], 7, site_nonce)
     assert signed[len(body):].hex() == fenced("text setpoint-trailer").strip()
-    assert signer.verify(signed) == (body, zero, ex["epoch"], 7)
+    assert signer.verify(signed) == (body, site_nonce, ex["epoch"], 7)
     p = {"q": [0.1, 0.2], "dq": [0.0, -0.5]}
     values = {"v": c["versions"]["wire"], "ses": "demo", "side": "local", "ep": ex["epoch"],
               "seq": 42, "t": 0.042, "p": p}
@@ -236,7 +236,8 @@ def test_prose_states_the_constants() -> None:
                    f"at most **{lim['max_map_len']}** entries",
                    f"**sliding window of {lim['replay_window']}**",
                    f"{sig['nonce_bytes']} random bytes", "**not hex-decoded**",
-                   f"signed over **{len(bytes.fromhex(sig['operator_nonce']))} zero bytes**",
+                   f"signed over **{len(bytes.fromhex(sig['feedback_nonce']))} zero bytes**",
+                   "Set-points** are signed over the *local* site's nonce",
                    f"at least {sig['key_min_bytes']} bytes must remain",
                    f"at most {sig['key_file_max_bytes']} bytes",
                    "BE64(x)` is `x` as an unsigned 64-bit big-endian integer"):
@@ -332,17 +333,22 @@ class Driver:
     def __init__(self, sn: Sniffer, key_bytes: bytes) -> None:
         self.sn, self.c = sn, sn.c
         self.good = Signer(key_bytes, self.c)
-        self.zero = bytes.fromhex(self.c["signing"]["operator_nonce"])
+        self.zero = bytes.fromhex(self.c["signing"]["feedback_nonce"])
         self.epoch = time.time_ns()
         self.seq = 0
         self.last = b""
 
+    def site_nonce(self) -> bytes:
+        """The local site's receiver nonce, from its nonce token (the page's key template)."""
+        return bytes.fromhex(_tokens(self.sn, "nonce")["local"]["hex"])
+
     def put(self, target: tuple[float, ...], engaged: bool, signer: Signer | None = None,
-            epoch: int | None = None) -> None:
+            epoch: int | None = None, nonce: bytes | None = None) -> None:
         ep = self.epoch if epoch is None else epoch
         body = setpoint_body(self.c, self.sn.session, ep, self.seq, time.monotonic(), "joint",
                              target, engaged)
-        self.last = (signer or self.good).sign(body, ep, self.seq, self.zero)
+        over = self.site_nonce() if nonce is None else nonce
+        self.last = (signer or self.good).sign(body, ep, self.seq, over)
         self.sn.pub.put(self.last)
         self.seq += 1
 
@@ -402,6 +408,9 @@ def _run_driver(sn: Sniffer, key_bytes: bytes) -> dict[str, Any]:
     for name, (mutant, _) in mutants.items():  # wrong details first: never applied
         mark(name)
         sent[name] = _pace(lambda k, m=mutant: drv.put(TARGET, True, m), 0.4)
+    name = "signed over 16 zero bytes, not the local site's nonce"
+    mark(name)
+    sent[name] = _pace(lambda k: drv.put(TARGET, True, nonce=drv.zero), 0.4)
     mark("good")
     sent["good"] = _pace(lambda k: drv.put(TARGET, True), 2.5)
     mark("replay")
@@ -418,7 +427,8 @@ def _run_driver(sn: Sniffer, key_bytes: bytes) -> dict[str, Any]:
     time.sleep(0.5)
     mark("end")
     return {"marks": marks, "wall": wall, "sent": sent,
-            "mutants": {name: why for name, (_, why) in mutants.items()}}
+            "mutants": {**{n: why for n, (_, why) in mutants.items()},
+                        name: ("stale_nonce",)}}
 
 
 @pytest.mark.integration
@@ -443,6 +453,7 @@ def test_driver_and_readers_written_from_the_page(tmp_path: Path) -> None:
         procs.start("proxy", "netem.proxy", common)
         procs.start("local", "sites.local", [*common, "--wait-peer", "15"])
         _wait(lambda: bool(sn.feedback), 30, "the local site's feedback")
+        _wait(lambda: "local" in _tokens(sn, "nonce"), 10, "the local site's nonce token")
         run = _run_driver(sn, key_bytes)
     finally:
         codes = procs.stop()
@@ -471,7 +482,7 @@ def _check_driver(sn: Sniffer, key_bytes: bytes, run: dict[str, Any], local: Any
     assert set(by) <= {*(w for ws in want for w in ws), "replay", "late", "old_epoch"}, by
     assert 1 <= by.get("replay", 0) <= 3 and 1 <= by.get("old_epoch", 0) <= 3, by
     assert 0.8 * (sent["good"] + 3) <= op["setpoints_accepted"] <= sent["good"] + 3, op
-    zero = bytes.fromhex(sn.c["signing"]["operator_nonce"])
+    zero = bytes.fromhex(sn.c["signing"]["feedback_nonce"])
     for m in run["mutants"]:  # while a mutant published, the hand never took hold
         nxt = list(marks)[list(marks).index(m) + 1]
         fbs = _feedback(sn, signer, marks[m], marks[nxt])

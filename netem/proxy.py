@@ -45,9 +45,9 @@ from typing import Any
 import numpy as np
 
 from netem.channel import Direction, DirectionSpec
-from teleopnet.errors import ConfigError, TeleopError
+from teleopnet.errors import ConfigError
 from teleopnet.netem_cli import build_parser, direction_specs
-from teleopnet.process import StopFlag, emit_summary
+from teleopnet.process import StopFlag, emit_summary, run_main
 from teleopnet.rt_clock import Histogram, set_timer_slack, try_sched_fifo
 from teleopnet.wire import WireError, peek_header
 
@@ -291,14 +291,8 @@ def _start_telemetry(args: argparse.Namespace, zs: Any, name: str, proxy: Proxy,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    stop = StopFlag()
-    stop.install()
-    try:
-        return _run(args, stop)
-    except TeleopError as e:
-        print(f"teleop-netem: error: {e}", file=sys.stderr)
-        return 2
+    """Entry point of ``teleop-netem``; returns the exit status."""
+    return run_main("teleop-netem", build_parser(), _run, argv)
 
 
 def _run(args: argparse.Namespace, stop: StopFlag) -> int:

@@ -38,7 +38,7 @@ import numpy as np
 
 from teleopnet.argtypes import OneLineParser, nonneg_float, positive_float, rate_hz, run_seconds
 from teleopnet.errors import TeleopError
-from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary
+from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary, run_main
 
 PROG = "teleop-plant"
 
@@ -187,14 +187,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``teleop-plant``; returns the exit status."""
-    args = build_parser().parse_args(argv)
-    stop = StopFlag()
-    stop.install()
-    try:
-        return _run(args, stop)
-    except TeleopError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        return 2
+    return run_main(PROG, build_parser(), _run, argv)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ import socket
 import subprocess
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -27,7 +27,8 @@ from teleopnet.errors import TeleopError
 from teleopnet.site import WAVE_LOSSES
 
 __all__ = ["READY_TIMEOUT_S", "Proc", "StopFlag", "add_safety_arguments", "add_zenoh_arguments",
-           "connectable", "die_with_parent", "emit_summary", "free_tcp_port", "stop_all"]
+           "connectable", "die_with_parent", "emit_summary", "free_tcp_port", "run_main",
+           "stop_all"]
 
 READY_TIMEOUT_S = 30.0
 PR_SET_PDEATHSIG = 1
@@ -79,6 +80,22 @@ class StopFlag:
     def _handler(self, signum: int, frame: Any) -> None:
         self.set = True
         self.signal = signum
+
+
+def run_main(prog: str, parser: argparse.ArgumentParser,
+             run: Callable[[argparse.Namespace, StopFlag], int],
+             argv: Sequence[str] | None = None) -> int:
+    """A process's entry point: parse ``argv`` (a bad flag is argparse's one line, exit 2),
+    install the stop signals, ``run(args, stop)``; a :class:`~teleopnet.errors.TeleopError`
+    is one line on stderr and exit status 2."""
+    args = parser.parse_args(argv)
+    stop = StopFlag()
+    stop.install()
+    try:
+        return run(args, stop)
+    except TeleopError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
 
 
 def emit_summary(prog: str, summary: dict[str, Any], path: str | None) -> bool:

@@ -226,3 +226,67 @@ def rejection(data: Any, err: msgspec.ValidationError, schema: type, noun: str
             reason = "non_finite"
     doc = field_doc(schema, field)
     return reason, f"{noun} field {field!r}{value}: {what}" + (f" ({doc})" if doc else "")
+
+
+def short(x: Any) -> str:
+    """``repr(x)`` cut to 40 characters, for a one-line error."""
+    r = repr(x)
+    return r if len(r) <= 40 else r[:37] + "..."
+
+
+class Family:
+    """One family of versioned messages that share a key set ``v``, ``ses``, ``kind`` (the
+    operator messages, the plant messages): its error class, version and the words of its
+    errors. :meth:`parse` is the one way a message of the family is decoded: msgspec against
+    its schema, then the version and the session; a message msgspec refuses is reported by
+    :meth:`rejected` (the version first, then the kind, whatever else is wrong, then the first
+    field msgspec found wrong, with its documented bound)."""
+
+    def __init__(self, error: type[Exception], version: int, name: str, peer: str) -> None:
+        self.error = error  #: a ``WireError`` subclass: ``error(reason, message)``
+        self.version = version
+        self.name = name  #: e.g. "operator message"
+        self.peer = peer  #: who to update on a version mismatch, e.g. "the operator"
+
+    def version_error(self, v: Any) -> Exception:
+        if type(v) is not int:
+            return self.error("type", f"version 'v' is a {type(v).__name__}, not an int")
+        return self.error("version", f"{self.name} version {v}, this build speaks "
+                                     f"{self.version}: update {self.peer} or teleopnet")
+
+    def rejected(self, data: bytes, err: msgspec.ValidationError, schema: type, noun: str,
+                 kind: str) -> Exception:
+        try:
+            probe = PROBE.decode(data)
+        except Exception:
+            probe = None
+        if probe is not None:
+            if probe.v is msgspec.UNSET:
+                return self.error("keys", "message has no version 'v'")
+            if type(probe.v) is not int or probe.v != self.version:
+                return self.version_error(probe.v)
+            k = probe.kind
+            if k is not msgspec.UNSET and type(k) is not str:
+                return self.error("type", f"'kind' is a {type(k).__name__}, not a str")
+            if k is not msgspec.UNSET and k != kind:
+                return self.error("kind", f"message of kind {short(k)}, expected {kind!r}")
+        return self.error(*rejection(data, err, schema, noun))
+
+    def parse(self, data: bytes, schema: type, noun: str, kind: str, session: str) -> Any:
+        """``data`` decoded as ``schema`` (a message of kind ``kind``, called ``noun`` in
+        errors), of this family's version and of ``session``; ``self.error`` otherwise."""
+        try:
+            m = decoder(schema).decode(data)
+        except msgspec.ValidationError as e:
+            raise self.rejected(data, e, schema, noun, kind) from None
+        except msgspec.DecodeError as e:
+            msg = " ".join(str(e).split())[:120]
+            hint = "; a signed message without --key-file?" if "trailing" in msg else ""
+            raise self.error("not_msgpack", f"not a valid msgpack message ({msg}{hint})"
+                             ) from None
+        if m.v != self.version:
+            raise self.version_error(m.v)
+        if m.ses != session:
+            raise self.error("session", f"message of session {short(m.ses)}, expected "
+                                        f"{session!r}")
+        return m

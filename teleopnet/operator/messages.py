@@ -83,8 +83,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import msgspec
-
 from teleopnet import envelope, schemas
 from teleopnet.auth import NO_NONCE
 from teleopnet.envelope import LATE, REPLAY_WINDOW, Stream, WireStats
@@ -199,66 +197,25 @@ def encode_feedback(fb: Feedback, session: str, auth: Authenticator | None = Non
 _NOUNS: dict[type, str] = {SetpointMessage: "set-point", FeedbackMessage: "feedback"}
 
 
-def _short(x: Any) -> str:
-    r = repr(x)
-    return r if len(r) <= 40 else r[:37] + "..."
-
-
 def _check_size(data: Any) -> bytes:
     envelope.check_size(data, MAX_MESSAGE_BYTES, "message", OperatorMessageError)
     return bytes(data)
 
 
+#: the operator messages' decoding, version and errors (``teleopnet.schemas.Family``)
+_FAMILY = schemas.Family(OperatorMessageError, OPERATOR_VERSION, "operator message",
+                         "the operator")
+
+
 def _parse(data: bytes, schema: type, session: str) -> Any:
     """``data`` validated against ``schema`` (a :class:`SetpointMessage` or
     :class:`FeedbackMessage`), its version and session."""
-    try:
-        obj = schemas.decoder(schema).decode(data)
-    except msgspec.ValidationError as e:
-        raise _rejected(data, e, schema) from None
-    except msgspec.DecodeError as e:
-        msg = " ".join(str(e).split())[:120]
-        hint = "; a signed message without --key-file?" if "trailing" in msg else ""
-        raise OperatorMessageError("not_msgpack", f"not a valid msgpack message ({msg}{hint})"
-                                   ) from None
-    if obj.v != OPERATOR_VERSION:
-        raise _version_error(obj.v)
+    noun = _NOUNS[schema]
+    obj = _FAMILY.parse(data, schema, noun, noun.replace("-", ""), session)
     if type(obj.t) is not float:  # floats must be floats (``teleopnet.schemas.Float``)
         raise OperatorMessageError("type", f"sender time 't' is a {type(obj.t).__name__}, not a "
                                            "float")
-    if obj.ses != session:
-        raise OperatorMessageError("session", f"message of session {_short(obj.ses)}, expected "
-                                              f"{session!r}")
     return obj
-
-
-def _version_error(v: Any) -> OperatorMessageError:
-    if type(v) is not int:
-        return OperatorMessageError("type", f"version 'v' is a {type(v).__name__}, not an int")
-    return OperatorMessageError("version", f"operator message version {v}, this build speaks "
-                                           f"{OPERATOR_VERSION}: update the operator or teleopnet")
-
-
-def _rejected(data: bytes, err: msgspec.ValidationError, schema: type) -> OperatorMessageError:
-    """The version first, then the kind (a feedback is not a set-point), whatever else is
-    wrong; then the first field msgspec found wrong, with its bound."""
-    try:
-        probe = schemas.PROBE.decode(data)
-    except Exception:
-        probe = None
-    if probe is not None:
-        if probe.v is msgspec.UNSET:
-            return OperatorMessageError("keys", "message has no version 'v'")
-        if probe.v != OPERATOR_VERSION or type(probe.v) is not int:
-            return _version_error(probe.v)
-        kind = _NOUNS[schema].replace("-", "")
-        k = probe.kind
-        if k is not msgspec.UNSET and type(k) is not str:
-            return OperatorMessageError("type", f"'kind' is a {type(k).__name__}, not a str")
-        if k is not msgspec.UNSET and k != kind:
-            return OperatorMessageError("kind", f"message of kind {_short(k)}, expected "
-                                                f"{kind!r}")
-    return OperatorMessageError(*schemas.rejection(data, err, schema, _NOUNS[schema]))
 
 
 def _vector(vals: list[float], name: str, sizes: tuple[int, ...], what: str

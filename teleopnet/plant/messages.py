@@ -193,39 +193,20 @@ _NOUNS: dict[type, str] = {PlantStateMessage: "plant state",
 _VECTORS = frozenset({"q", "dq", "tau", "tau_ext", "q_d", "dq_d", "K", "B"})
 
 
-def _short(x: Any) -> str:
-    r = repr(x)
-    return r if len(r) <= 40 else r[:37] + "..."
+class _PlantFamily(schemas.Family):
+    """The plant messages' decoding (``teleopnet.schemas.Family``); a vector's only bound is
+    finiteness, so a vector that fails one is ``non_finite``."""
+
+    def rejected(self, data: bytes, err: msgspec.ValidationError, schema: type, noun: str,
+                 kind: str) -> Exception:
+        e = super().rejected(data, err, schema, noun, kind)
+        if getattr(e, "reason", None) == "range" and \
+                schemas.validation_reason(err)[1] in _VECTORS:
+            return PlantMessageError("non_finite", str(e))
+        return e
 
 
-def _rejected(data: bytes, err: msgspec.ValidationError, schema: type) -> PlantMessageError:
-    """The version first, then the kind, whatever else is wrong; then the first field msgspec
-    found wrong, with its documented bound."""
-    try:
-        probe = schemas.PROBE.decode(data)
-    except Exception:
-        probe = None
-    if probe is not None:
-        if probe.v is msgspec.UNSET:
-            return PlantMessageError("keys", "message has no version 'v'")
-        if type(probe.v) is not int or probe.v != PLANT_VERSION:
-            return _version_error(probe.v)
-        k = probe.kind
-        if k is not msgspec.UNSET and k != _KINDS[schema]:
-            return PlantMessageError("kind", f"message of kind {_short(k)}, expected "
-                                             f"{_KINDS[schema]!r}")
-    reason, message = schemas.rejection(data, err, schema, _NOUNS[schema])
-    field = schemas.validation_reason(err)[1]
-    if reason == "range" and field in _VECTORS:
-        reason = "non_finite"  # a vector's only bound is finiteness
-    return PlantMessageError(reason, message)
-
-
-def _version_error(v: Any) -> PlantMessageError:
-    if type(v) is not int:
-        return PlantMessageError("type", f"version 'v' is a {type(v).__name__}, not an int")
-    return PlantMessageError("version", f"plant message version {v}, this build speaks "
-                                        f"{PLANT_VERSION}: update the plant or teleopnet")
+_FAMILY = _PlantFamily(PlantMessageError, PLANT_VERSION, "plant message", "the plant")
 
 
 def _floats_only(m: Any, names: tuple[str, ...]) -> None:
@@ -334,20 +315,7 @@ class PlantDecoder:
 
     def _parse(self, data: bytes) -> Any:
         schema = self.schema
-        try:
-            m = schemas.decoder(schema).decode(data)
-        except msgspec.ValidationError as e:
-            raise _rejected(data, e, schema) from None
-        except msgspec.DecodeError as e:
-            msg = " ".join(str(e).split())[:120]
-            hint = "; a signed message without --key-file?" if "trailing" in msg else ""
-            raise PlantMessageError("not_msgpack", f"not a valid msgpack message ({msg}{hint})"
-                                    ) from None
-        if m.v != PLANT_VERSION:
-            raise _version_error(m.v)
-        if m.ses != self.session:
-            raise PlantMessageError("session", f"message of session {_short(m.ses)}, expected "
-                                               f"{self.session!r}")
+        m = _FAMILY.parse(data, schema, _NOUNS[schema], _KINDS[schema], self.session)
         if m.side != self.side:
             raise PlantMessageError("side", f"message of the {m.side} arm, expected the "
                                             f"{self.side}'s")

@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import json
 import resource
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -52,7 +51,7 @@ from teleopnet.argtypes import OneLineParser, positive_float, run_seconds
 from teleopnet.auth import NO_NONCE
 from teleopnet.errors import TeleopError
 from teleopnet.operator.messages import Setpoint, decode_feedback, encode_setpoint
-from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary
+from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary, run_main
 from teleopnet.ros2 import messages, names
 from teleopnet.ros2.inbound import Inbound
 from teleopnet.ros2.node import Node, Publisher
@@ -272,14 +271,8 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    stop = StopFlag()
-    stop.install()
-    try:
-        return _run(args, stop)
-    except TeleopError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        return 2
+    """Entry point of ``teleop-ros2``; returns the exit status."""
+    return run_main(PROG, build_parser(), _run, argv)
 
 
 if __name__ == "__main__":

@@ -185,9 +185,9 @@ def _print_summary(m: dict[str, Any]) -> None:
     t.add_column("metric")
     t.add_column("value", justify="right")
 
-    def fmt(v: Any, unit: str = "") -> str:
+    def fmt(v: Any, unit: str = "", none: str = "—") -> str:
         if v is None:
-            return "—"
+            return none
         if isinstance(v, float):
             return f"{v:.4g}{unit}"
         return str(v)
@@ -197,11 +197,11 @@ def _print_summary(m: dict[str, Any]) -> None:
         ("final position error |q_l − q_r| (last 1 s max)", fmt(m["final_position_error"], " rad")),
         ("RMS position error", fmt(m["rms_position_error"], " rad")),
         ("max |torque|", fmt(m["max_abs_torque"], " N·m")),
-        ("min channel energy E(t)", fmt(m["channel_energy_min"], " J")),
+        ("min channel energy E(t)", fmt(m["channel_energy_min"], " J", "n/a (no wave channel)")),
         ("max V(t) − V(0) (V₃ in, κ cancels)", fmt(m["lyapunov_increase_max"], " J")),
         (f"{SHOWN_SUM} at the end (κ, V₃ left out)",
          fmt((m.get("energy_final") or {}).get("V1_V2_E_without_kappa"), " J")),
-        ("Ṫ estimate RMS error", fmt(m["tdot_rms_error"])),
+        ("Ṫ estimate RMS error", fmt(m["tdot_rms_error"], "", "n/a (constant delay)")),
         ("gain conditions", ", ".join(f"{k}: {'ok' if v else 'VIOLATED'}"
                                       for k, v in m["gain_conditions"].items()) or "none needed"),
         ("diverged", m["diverged"] or "no"),

@@ -118,3 +118,14 @@ def test_sim_wave_loss_and_tdpa_flags_reach_both_sites() -> None:
     assert energy_min("--wave-loss", "energy-bounded", "--tdpa") >= -1e-9
     bad = teleop("sim", "--wave-loss", "repeat")
     assert bad.returncode == 2 and "invalid choice" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_sim_table_says_why_a_figure_is_missing() -> None:
+    """A law without waves has no channel energy and a constant delay no Ṫ error to score: the
+    table says so instead of a bare dash."""
+    out = teleop("sim", "--controller", "pd+d", "--scenario", "push-release", "--duration", "1")
+    assert out.returncode == 0, out.stderr
+    rows = {ln.split("│")[1].strip(): ln.split("│")[2].strip()
+            for ln in out.stdout.splitlines() if ln.count("│") >= 3}
+    assert rows["min channel energy E(t)"] == "n/a (no wave channel)", rows
+    assert rows["Ṫ estimate RMS error"] == "n/a (constant delay)", rows

@@ -259,6 +259,15 @@ class Stream:
             raise self.error("replay", f"seq {seq} was already received")
         return st
 
+    def check_newest(self, ep: int, seq: int) -> None:
+        """:meth:`check` for a stream where only the newest message counts (set-points, plant
+        messages): a number inside the window but older than the newest accepted is ``late``
+        (the newer one is in use) and is remembered, so a second copy is ``replay``."""
+        if self.check(ep, seq) == LATE:
+            window = self.window
+            window.mark(seq)
+            raise self.error("late", f"seq {seq} arrived after the newer {window.newest}")
+
     def commit(self, ep: int, seq: int) -> bool:
         """Record an accepted message; True when it opened a newer epoch than an earlier one
         (the sender restarted)."""

@@ -141,11 +141,6 @@ def encode(packet: Packet, session: str, side: str, epoch: int = PROCESS_EPOCH) 
 
 # -- decode ---------------------------------------------------------------------------------
 
-def _short(x: Any) -> str:
-    r = repr(x)
-    return r if len(r) <= 40 else r[:37] + "..."
-
-
 def _schema(data: Any, signed_ok: bool = False) -> SitePacket:
     """The packet's map, validated against :class:`~teleopnet.schemas.SitePacket` (and its
     version); ``signed_ok``: the map of a signed packet too (the proxy's view, without a key)."""
@@ -230,12 +225,12 @@ def decode_full(data: Any, *, session: str, expect_side: str, fields: Sequence[s
     obj = _schema(data)
     ses, side = obj.ses, obj.side
     if ses != session:
-        raise WireError("session", f"packet of session {_short(ses)}, expected {session!r}")
+        raise WireError("session", f"packet of session {schemas.short(ses)}, expected {session!r}")
     if side != expect_side:
         raise WireError("side", f"packet from side {side!r}, expected {expect_side!r}")
     p = obj.p
     if len(p) != len(fields) or any(f not in p for f in fields):
-        got = ", ".join(sorted(_short(k) for k in p)) or "nothing"
+        got = ", ".join(sorted(schemas.short(k) for k in p)) or "nothing"
         raise WireError("fields", f"payload has {got}; a {side} half of this controller sends "
                                   f"{', '.join(fields)}: run the same --controller on both sides")
     payload: dict[str, Vec] = {}

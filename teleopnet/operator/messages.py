@@ -85,7 +85,7 @@ from typing import TYPE_CHECKING, Any
 
 from teleopnet import envelope, schemas
 from teleopnet.auth import NO_NONCE
-from teleopnet.envelope import LATE, REPLAY_WINDOW, Stream, WireStats
+from teleopnet.envelope import REPLAY_WINDOW, Stream, WireStats
 from teleopnet.errors import WireError
 from teleopnet.schemas import MAX_DOF, FeedbackMessage, SetpointMessage
 
@@ -313,20 +313,13 @@ class SetpointDecoder:
         if self.auth is not None:  # the tag before msgpack reads a byte
             body, t_ep, t_seq = envelope.open_signed(b, self.auth, self.nonce,
                                                      OperatorMessageError)
-            self._check_stream(t_ep, t_seq)
+            self.stream.check_newest(t_ep, t_seq)
             sp = _setpoint(body, self.session, self.n)
             envelope.check_signed_header(sp.epoch, sp.seq, t_ep, t_seq, OperatorMessageError)
         else:
             sp = _setpoint(b, self.session, self.n)
-            self._check_stream(sp.epoch, sp.seq)
+            self.stream.check_newest(sp.epoch, sp.seq)
         if self.stream.commit(sp.epoch, sp.seq):
             self.new_epoch = True
             self.stats.restarts += 1
         return sp
-
-    def _check_stream(self, ep: int, seq: int) -> None:
-        if self.stream.check(ep, seq) == LATE:
-            window = self.stream.window
-            window.mark(seq)  # seen now: a second copy is a replay
-            raise OperatorMessageError("late", f"seq {seq} arrived after the newer "
-                                               f"{window.newest}")

@@ -43,7 +43,7 @@ import msgspec
 from msgspec import Meta
 
 from teleopnet import envelope, schemas
-from teleopnet.envelope import LATE, REPLAY_WINDOW, Stream, WireStats
+from teleopnet.envelope import REPLAY_WINDOW, Stream, WireStats
 from teleopnet.errors import WireError
 from teleopnet.schemas import MAX_DOF, Epoch, Float, SenderTime, Seq, Session, Version
 
@@ -302,12 +302,12 @@ class PlantDecoder:
         b = bytes(data)
         if self.auth is not None:  # the tag before msgpack reads a byte
             b, t_ep, t_seq = envelope.open_signed(b, self.auth, None, PlantMessageError)
-            self._check_stream(t_ep, t_seq)
+            self.stream.check_newest(t_ep, t_seq)
             m = self._parse(b)
             envelope.check_signed_header(m.ep, m.seq, t_ep, t_seq, PlantMessageError)
         else:
             m = self._parse(b)
-            self._check_stream(m.ep, m.seq)
+            self.stream.check_newest(m.ep, m.seq)
         if self.stream.commit(m.ep, m.seq):
             self.new_epoch = True
             self.stats.restarts += 1
@@ -325,10 +325,3 @@ class PlantDecoder:
             raise PlantMessageError("range", f"the plant runs at {1.0 / m.dt:g} Hz, this site "
                                              f"at {1.0 / dt:g} Hz: give both the same --rate-hz")
         return m
-
-    def _check_stream(self, ep: int, seq: int) -> None:
-        if self.stream.check(ep, seq) == LATE:
-            window = self.stream.window
-            window.mark(seq)  # seen now: a second copy is a replay
-            raise PlantMessageError("late", f"seq {seq} arrived after the newer "
-                                            f"{window.newest}")

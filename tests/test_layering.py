@@ -5,7 +5,10 @@
   :data:`NETEM_MODELS` (library code still living in ``netem/``, see there);
 - ``sites`` and ``netem`` never import each other (their shared plumbing is
   ``teleopnet.process``);
-- no module imports a ``_private`` name of another module of the project.
+- no module imports a ``_private`` name of another module of the project;
+- no import inside a function dodges a cycle: a function-level import of a module that (through
+  module-level imports) imports this one is reported. Function-level imports that remain keep a
+  command's start cheap (``teleop --help`` does not load Pinocchio, MuJoCo or Dask).
 """
 
 from __future__ import annotations
@@ -51,6 +54,79 @@ def _imports(name: str, path: Path) -> list[tuple[int, str, list[str]]]:
                 mod = ".".join(base + ([mod] if mod else []))
             out.append((node.lineno, mod, [a.name for a in node.names]))
     return out
+
+
+def _imports_split(name: str, path: Path) -> tuple[list[str], list[tuple[int, str]]]:
+    """(modules imported at module level, (line, module) imported inside a function)."""
+    is_pkg = path.name == "__init__.py"
+    tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+    inner: set[int] = set()
+    for fn in ast.walk(tree):
+        if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            inner |= {id(n) for n in ast.walk(fn) if isinstance(n, (ast.Import, ast.ImportFrom))}
+    top: list[str] = []
+    lazy: list[tuple[int, str]] = []
+    for node in ast.walk(tree):
+        mods: list[str] = []
+        if not isinstance(node, (ast.Import, ast.ImportFrom)):
+            continue
+        if isinstance(node, ast.Import):
+            mods = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module != "__future__":
+            mod = node.module or ""
+            if node.level:
+                base = name.split(".")
+                base = base[:len(base) - node.level + (1 if is_pkg else 0)]
+                mod = ".".join(base + ([mod] if mod else []))
+            mods = [mod] + [f"{mod}.{a.name}" for a in node.names]
+        if not mods:
+            continue
+        if id(node) in inner:
+            lazy += [(node.lineno, m) for m in mods]
+        else:
+            top += mods
+    return top, lazy
+
+
+def cycle_dodges(root: Path) -> list[str]:
+    """Function-level imports of a module that imports the importer back at module level
+    (``TYPE_CHECKING`` blocks count as module level: a conservative reading)."""
+    modules = _modules(root)
+    graph: dict[str, set[str]] = {}
+    lazy: dict[str, list[tuple[int, str]]] = {}
+    for name, path in modules.items():
+        top, inner = _imports_split(name, path)
+        parents = {".".join(name.split(".")[:i]) for i in range(1, name.count(".") + 1)}
+        graph[name] = {m for m in top if m in modules and m != name} | (parents & set(modules))
+        lazy[name] = [(line, m) for line, m in inner if m in modules and m != name]
+
+    def reach(start: str) -> set[str]:
+        seen: set[str] = set()
+        todo = [start]
+        while todo:
+            for nxt in graph.get(todo.pop(), ()):
+                if nxt not in seen:
+                    seen.add(nxt)
+                    todo.append(nxt)
+        return seen
+
+    return [f"{modules[a].relative_to(root)}:{line}: imports {b} inside a function, and {b} "
+            f"imports {a}: a cycle dodged" for a, items in lazy.items() for line, b in items
+            if a in reach(b)]
+
+
+def test_no_function_level_import_dodges_a_cycle() -> None:
+    assert cycle_dodges(ROOT) == []
+
+
+def test_a_dodged_cycle_is_found(tmp_path: Path) -> None:
+    for pkg in PACKAGES:
+        (tmp_path / pkg).mkdir()
+        (tmp_path / pkg / "__init__.py").write_text("")
+    (tmp_path / "teleopnet" / "a.py").write_text("import teleopnet.b\n")
+    (tmp_path / "teleopnet" / "b.py").write_text("def f():\n    from teleopnet import a\n")
+    found = cycle_dodges(tmp_path)
+    assert len(found) == 1 and "teleopnet/b.py:2" in found[0], found
 
 
 def _is_private(n: str) -> bool:

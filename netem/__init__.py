@@ -2,7 +2,7 @@
 
 Pure logic, shared by the lockstep simulator (simulated time) and the Zenoh proxy (real time):
 
-- ``spec``          the spec tables' checks (one-line errors naming the field, value and range)
+- ``spec``          the spec tables' schemas (msgspec Structs: units, bounds, cross-field checks)
 - ``delay``         delay models drawn by send time, the ground-truth T(t) and Ṫ at the receiver
 - ``delay_traces``  the ``t_s,delay_s`` CSV traces the ``trace`` delay model replays
 - ``loss``          Bernoulli and Gilbert–Elliott loss

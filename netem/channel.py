@@ -20,6 +20,8 @@ Spec of one direction (a table)::
     loss = {model = "bernoulli", p = 0.01}                          # default: none
     duplicate_p = 0.0
     order = "fifo"                                                  # or "arrival"
+
+The table's schema (keys, bounds, defaults) is :class:`netem.spec.DirectionTable`.
 """
 
 from __future__ import annotations
@@ -30,22 +32,23 @@ from array import array
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Generic, Literal, TypeVar, cast
+from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 from mypy_extensions import mypyc_attr
 from numpy.typing import NDArray
 
-from netem.delay import ConstantDelay, DelayModel, delay_model_from_spec
-from netem.loss import LossModel, NoLoss, loss_model_from_spec
-from netem.spec import as_table, check_keys, check_range, fail, number, string
+from netem.delay import ConstantDelay, DelayModel, delay_model_from_table
+from netem.loss import LossModel, NoLoss, loss_model_from_table
+from netem.spec import DirectionTable
+from teleopnet.config import decode
+from teleopnet.errors import ConfigError
 
 __all__ = ["ORDERS", "Direction", "DirectionSpec", "DirectionStats", "GroundTruth"]
 
 T = TypeVar("T")
 Order = Literal["fifo", "arrival"]
 ORDERS: tuple[str, ...] = ("fifo", "arrival")
-_SPEC_KEYS = ("delay", "loss", "duplicate_p", "order")
 
 
 @mypyc_attr(native_class=False)  # a plain Python class (see native.py)
@@ -60,12 +63,12 @@ class DirectionSpec:
 
     def __post_init__(self) -> None:
         if not isinstance(self.delay, DelayModel):
-            fail("DirectionSpec", "delay", self.delay, "must be a DelayModel")
+            raise ConfigError(f"DirectionSpec.delay = {self.delay!r}: must be a DelayModel")
         if not isinstance(self.loss, LossModel):
-            fail("DirectionSpec", "loss", self.loss, "must be a LossModel")
-        check_range(self.duplicate_p, "DirectionSpec", "duplicate_p", ge=0.0, le=1.0)
-        if self.order not in ORDERS:
-            fail("DirectionSpec", "order", self.order, 'must be "fifo" or "arrival"')
+            raise ConfigError(f"DirectionSpec.loss = {self.loss!r}: must be a LossModel")
+        # duplicate_p and order against the table's bounds (delay and loss are models here)
+        decode(DirectionTable, {"duplicate_p": self.duplicate_p, "order": self.order},
+               "DirectionSpec")
 
     @staticmethod
     def from_spec(
@@ -76,23 +79,10 @@ class DirectionSpec:
         A missing ``delay`` is constant 0, a missing ``loss`` is none. ``where`` prefixes every
         error (``channel.local_to_remote``); ``base_dir`` is where relative trace files are.
         """
-        s = as_table(spec, where)
-        check_keys(s, where, _SPEC_KEYS, "a channel direction")
-        delay: DelayModel = (
-            delay_model_from_spec(s["delay"], f"{where}.delay", base_dir)
-            if "delay" in s
-            else ConstantDelay(0.0)
-        )
-        loss: LossModel = (
-            loss_model_from_spec(s["loss"], f"{where}.loss") if "loss" in s else NoLoss()
-        )
-        dup = check_range(number(s, where, "duplicate_p", 0.0), where, "duplicate_p",
-                          ge=0.0, le=1.0)
-        order = string(s, where, "order", "fifo")
-        if order not in ORDERS:
-            fail(where, "order", order, 'must be "fifo" (never reorder) or "arrival" '
-                 "(release at each packet's own due time)")
-        return DirectionSpec(delay, loss, dup, cast(Order, order))
+        t = decode(DirectionTable, spec, where)
+        return DirectionSpec(delay_model_from_table(t.delay, f"{where}.delay", base_dir),
+                             loss_model_from_table(t.loss, f"{where}.loss"),
+                             t.duplicate_p, t.order)
 
 
 @mypyc_attr(native_class=False)  # a plain Python class (see native.py)

@@ -28,10 +28,11 @@ steps         steps = [[0, d0], [t1, d1], ...], jitter_s = 0, ramp_s = 0 (linear
 trace         file (CSV ``t_s,delay_s``, linear interpolation, held beyond the ends), jitter_s = 0
 ============  ==================================================================================
 
-Every bad value raises :class:`~teleopnet.errors.ConfigError` with one line naming the field,
-the value and the allowed range, prefixed by the caller's ``where`` (for instance
-``channel.local_to_remote.delay``): the checks of :mod:`netem.spec`. Trace files are read by
-:mod:`netem.delay_traces`.
+Each model's table (its keys, units and bounds) is declared in :mod:`netem.spec`; a bad value
+raises :class:`~teleopnet.errors.ConfigError` with one line naming the field, the value and the
+whole allowed range, prefixed by the caller's ``where`` (for instance
+``channel.local_to_remote.delay``). A model built in code is checked against the same table.
+Trace files are read by :mod:`netem.delay_traces`.
 """
 
 
@@ -40,7 +41,7 @@ from __future__ import annotations
 import bisect
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,21 +50,20 @@ import numpy as np
 
 from netem.delay_traces import load_trace, resolve_trace_path
 from netem.spec import (
-    MAX_DELAY_S,
-    as_float,
-    as_table,
-    check_keys,
-    check_range,
-    check_seconds,
-    fail,
-    fail_missing,
-    model_name,
-    number,
-    string,
+    ConstantTable,
+    DelayTable,
+    NormalTable,
+    ParetoTable,
+    SinusoidTable,
+    StepsTable,
+    TraceSamples,
+    TraceTable,
+    UniformTable,
+    check_fields,
 )
+from teleopnet.config import decode
 
 __all__ = [
-    "DELAY_MODELS",
     "ConstantDelay",
     "DelayModel",
     "NormalDelay",
@@ -73,6 +73,7 @@ __all__ = [
     "TraceDelay",
     "UniformDelay",
     "delay_model_from_spec",
+    "delay_model_from_table",
 ]
 
 _MEAN_GRID = 4096  # midpoint-rule points for time averages of time-varying models
@@ -183,8 +184,7 @@ class ConstantDelay(DelayModel):
     name = "constant"
 
     def __post_init__(self, where: str) -> None:
-        w = where or "ConstantDelay"
-        check_seconds(self.delay_s, w, "delay_s", ge=0.0)
+        check_fields(ConstantTable, self, where or "ConstantDelay")
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
         return self.delay_s
@@ -213,9 +213,7 @@ class UniformDelay(DelayModel):
     name = "uniform"
 
     def __post_init__(self, where: str) -> None:
-        w = where or "UniformDelay"
-        check_seconds(self.delay_s, w, "delay_s", ge=0.0)
-        check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
+        check_fields(UniformTable, self, where or "UniformDelay")
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
         return _clipped_uniform_sample(self.delay_s, self.jitter_s, rng)
@@ -247,13 +245,8 @@ class NormalDelay(DelayModel):
     _hi: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self, where: str) -> None:
-        w = where or "NormalDelay"
-        check_seconds(self.mean, w, "mean_s", ge=0.0)
-        check_seconds(self.std_s, w, "std_s", ge=0.0)
-        hi = self.mean + 4.0 * self.std_s
-        if not math.isfinite(hi):
-            fail(w, "std_s", self.std_s, "mean_s + 4·std_s must be finite")
-        object.__setattr__(self, "_hi", hi)
+        check_fields(NormalTable, self, where or "NormalDelay")
+        object.__setattr__(self, "_hi", self.mean + 4.0 * self.std_s)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
         if self.std_s == 0.0:
@@ -313,17 +306,8 @@ class ParetoDelay(DelayModel):
     _cap: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self, where: str) -> None:
-        w = where or "ParetoDelay"
-        check_seconds(self.delay_s, w, "delay_s", ge=0.0)
-        check_range(self.shape, w, "shape", gt=1.0, hint="alpha > 1 keeps the mean finite")
-        check_seconds(self.scale_s, w, "scale_s", gt=0.0)
-        if self.cap_s is None:
-            cap = self.delay_s + 20.0 * self.scale_s
-            if not math.isfinite(cap):
-                fail(w, "scale_s", self.scale_s, "delay_s + 20·scale_s must be finite")
-        else:
-            cap = check_range(self.cap_s, w, "cap_s", gt=self.delay_s,
-                              hint="the cap must exceed the minimum delay_s")
+        check_fields(ParetoTable, self, where or "ParetoDelay")
+        cap = self.delay_s + 20.0 * self.scale_s if self.cap_s is None else self.cap_s
         object.__setattr__(self, "_cap", cap)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
@@ -375,21 +359,8 @@ class SinusoidDelay(DelayModel):
     _omega: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self, where: str) -> None:
-        w = where or "SinusoidDelay"
-        check_seconds(self.mean, w, "mean_s", ge=0.0)
-        check_range(self.amplitude_s, w, "amplitude_s", ge=0.0, le=self.mean,
-                    hint="the delay mean_s ± amplitude_s must stay >= 0")
-        check_range(self.freq_hz, w, "freq_hz", ge=0.0, le=1e6)
-        check_range(self.phase_rad, w, "phase_rad", ge=-1e6, le=1e6)
-        check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
-        omega = 2.0 * math.pi * self.freq_hz
-        rate = omega * self.amplitude_s
-        if not rate < 1.0:
-            limit = 1.0 / omega
-            fail(w, "amplitude_s", self.amplitude_s,
-                 f"2π·freq_hz·amplitude_s = {rate:.4g} violates A4 (|d'| < 1); "
-                 f"need amplitude_s < {limit:.4g} at freq_hz = {self.freq_hz:g}")
-        object.__setattr__(self, "_omega", omega)
+        check_fields(SinusoidTable, self, where or "SinusoidDelay")  # A4 included
+        object.__setattr__(self, "_omega", 2.0 * math.pi * self.freq_hz)
 
     def sample(self, t_send_s: float, rng: np.random.Generator) -> float:
         d = self.mean + self.amplitude_s * math.sin(self._omega * t_send_s + self.phase_rad)
@@ -566,23 +537,7 @@ class StepsDelay(_PiecewiseDelay):
     _knots: _Knots = field(init=False, repr=False, compare=False)
 
     def __post_init__(self, where: str) -> None:
-        w = where or "StepsDelay"
-        if len(self.steps) == 0:
-            fail(w, "steps", list(self.steps), "needs at least one [t_s, delay_s] pair")
-        check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
-        check_seconds(self.ramp_s, w, "ramp_s", ge=0.0)
-        prev_t = -math.inf
-        for i, (t, d) in enumerate(self.steps):
-            key = f"steps[{i}]"
-            if i == 0 and t != 0.0:
-                fail(w, key, [t, d], "the first step must start at t_s = 0")
-            if not t > prev_t:
-                fail(w, key, [t, d], f"step times must increase (previous t_s = {prev_t:g})")
-            if not d >= 0.0:
-                fail(w, key, [t, d], "delay_s must be >= 0")
-            if d > MAX_DELAY_S:
-                fail(w, key, [t, d], f"delay_s must be <= {MAX_DELAY_S:g} (an hour)")
-            prev_t = t
+        check_fields(StepsTable, self, where or "StepsDelay")  # order and A4 included
         ts: list[float] = [0.0]
         ds: list[float] = [self.steps[0][1]]
         r = self.ramp_s
@@ -591,17 +546,6 @@ class StepsDelay(_PiecewiseDelay):
             d_prev = self.steps[i - 1][1]
             if d == d_prev:
                 continue
-            if r > 0.0:
-                if not r > abs(d - d_prev):
-                    fail(w, "ramp_s", r,
-                         f"steps[{i}] changes the delay by {d - d_prev:+g} s, so |d'| = "
-                         f"{abs(d - d_prev) / r:.3g} violates A4 (|d'| < 1); need ramp_s > "
-                         f"{abs(d - d_prev):g}")
-                if i + 1 < len(self.steps) and t + r > self.steps[i + 1][0]:
-                    fail(w, "ramp_s", r,
-                         f"the ramp of steps[{i}] (t_s = {t:g}) overlaps steps[{i + 1}] "
-                         f"(t_s = {self.steps[i + 1][0]:g}); need ramp_s <= "
-                         f"{self.steps[i + 1][0] - t:g}")
             ts += [t, t + r]
             ds += [d_prev, d]
         object.__setattr__(self, "_knots", _Knots(ts, ds))
@@ -622,22 +566,7 @@ class TraceDelay(_PiecewiseDelay):
     _knots: _Knots = field(init=False, repr=False, compare=False)
 
     def __post_init__(self, where: str) -> None:
-        w = where or "TraceDelay"
-        check_seconds(self.jitter_s, w, "jitter_s", ge=0.0)
-        if len(self.times_s) == 0 or len(self.times_s) != len(self.delays_s):
-            fail(w, "file", self.source, "needs at least one row and as many times as delays")
-        for k in range(len(self.times_s)):
-            if not 0.0 <= self.delays_s[k] <= MAX_DELAY_S:
-                fail(w, "file", self.source,
-                     f"row {k}: delay_s must be in [0, {MAX_DELAY_S:g}]")
-            if k and not self.times_s[k] > self.times_s[k - 1]:
-                fail(w, "file", self.source, f"row {k}: t_s must increase")
-            if k:
-                rate = (self.delays_s[k] - self.delays_s[k - 1]) / (
-                    self.times_s[k] - self.times_s[k - 1])
-                if not abs(rate) < 1.0:
-                    fail(w, "file", self.source, f"rows {k - 1}-{k}: |d'| = {abs(rate):.3g} "
-                         "violates A4 (|d'| < 1)")
+        check_fields(TraceSamples, self, where or "TraceDelay")  # A4 between rows included
         object.__setattr__(self, "_knots", _Knots(self.times_s, self.delays_s))
 
 
@@ -646,72 +575,27 @@ class TraceDelay(_PiecewiseDelay):
 # --------------------------------------------------------------------------------------------
 
 
-def _steps_value(value: Any, where: str) -> tuple[tuple[float, float], ...]:
-    if isinstance(value, str | bytes) or not isinstance(value, Sequence):
-        fail(where, "steps", value, "must be a list of [t_s, delay_s] pairs")
-    if len(value) == 0:
-        fail(where, "steps", value, "needs at least one [t_s, delay_s] pair, starting at t_s = 0")
-    out: list[tuple[float, float]] = []
-    for i, pair in enumerate(value):
-        key = f"steps[{i}]"
-        if isinstance(pair, str | bytes) or not isinstance(pair, Sequence) or len(pair) != 2:
-            fail(where, key, pair, "must be a [t_s, delay_s] pair")
-        out.append((as_float(pair[0], where, key + "[0]"), as_float(pair[1], where, key + "[1]")))
-    return tuple(out)
-
-
-def _build_constant(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    return ConstantDelay(number(s, w, "delay_s"), where=w)
-
-
-def _build_uniform(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    return UniformDelay(number(s, w, "delay_s"), number(s, w, "jitter_s"), where=w)
-
-
-def _build_normal(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    return NormalDelay(number(s, w, "mean_s"), number(s, w, "std_s"), where=w)
-
-
-def _build_pareto(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    cap = number(s, w, "cap_s") if "cap_s" in s else None
-    return ParetoDelay(number(s, w, "delay_s"), number(s, w, "shape"),
-                       number(s, w, "scale_s"), cap, where=w)
-
-
-def _build_sinusoid(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    return SinusoidDelay(number(s, w, "mean_s"), number(s, w, "amplitude_s"),
-                         number(s, w, "freq_hz"), number(s, w, "phase_rad", 0.0),
-                         number(s, w, "jitter_s", 0.0), where=w)
-
-
-def _build_steps(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    if "steps" not in s:
-        fail_missing(w, "steps", "give steps = [[0, d0_s], [t1_s, d1_s], ...]")
-    return StepsDelay(_steps_value(s["steps"], w), number(s, w, "jitter_s", 0.0),
-                      number(s, w, "ramp_s", 0.0), where=w)
-
-
-def _build_trace(s: Mapping[str, Any], w: str, base_dir: Path | None) -> DelayModel:
-    file = string(s, w, "file", needs="give file = \"<path to a t_s,delay_s CSV>\"")
-    jitter = number(s, w, "jitter_s", 0.0)
-    check_seconds(jitter, w, "jitter_s", ge=0.0)
-    path = resolve_trace_path(file, base_dir, w)
-    times, delays = load_trace(path, w, shown_as=file)
-    return TraceDelay(times, delays, jitter, source=file, where=w)
-
-
-_Builder = Callable[[Mapping[str, Any], str, Path | None], DelayModel]
-
-#: model name → (allowed keys besides ``model``, builder)
-DELAY_MODELS: dict[str, tuple[tuple[str, ...], _Builder]] = {
-    "constant": (("delay_s",), _build_constant),
-    "uniform": (("delay_s", "jitter_s"), _build_uniform),
-    "normal": (("mean_s", "std_s"), _build_normal),
-    "pareto": (("delay_s", "shape", "scale_s", "cap_s"), _build_pareto),
-    "sinusoid": (("mean_s", "amplitude_s", "freq_hz", "phase_rad", "jitter_s"), _build_sinusoid),
-    "steps": (("steps", "jitter_s", "ramp_s"), _build_steps),
-    "trace": (("file", "jitter_s"), _build_trace),
-}
+def delay_model_from_table(t: DelayTable, where: str, base_dir: Path | None = None
+                           ) -> DelayModel:
+    """The model a decoded table describes (``where`` names the table in errors; ``base_dir``
+    is the directory relative trace paths are taken from)."""
+    if isinstance(t, ConstantTable):
+        return ConstantDelay(t.delay_s, where=where)
+    if isinstance(t, UniformTable):
+        return UniformDelay(t.delay_s, t.jitter_s, where=where)
+    if isinstance(t, NormalTable):
+        return NormalDelay(t.mean, t.std_s, where=where)
+    if isinstance(t, ParetoTable):
+        return ParetoDelay(t.delay_s, t.shape, t.scale_s, t.cap_s, where=where)
+    if isinstance(t, SinusoidTable):
+        return SinusoidDelay(t.mean, t.amplitude_s, t.freq_hz, t.phase_rad, t.jitter_s,
+                             where=where)
+    if isinstance(t, StepsTable):
+        return StepsDelay(t.steps, t.jitter_s, t.ramp_s, where=where)
+    assert isinstance(t, TraceTable)  # the union's last member (mypy checks the cases above)
+    path = resolve_trace_path(t.file, base_dir, where)
+    times, delays = load_trace(path, where, shown_as=t.file)
+    return TraceDelay(times, delays, t.jitter_s, source=t.file, where=where)
 
 
 def delay_model_from_spec(
@@ -723,8 +607,4 @@ def delay_model_from_spec(
     directory relative trace paths are taken from (the scenario file's). Unknown keys, missing
     keys, wrong types and out-of-range values raise :class:`ConfigError`.
     """
-    s = as_table(spec, where)
-    name = model_name(s, where, DELAY_MODELS)
-    keys, build = DELAY_MODELS[name]
-    check_keys(s, where, ("model", *keys), f'delay model "{name}"')
-    return build(s, where, base_dir)
+    return delay_model_from_table(decode(DelayTable, spec, where), where, base_dir)  # type: ignore[arg-type]

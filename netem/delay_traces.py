@@ -13,7 +13,8 @@ import re
 from pathlib import Path
 from typing import NoReturn
 
-from netem.spec import MAX_DELAY_S, fail, field_name, fmt_value
+from netem.spec import MAX_DELAY_S
+from teleopnet.config import field_name, fmt_value
 from teleopnet.errors import ConfigError
 
 __all__ = ["EXAMPLE_TRACE", "TRACES_DIR", "load_trace", "resolve_trace_path"]
@@ -28,16 +29,21 @@ _BUILTIN_PREFIX = "builtin:"
 _HEADER = ("t_s", "delay_s")
 
 
+def _bad_file(where: str, file: str, message: str) -> NoReturn:
+    """The one-line error of a trace file: ``<where>.file = "<file>": <message>``."""
+    raise ConfigError(f"{field_name(where, 'file')} = {fmt_value(file)}: {message}")
+
+
 def resolve_trace_path(file: str, base_dir: Path | None, where: str) -> Path:
     """The file a spec's ``file`` names: ``builtin:<name>.csv`` in :data:`TRACES_DIR`, else a
     path (relative ones taken from ``base_dir``, the scenario file's directory)."""
     if file.startswith(_BUILTIN_PREFIX):
         name = file[len(_BUILTIN_PREFIX):]
         if not re.fullmatch(r"[A-Za-z0-9_.\-]+\.csv", name) or name.startswith("."):
-            fail(where, "file", file, "builtin traces are named builtin:<name>.csv")
+            _bad_file(where, file, "builtin traces are named builtin:<name>.csv")
         return TRACES_DIR / name
     if file == "" or "\x00" in file:
-        fail(where, "file", file, "must be the path of a CSV file (t_s,delay_s)")
+        _bad_file(where, file, "must be the path of a CSV file (t_s,delay_s)")
     path = Path(file)
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
@@ -53,15 +59,14 @@ def load_trace(path: Path, where: str = "trace", shown_as: str | None = None
     try:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
-        fail(where, "file", shown, f"no such file ({path}); relative paths are taken from "
+        _bad_file(where, shown, f"no such file ({path}); relative paths are taken from "
              "the scenario file's directory")
     except (OSError, ValueError) as exc:  # a directory, no permission, bad bytes ...
         reason = (str(exc).splitlines() or [""])[0][:120]
-        fail(where, "file", shown, f"cannot read {path}: {type(exc).__name__} {reason}".rstrip())
+        _bad_file(where, shown, f"cannot read {path}: {type(exc).__name__} {reason}".rstrip())
 
     def bad(lineno: int, message: str) -> NoReturn:
-        raise ConfigError(
-            f"{field_name(where, 'file')} = {fmt_value(shown)}: {path}:{lineno}: {message}")
+        _bad_file(where, shown, f"{path}:{lineno}: {message}")
 
     times: list[float] = []
     delays: list[float] = []

@@ -12,6 +12,9 @@ gilbert-elliott   p_gb, p_bg, loss_good = 0, loss_bad = 1: a two-state Markov ch
                   p_gb = rate·p_bg/(1 - rate)).
 ================  ==========================================================================
 
+Each model's table (keys, bounds) is declared in :mod:`netem.spec`; a model built in code is
+checked against the same table.
+
 Gilbert–Elliott keeps a state, so a model is one packet stream's: ``clone()`` gives a fresh copy
 in its initial (good) state; :class:`~netem.channel.Direction` clones the spec's model.
 """
@@ -26,15 +29,22 @@ from typing import Any
 
 import numpy as np
 
-from netem.spec import as_table, check_keys, check_range, fail, model_name, number
+from netem.spec import (
+    BernoulliTable,
+    GilbertElliottTable,
+    LossTable,
+    NoLossTable,
+    check_fields,
+)
+from teleopnet.config import decode
 
 __all__ = [
-    "LOSS_MODELS",
     "BernoulliLoss",
     "GilbertElliottLoss",
     "LossModel",
     "NoLoss",
     "loss_model_from_spec",
+    "loss_model_from_table",
 ]
 
 
@@ -90,7 +100,7 @@ class BernoulliLoss(LossModel):
     name = "bernoulli"
 
     def __post_init__(self, where: str) -> None:
-        check_range(self.p, where or "BernoulliLoss", "p", ge=0.0, le=1.0)
+        check_fields(BernoulliTable, self, where or "BernoulliLoss")
 
     def lost(self, rng: np.random.Generator) -> bool:
         return bool(rng.random() < self.p)
@@ -115,27 +125,20 @@ class GilbertElliottLoss(LossModel):
     bad: bool = field(default=False, init=False, compare=False)
 
     def __post_init__(self, where: str) -> None:
-        w = where or "GilbertElliottLoss"
-        check_range(self.p_gb, w, "p_gb", ge=0.0, le=1.0)
-        check_range(self.p_bg, w, "p_bg", gt=0.0, le=1.0,
-                    hint="p_bg = 0 would make the bad state absorbing")
-        check_range(self.loss_good, w, "loss_good", ge=0.0, le=1.0)
-        check_range(self.loss_bad, w, "loss_bad", ge=0.0, le=1.0)
+        check_fields(GilbertElliottTable, self, where or "GilbertElliottLoss")
 
     @classmethod
     def from_rate(cls, rate: float, mean_burst: float, where: str = "") -> GilbertElliottLoss:
         """The chain with loss_good = 0, loss_bad = 1, stationary loss ``rate`` and mean burst
         length ``mean_burst`` packets: ``p_bg = 1/mean_burst``, ``p_gb = rate·p_bg/(1-rate)``."""
-        w = where or "GilbertElliottLoss"
-        check_range(rate, w, "rate", ge=0.0, lt=1.0)
-        check_range(mean_burst, w, "mean_burst", ge=1.0, hint="a burst is at least 1 packet")
+        t = decode(GilbertElliottTable, {"rate": rate, "mean_burst": mean_burst},
+                   where or "GilbertElliottLoss")
+        return cls._of_rate(float(t.rate or 0.0), float(t.mean_burst or 1.0), where)
+
+    @classmethod
+    def _of_rate(cls, rate: float, mean_burst: float, where: str) -> GilbertElliottLoss:
         p_bg = 1.0 / mean_burst
-        p_gb = rate * p_bg / (1.0 - rate)
-        if p_gb > 1.0:
-            fail(w, "rate", rate,
-                 f"with mean_burst = {mean_burst:g} it needs p_gb = {p_gb:.3g} > 1; "
-                 f"need rate <= {mean_burst / (1.0 + mean_burst):.4g} or a longer mean_burst")
-        return cls(p_gb, p_bg, 0.0, 1.0, where=where)
+        return cls(rate * p_bg / (1.0 - rate), p_bg, 0.0, 1.0, where=where)
 
     def reset(self) -> None:
         self.bad = False
@@ -178,47 +181,23 @@ class GilbertElliottLoss(LossModel):
         return float("inf") if starts == 0.0 else rate / starts
 
 
-def _build_none(s: Mapping[str, Any], w: str) -> LossModel:
-    return NoLoss()
-
-
-def _build_bernoulli(s: Mapping[str, Any], w: str) -> LossModel:
-    return BernoulliLoss(number(s, w, "p"), where=w)
-
-
-_GE_FULL = ("p_gb", "p_bg", "loss_good", "loss_bad")
-_GE_RATE = ("rate", "mean_burst")
-
-
-def _build_ge(s: Mapping[str, Any], w: str) -> LossModel:
-    if any(k in s for k in _GE_RATE):
-        check_keys(s, w, ("model", *_GE_RATE),
-                   'loss model "gilbert-elliott" in its rate/mean_burst form (or give p_gb, '
-                   "p_bg, loss_good, loss_bad instead)")
-        needs = "the rate form needs both rate and mean_burst"
-        return GilbertElliottLoss.from_rate(
-            number(s, w, "rate", needs=needs), number(s, w, "mean_burst", needs=needs), where=w
-        )
-    needs = "give p_gb and p_bg (or the convenience form rate, mean_burst)"
+def loss_model_from_table(t: LossTable, where: str) -> LossModel:
+    """The model a decoded table describes (``where`` names the table in errors)."""
+    if isinstance(t, NoLossTable):
+        return NoLoss()
+    if isinstance(t, BernoulliTable):
+        return BernoulliLoss(t.p, where=where)
+    if t.rate is not None and t.mean_burst is not None:  # the rate form (checked by the table)
+        return GilbertElliottLoss._of_rate(t.rate, t.mean_burst, where)
+    assert t.p_gb is not None and t.p_bg is not None  # the full form (checked by the table)
     return GilbertElliottLoss(
-        number(s, w, "p_gb", needs=needs), number(s, w, "p_bg", needs=needs),
-        number(s, w, "loss_good", 0.0), number(s, w, "loss_bad", 1.0), where=w,
+        t.p_gb, t.p_bg,
+        0.0 if t.loss_good is None else t.loss_good,
+        1.0 if t.loss_bad is None else t.loss_bad, where=where,
     )
-
-
-#: model name → (allowed keys besides ``model``, builder)
-LOSS_MODELS = {
-    "none": ((), _build_none),
-    "bernoulli": (("p",), _build_bernoulli),
-    "gilbert-elliott": ((*_GE_FULL, *_GE_RATE), _build_ge),
-}
 
 
 def loss_model_from_spec(spec: Mapping[str, Any], where: str) -> LossModel:
     """Build a loss model from a spec table (``spec["model"]`` picks it, see the module doc).
     Unknown keys, missing keys, wrong types and out-of-range values raise ``ConfigError``."""
-    s = as_table(spec, where)
-    name = model_name(s, where, LOSS_MODELS)
-    keys, build = LOSS_MODELS[name]
-    check_keys(s, where, ("model", *keys), f'loss model "{name}"')
-    return build(s, where)
+    return loss_model_from_table(decode(LossTable, spec, where), where)  # type: ignore[arg-type]

@@ -95,7 +95,8 @@ def explain(text: str, cls: Any, table: Any, where: str) -> str:
     info = _info_at(mi.type_info(cls), table, parts)
     if _SEP in msg:  # from ``invalid``, in a __post_init__
         key, why = msg.split(_SEP, 1)
-        v, ok = _lookup(value, [key])
+        # the key may name an item below the field (``steps[2]``)
+        v, ok = _lookup(value, [p if p else int(i) for p, i in _PATH_PART.findall("." + key)])
         return f"{field_name(name, key)} = {fmt_value(v)}: {why}" if ok else \
             f"{field_name(name, key)}: {why}"
     if msg.startswith("Object contains unknown field `"):
@@ -195,7 +196,10 @@ def _info_at(info: Any, table: Any, parts: list[str | int]) -> Any:
     for p in parts:
         s = _strip(info)
         if isinstance(p, int):
-            info = getattr(s, "item_type", None)
+            if isinstance(s, mi.TupleType):  # a fixed-length tuple: a type per position
+                info = s.item_types[p] if p < len(s.item_types) else None
+            else:
+                info = getattr(s, "item_type", None)
         else:
             st = _struct_of(info, value)
             info = _field_info(st, p) if st is not None else None
@@ -217,6 +221,11 @@ def _allowed(info: Any, msg: str, value: Any) -> str:
     """What the field allows, in words, with both bounds and its unit."""
     unit = _unit(info)
     s = _strip(info)
+    if isinstance(s, mi.UnionType):  # an optional field (``x: float | None = None``): its type
+        some = [t for t in s.types if not isinstance(_strip(t), mi.NoneType)]
+        if len(some) == 1:
+            info, s = some[0], _strip(some[0])
+            unit = unit or _unit(info)
     got = f", got {type(value).__name__}" if "got `" in msg else ""
     text = ""
     if isinstance(s, mi.LiteralType):
@@ -226,24 +235,30 @@ def _allowed(info: Any, msg: str, value: Any) -> str:
     elif isinstance(s, (mi.FloatType, mi.IntType)):
         what = "a number" if isinstance(s, mi.FloatType) else "an integer"
         bounds = _bounds(s)
-        if not got and isinstance(value, float) and not math.isfinite(value):
+        huge = isinstance(value, int) and not isinstance(value, bool) and "out of range" in msg
+        if not got and (huge or (isinstance(value, float) and not math.isfinite(value))):
             text = "must be a finite number" + (f" {bounds}" if bounds else "")
         elif got or not bounds:
             text = f"must be {what}{got}" + (f" {bounds}" if bounds and not got else "")
         else:
             text = f"must be {bounds}"
     elif isinstance(s, (mi.ListType, mi.VarTupleType, mi.TupleType, mi.SetType)):
-        lo = getattr(s, "min_length", None)
-        hi = getattr(s, "max_length", None)
+        lo: int | None
+        hi: int | None
+        if isinstance(s, mi.TupleType):  # a fixed-length tuple: ``tuple[float, float]``
+            lo = hi = len(s.item_types)
+        else:
+            lo = getattr(s, "min_length", None)
+            hi = getattr(s, "max_length", None)
         if "length" in msg and (lo is not None or hi is not None):
             if lo == hi:
-                text = f"must have {lo} entries"
+                text = f"must have {_entries(lo)}"
             elif hi is None:
-                text = f"must have at least {lo} entries"
+                text = f"must have at least {_entries(lo)}"
             elif lo is None:
-                text = f"must have at most {hi} entries"
+                text = f"must have at most {_entries(hi)}"
             else:
-                text = f"must have {lo} to {hi} entries"
+                text = f"must have {lo} to {_entries(hi)}"
         else:
             text = f"must be a list{got}"
     elif isinstance(s, mi.StrType):
@@ -257,6 +272,10 @@ def _allowed(info: Any, msg: str, value: Any) -> str:
         m = re.match(r"Expected `(\w+)`", msg)
         text = f"must be {_NAMES.get(m.group(1), m.group(1))}{got}" if m else msg
     return text + (f" ({unit})" if unit else "")
+
+
+def _entries(n: Any) -> str:
+    return f"{n} entry" if n == 1 else f"{n} entries"
 
 
 #: the bound of :data:`Finite`: no real bound, only "not NaN nor ±Inf"

@@ -12,20 +12,21 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from netem.channel import Direction, DirectionSpec
-from netem.delay import DELAY_MODELS, ConstantDelay, UniformDelay, delay_model_from_spec
+from netem.delay import ConstantDelay, UniformDelay, delay_model_from_spec
 from netem.loss import (
-    LOSS_MODELS,
     BernoulliLoss,
     GilbertElliottLoss,
     NoLoss,
     loss_model_from_spec,
 )
+from netem.spec import DELAY_TABLES, LOSS_TABLES
 from teleopnet.errors import ConfigError
 
 W = "channel.local_to_remote"
@@ -231,16 +232,17 @@ def test_submit_and_pop_are_cheap() -> None:
 @pytest.mark.parametrize(
     ("spec", "pattern"),
     [
-        ({"dealy": {}}, rf"^{W}\.dealy = \{{\}}: unknown key for a channel direction; allowed: "
-                        r"delay, duplicate_p, loss, order"),
-        ({"duplicate_p": 1.5}, rf"^{W}\.duplicate_p = 1\.5: must be in \[0, 1\]"),
+        ({"dealy": {}}, rf"^{W}\.dealy = \{{\}}: unknown key; allowed: "
+                        r"delay, duplicate_p, loss, order$"),
+        ({"duplicate_p": 1.5}, rf"^{W}\.duplicate_p = 1\.5: must be in \[0, 1\] \(probability\)$"),
         ({"duplicate_p": "x"}, rf"^{W}\.duplicate_p = \"x\": must be a number"),
-        ({"order": "lifo"}, rf'^{W}\.order = "lifo": must be "fifo"'),
-        ({"order": 1}, rf"^{W}\.order = 1: must be a string"),
+        ({"order": "lifo"}, rf'^{W}\.order = "lifo": must be one of: arrival, fifo \(fifo never '
+                            r"reorders; arrival releases each packet at its own due time\)$"),
+        ({"order": 1}, rf"^{W}\.order = 1: must be one of: arrival, fifo"),
         ({"delay": 0.1}, rf"^{W}\.delay = 0\.1: must be a table"),
         ({"delay": {"model": "uniform", "delay_s": 0.1, "jitter_s": -0.1}},
-         rf"^{W}\.delay\.jitter_s = -0\.1: must be >= 0"),
-        ({"loss": {"model": "bernoulli", "p": 2}}, rf"^{W}\.loss\.p = 2\.0: must be in \[0, 1\]"),
+         rf"^{W}\.delay\.jitter_s = -0\.1: must be in \[0, 3600\] \(s\)$"),
+        ({"loss": {"model": "bernoulli", "p": 2}}, rf"^{W}\.loss\.p = 2: must be in \[0, 1\]"),
         ({"loss": {"model": "gilbert"}}, rf'^{W}\.loss\.model = "gilbert": unknown model'),
     ],
 )
@@ -307,13 +309,14 @@ def _plausible(models: dict[str, Any], special: dict[str, Any]) -> Any:
     def one(name: str) -> Any:
         return st.fixed_dictionaries(
             {"model": st.just(name)},
-            optional={k: special.get(k, numbers) for k in models[name][0]},
+            optional={f.encode_name: special.get(f.encode_name, numbers)
+                      for f in msgspec.structs.fields(models[name])},
         )
     return st.sampled_from(sorted(models)).flatmap(one)
 
 
-delay_like = _plausible(DELAY_MODELS, {"steps": st.one_of(step_lists, values), "file": FILES})
-loss_like = _plausible(LOSS_MODELS, {})
+delay_like = _plausible(DELAY_TABLES, {"steps": st.one_of(step_lists, values), "file": FILES})
+loss_like = _plausible(LOSS_TABLES, {})
 direction_like = st.fixed_dictionaries(
     {}, optional={"delay": st.one_of(delay_like, values), "loss": st.one_of(loss_like, values),
                   "duplicate_p": st.one_of(values, st.floats(0, 1)),

@@ -106,85 +106,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, fields
-from functools import partial
-
-from mypy_extensions import mypyc_attr
 
 from teleopnet.errors import ConfigError
+from teleopnet.site_config import DelayRateConfig
 
 __all__ = ["DelayRateConfig", "DelayRateEstimator"]
 
 #: Timestamps beyond ±1e10 s (≈ 317 years; a double still resolves ~2 µs there) are rejected.
 _T_ABS_MAX = 1e10
-
-
-def _need(cfg: DelayRateConfig, ok: bool, name: str, rule: str) -> None:
-    if not ok:
-        raise ConfigError(f"DelayRateConfig.{name} must be {rule}, got {getattr(cfg, name)!r}")
-
-
-@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
-@dataclass(frozen=True, slots=True)
-class DelayRateConfig:
-    """Parameters of :class:`DelayRateEstimator` (times in seconds of the receiver's clock)."""
-
-    #: Sliding-window length of the fit. Longer: less noise, more curvature bias (∝ window²).
-    window_s: float = 0.2
-    #: ``|Ṫ̂|`` is clipped to this (A4: ``|Ṫ| < 1``); in (0, 1).
-    tdot_max: float = 0.9
-    #: Subtracted from ``1 − Ṫ̂`` before the square root: a conservative bias, in [0, 1).
-    gamma_margin: float = 0.0
-    #: With no packet advancing the newest sender time for this long, γ is ramped down.
-    stale_s: float = 0.05
-    #: Length of that ramp from the fitted γ² down to ``gamma_min²`` (0: a step).
-    stale_ramp_s: float = 0.05
-    #: Lower clip of γ, in [0, gamma_max].
-    gamma_min: float = 0.0
-    #: Upper clip of γ while the estimate is confident; otherwise γ ≤ min(gamma_max, 1).
-    gamma_max: float = 1.0
-    #: Until a full fit backs the estimate (start, restart, after a long gap) the receiver assumes
-    #: the delay may be growing at up to this rate: γ² ≤ 1 − warmup_tdot. A design bound like
-    #: A4's; 0 trusts the (still zero or line-fitted) estimate. In [0, 1).
-    warmup_tdot: float = 0.2
-    #: Below this span of accepted points (a fraction of window_s), Ṫ̂ = 0; in [0, 1].
-    min_span_frac: float = 0.25
-    #: Below this number of accepted points in the window, Ṫ̂ = 0 (≥ 3).
-    min_points: int = 10
-    #: The quadratic fit needs the points to span this fraction of the window (else a line).
-    quad_span_frac: float = 0.5
-    #: A timestamp this far off the current timeline starts a restart candidate (> largest delay).
-    restart_jump_s: float = 1.0
-    #: Packets that must agree with a candidate timeline before the estimator resets to it.
-    restart_confirm: int = 3
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            want_int = f.name in ("min_points", "restart_confirm")
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or (
-                want_int and not isinstance(v, int)
-            ):
-                kind = "an integer" if want_int else "a number"
-                raise ConfigError(f"DelayRateConfig.{f.name} must be {kind}, got {v!r}")
-            if not math.isfinite(v):
-                raise ConfigError(f"DelayRateConfig.{f.name} must be finite, got {v!r}")
-
-        need = partial(_need, self)  # (not a closure: mypyc compiles this module)
-        need(self.window_s > 0, "window_s", "> 0")
-        need(0 < self.tdot_max < 1, "tdot_max", "in (0, 1)")
-        need(0 <= self.gamma_margin < 1, "gamma_margin", "in [0, 1)")
-        need(self.stale_s > 0, "stale_s", "> 0")
-        need(self.stale_ramp_s >= 0, "stale_ramp_s", ">= 0")
-        need(self.gamma_min >= 0, "gamma_min", ">= 0")
-        need(self.gamma_max >= self.gamma_min and self.gamma_max > 0, "gamma_max",
-             f"> 0 and >= gamma_min ({self.gamma_min!r})")
-        need(0 <= self.warmup_tdot < 1, "warmup_tdot", "in [0, 1)")
-        need(0 <= self.min_span_frac <= 1, "min_span_frac", "in [0, 1]")
-        need(self.min_points >= 3, "min_points", ">= 3")
-        need(0 < self.quad_span_frac <= 1, "quad_span_frac", "in (0, 1]")
-        need(self.restart_jump_s > 0, "restart_jump_s", "> 0")
-        need(self.restart_confirm >= 1, "restart_confirm", ">= 1")
+_DEFAULT_CONFIG = DelayRateConfig()
 
 
 class DelayRateEstimator:
@@ -202,7 +132,7 @@ class DelayRateEstimator:
         "n_accepted", "n_duplicates", "n_out_of_order", "n_rejected", "n_restarts",
     )
 
-    def __init__(self, config: DelayRateConfig = DelayRateConfig()) -> None:
+    def __init__(self, config: DelayRateConfig = _DEFAULT_CONFIG) -> None:
         if not isinstance(config, DelayRateConfig):
             raise ConfigError(f"config must be a DelayRateConfig, got {type(config).__name__}")
         self._cfg = config
@@ -275,7 +205,8 @@ class DelayRateEstimator:
     # ----------------------------------------------------------------- update
 
     def update(self, t_recv_s: float, t_send_s: float) -> None:
-        """Feed one received packet: its arrival time (receiver clock) and its ``t_send_s``."""
+        """Feed one received packet: its arrival time (receiver clock) and its ``t_send_s``. A
+        point advancing the newest sender time enters the fit here; others: :meth:`_off_newest`."""
         # Also rejects NaN (every comparison is False) and ±inf.
         if not (-_T_ABS_MAX < t_recv_s < _T_ABS_MAX and -_T_ABS_MAX < t_send_s < _T_ABS_MAX):
             self.n_rejected += 1
@@ -289,80 +220,59 @@ class DelayRateEstimator:
             self._start(t_recv_s, t_send_s)
             return
         ds = t_send_s - newest
-        if ds <= 0.0:
-            if ds == 0.0:
-                self.n_duplicates += 1
-            elif ds >= -self._jump:
-                self.n_out_of_order += 1
-            else:
-                self._candidate(t_recv_s, t_send_s)
-            return
-        if ds - (t_recv_s - self._newest_recv) > self._jump:
-            self._candidate(t_recv_s, t_send_s)
+        if ds <= 0.0 or ds - (t_recv_s - self._newest_recv) > self._jump:
+            self._off_newest(t_recv_s, t_send_s, ds)
             return
         self._cand_count = 0
         self._newest_send = t_send_s
         self._newest_recv = t_recv_s
         self.n_accepted += 1
         self._dirty = True
-
-        rx = self._rx
-        tx = self._tx
-        x0 = self._x0
-        y0 = self._y0
-        iw = self._inv_w
-        s1 = self._s1
-        s2 = self._s2
-        s3 = self._s3
-        s4 = self._s4
-        t0 = self._t0
-        t1 = self._t1
-        t2 = self._t2
+        rx, tx, x0, y0, iw = self._rx, self._tx, self._x0, self._y0, self._inv_w
+        s1, s2, s3, s4 = self._s1, self._s2, self._s3, self._s4
+        t0, t1, t2 = self._t0, self._t1, self._t2
         # Several packets released at the same receiver instant: only the newest is a point of
         # the envelope σ(t); replace the previous one instead of stacking points vertically.
         # Points that left the window are removed the same way (same arithmetic as when added).
         cut = t_recv_s - self._window
         while rx and (rx[-1] == t_recv_s or rx[0] < cut):
             if rx[-1] == t_recv_s:
-                xr = rx.pop()
-                xs = tx.pop()
+                xr, xs = rx.pop(), tx.pop()
             else:
-                xr = rx.popleft()
-                xs = tx.popleft()
+                xr, xs = rx.popleft(), tx.popleft()
             dx = xr - x0
             u = dx * iw
             z = (xs - y0) - dx
             uu = u * u
-            s1 -= u
-            s2 -= uu
-            s3 -= uu * u
-            s4 -= uu * uu
-            t0 -= z
-            t1 -= u * z
-            t2 -= uu * z
+            s1, s2, s3, s4 = s1 - u, s2 - uu, s3 - uu * u, s4 - uu * uu
+            t0, t1, t2 = t0 - z, t1 - u * z, t2 - uu * z
         if not rx:
             self._x0 = x0 = t_recv_s
             self._y0 = y0 = t_send_s
             s1 = s2 = s3 = s4 = t0 = t1 = t2 = 0.0
         dx = t_recv_s - x0
         u = dx * iw
-        if u > 2.0:
-            rx.append(t_recv_s)
-            tx.append(t_send_s)
+        rx.append(t_recv_s)
+        tx.append(t_send_s)
+        if u > 2.0:  # once per window: a new origin, the sums recomputed
             self._reanchor()
             return
         z = (t_send_s - y0) - dx
         uu = u * u
-        self._s1 = s1 + u
-        self._s2 = s2 + uu
-        self._s3 = s3 + uu * u
-        self._s4 = s4 + uu * uu
-        self._t0 = t0 + z
-        self._t1 = t1 + u * z
-        self._t2 = t2 + uu * z
+        self._s1, self._s2, self._s3, self._s4 = s1 + u, s2 + uu, s3 + uu * u, s4 + uu * uu
+        self._t0, self._t1, self._t2 = t0 + z, t1 + u * z, t2 + uu * z
         self._u_newest = u
-        rx.append(t_recv_s)
-        tx.append(t_send_s)
+
+    def _off_newest(self, t_recv_s: float, t_send_s: float, ds: float) -> None:
+        """A packet that does not advance the newest sender time (``ds = t_send_s − newest``
+        ≤ 0), or advances it faster than the receiver's clock by more than ``restart_jump_s``:
+        a duplicate, a reordered one, or one towards a restart (see the module doc)."""
+        if ds == 0.0:
+            self.n_duplicates += 1
+        elif -self._jump <= ds < 0.0:
+            self.n_out_of_order += 1
+        else:
+            self._candidate(t_recv_s, t_send_s)
 
     def _start(self, t_recv_s: float, t_send_s: float) -> None:
         self._clear_timeline()

@@ -19,54 +19,24 @@ and target speed are capped), so A1 holds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-from mypy_extensions import mypyc_attr
 
 from teleopnet.errors import ConfigError
 from teleopnet.packet import Vec
+from teleopnet.site_config import PROFILES, HumanSpec, Profile
+
+__all__ = ["PROFILES", "Hand", "Human", "HumanSpec", "Profile", "make_hand"]
 
 if TYPE_CHECKING:
     from teleopnet.arm import Arm
     from teleopnet.operator.hand import OperatorSpec
 
-Profile = Literal["none", "step", "hold-release", "sine", "operator"]
-PROFILES: tuple[str, ...] = ("none", "step", "hold-release", "sine", "operator")
-
-
 class Hand(Protocol):
     """What ``Site.actuate`` calls once per tick: ``τ_h``, or None while off the arm."""
 
     def torque(self, t_s: float, q: Vec, dq: Vec) -> Vec | None: ...
-
-
-@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
-@dataclass(frozen=True, slots=True)
-class HumanSpec:
-    profile: Profile = "none"
-    stiffness_Nm_rad: float = 20.0
-    damping_Nms_rad: float = 2.0
-    offset_rad: tuple[float, ...] = ()
-    amplitude_rad: tuple[float, ...] = ()
-    freq_hz: float = 0.5
-    start_s: float = 0.0
-    release_s: float = math.inf
-
-    def __post_init__(self) -> None:
-        if self.profile not in PROFILES:
-            raise ConfigError(
-                f"human.profile = {self.profile!r}: choose one of {', '.join(PROFILES)}"
-            )
-        for name in ("stiffness_Nm_rad", "damping_Nms_rad", "freq_hz", "start_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ConfigError(f"human.{name} = {v!r}: must be a finite number >= 0")
-        if not self.release_s > self.start_s:
-            raise ConfigError(
-                f"human.release_s = {self.release_s!r}: must be later than start_s = {self.start_s}"
-            )
 
 
 class Human:
@@ -115,7 +85,4 @@ def _vector(values: tuple[float, ...], n: int, where: str) -> Vec:
         return np.zeros(n)
     if len(values) != n:
         raise ConfigError(f"{where} has {len(values)} entries: the arm has {n} joints")
-    v = np.asarray(values, dtype=float)
-    if not np.all(np.isfinite(v)):
-        raise ConfigError(f"{where} = {list(values)}: entries must be finite")
-    return v
+    return np.asarray(values, dtype=float)  # (finite: the [human] schema bounds each entry)

@@ -30,52 +30,20 @@ process is gone (its Zenoh liveliness token dropped): ``Site.reset_peer``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from mypy_extensions import mypyc_attr
 
 from teleopnet.errors import ConfigError
 from teleopnet.packet import Vec
+from teleopnet.site_config import SafetyConfig
+
+__all__ = ["RUNNING", "SAFE_HOLD", "WAITING", "SafetyConfig", "SafetyMonitor", "all_finite"]
 
 if TYPE_CHECKING:
     from teleopnet.arm import Arm
 
 WAITING, RUNNING, SAFE_HOLD = "waiting", "running", "safe-hold"
-
-
-@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
-@dataclass(frozen=True, slots=True)
-class SafetyConfig:
-    """Limits and watchdog of a site (times in s, torques N·m, dampings N·m·s/rad).
-
-    ``watchdog_timeout_s = 0`` means "the delay bound plus 100 ms" (filled in by the site
-    builder from the scenario). ``torque_limit_Nm`` / ``velocity_limit_rad_s`` empty: the arm's
-    URDF limits.
-    """
-
-    enabled: bool = True
-    watchdog_timeout_s: float = 0.0
-    resume_ramp_s: float = 0.5
-    torque_limit_Nm: tuple[float, ...] = ()
-    velocity_limit_rad_s: tuple[float, ...] = ()
-    hold_damping: float = 2.0
-    hold_stiffness: float = 5.0
-    local_damping: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name in ("watchdog_timeout_s", "resume_ramp_s", "hold_damping", "hold_stiffness",
-                     "local_damping"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                math.isfinite(v) and v >= 0
-            ):
-                raise ConfigError(f"safety.{name} = {v!r}: must be a finite number >= 0")
-        for name in ("torque_limit_Nm", "velocity_limit_rad_s"):
-            for x in getattr(self, name):
-                if not (math.isfinite(x) and x > 0):
-                    raise ConfigError(f"safety.{name} entries must be finite and > 0, got {x!r}")
 
 
 class SafetyMonitor:

@@ -1,8 +1,10 @@
 """Scenarios: TOML files naming the arms, controller, gains, human, environment, channel and run.
 
 A scenario is looked up by name among the shipped ones (``teleopnet/scenarios/*.toml``) or read
-from a path. Every value is validated; a bad one raises ``ScenarioError`` with one line naming the
-key, the value and what is allowed. Layout::
+from a path. Every table is declared once as a typed schema (:class:`ScenarioTable` here, the
+site's tables in ``teleopnet.site_config``, ``[operator]`` in ``teleopnet.operator.hand``, each
+law's gains by ``Gains.schema()``) and decoded by ``teleopnet.config.decode``; a bad value raises
+``ScenarioError``, one line: ``<source>: <table>.<key> = <value>: <allowed> (<unit>)``. Layout::
 
     name = "push-release"
     description = "..."
@@ -48,26 +50,90 @@ key, the value and what is allowed. Layout::
 
 from __future__ import annotations
 
-import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+import msgspec
+import msgspec.structs
+from msgspec import Meta
 
 from netem.channel import DirectionSpec
-from teleopnet.delay_rate import DelayRateConfig
+from teleopnet.config import decode, field_name
 from teleopnet.environment import EnvironmentSpec
 from teleopnet.errors import ConfigError, ScenarioError
-from teleopnet.human import HumanSpec
 from teleopnet.operator.hand import OperatorSpec
-from teleopnet.safety import SafetyConfig
-from teleopnet.site import REALTIME_WAVE_LOSS, ReceivePolicy
+from teleopnet.site_config import (
+    REALTIME_WAVE_LOSS,
+    HumanSpec,
+    ReceivePolicy,
+    SafetyConfig,
+    WaveLoss,
+)
 
-TOP_KEYS = {
-    "name", "description", "duration_s", "seed", "rate_hz", "controller", "arms", "initial",
-    "gains", "human", "operator", "environment", "channel", "site", "safety",
-}
+#: largest |q| accepted as an initial joint position (rad, or m for a prismatic joint): about
+#: 16 turns; far beyond it the dynamics overflow (1e308 ends in a numpy RuntimeWarning and null
+#: metrics) and no arm is ever started there
+MAX_INITIAL_Q = 100.0
+
+JointPosition = Annotated[float, Meta(ge=-MAX_INITIAL_Q, le=MAX_INITIAL_Q, description=(
+    "rad; a joint position, the arm's limits are usually ±π"))]
+
+
+class Run(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """How long, how fast and with which seed a scenario runs (the top level's keys; the
+    command line's ``--duration`` / ``--seed`` / ``--rate-hz`` are checked against it too)."""
+
+    duration_s: Annotated[float, Meta(gt=0.0, le=3600.0, description="s, simulated")] = 8.0
+    #: the control rate of both sites
+    rate_hz: Annotated[float, Meta(ge=10.0, le=20000.0, description="Hz")] = 1000.0
+    seed: Annotated[int, Meta(ge=0, le=2**63 - 1)] = 1
+
+
+class Arms(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """``[arms]``: planar2 | sample6 | a URDF path (relative to the scenario file)."""
+
+    local: str = "planar2"
+    remote: str = ""  #: absent: the local arm
+
+
+class Initial(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """``[initial]``: the arms' initial joint positions (absent: the arm's own)."""
+
+    q_local: tuple[JointPosition, ...] = ()
+    q_remote: tuple[JointPosition, ...] = ()
+
+
+class Channel(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """``[channel]``: each direction's table, read by ``netem.channel.DirectionSpec``."""
+
+    local_to_remote: dict[str, Any] = {}
+    remote_to_local: dict[str, Any] = {}
+
+
+class ScenarioTable(Run, frozen=True, forbid_unknown_fields=True):
+    """A scenario file as msgspec decodes it: every table's schema (the layout in the module
+    docstring); :func:`parse_scenario` makes it a :class:`Scenario`."""
+
+    name: str = ""  #: absent: the file's stem
+    description: str = ""
+    #: the default controller (``--controller`` overrides)
+    controller: str = "pd+d"
+    arms: Arms = msgspec.field(default_factory=Arms)
+    initial: Initial = msgspec.field(default_factory=Initial)
+    #: per-controller gain overrides, ``[gains."<law>"]``: each law's ``Gains.schema()``
+    gains: dict[str, Any] = {}
+    human: HumanSpec = msgspec.field(default_factory=HumanSpec)
+    operator: OperatorSpec = msgspec.field(default_factory=OperatorSpec)
+    environment: dict[str, Any] = {}  #: ``teleopnet.environment.EnvironmentSpec``
+    channel: Channel = msgspec.field(default_factory=Channel)
+    site: ReceivePolicy = msgspec.field(default_factory=ReceivePolicy)
+    safety: SafetyConfig = msgspec.field(default_factory=SafetyConfig)
+
+
+TOP_KEYS = frozenset(ScenarioTable.__struct_fields__)
 
 
 @dataclass(frozen=True)
@@ -106,41 +172,35 @@ class Scenario:
 
     def for_dof(self, n: int) -> Scenario:
         """This scenario with its joint vectors fitted to an ``n``-joint arm (``fit_dof``)."""
-        from dataclasses import replace
-
         h = self.human
-        human = replace(h, offset_rad=fit_dof(h.offset_rad, n) or (),
-                        amplitude_rad=fit_dof(h.amplitude_rad, n) or ())
+        human = msgspec.structs.replace(h, offset_rad=fit_dof(h.offset_rad, n) or (),
+                                        amplitude_rad=fit_dof(h.amplitude_rad, n) or ())
         return replace(self, q_local=fit_dof(self.q_local, n), q_remote=fit_dof(self.q_remote, n),
                        human=human)
 
     def with_site_policy(self, *, tdpa: bool = False, wave_loss: str | None = None,
                          realtime: bool = False) -> Scenario:
         """A copy with TDPA switched on (``tdpa``) and/or another wave-loss handling (the
-        ``--tdpa`` / ``--wave-loss`` flags); ``ReceivePolicy`` validates the choice.
+        ``--tdpa`` / ``--wave-loss`` flags); ``wave_loss`` is checked against the schema.
 
         ``realtime``: for the real-time sites, which run ``site.REALTIME_WAVE_LOSS``
         (``energy-bounded``) when neither the scenario nor ``wave_loss`` sets it (the
         simulator keeps ``zero``). The choice made is in ``wave_loss_source``."""
-        from dataclasses import replace
-
         wl: Any = self.policy.wave_loss
         src = self.wave_loss_source
         if wave_loss:
-            wl, src = wave_loss, "flag"
+            wl, src = decode(WaveLoss, wave_loss, "site.wave_loss"), "flag"  # type: ignore[arg-type]
         elif realtime and src == "default":
             wl, src = REALTIME_WAVE_LOSS, "real-time default"
         if not tdpa and src == self.wave_loss_source:
             return self
-        return replace(self, policy=replace(self.policy, tdpa=tdpa or self.policy.tdpa,
-                                            wave_loss=wl), wave_loss_source=src)
+        policy = msgspec.structs.replace(self.policy, tdpa=tdpa or self.policy.tdpa, wave_loss=wl)
+        return replace(self, policy=policy, wave_loss_source=src)
 
     def with_overrides(self, **changes: Any) -> Scenario:
         """A copy with some fields replaced (CLI flags); values are validated again."""
-        from dataclasses import replace
-
         out = replace(self, **{k: v for k, v in changes.items() if v is not None})
-        _check_run(out.duration_s, out.rate_hz, out.seed, "")
+        decode(Run, {"duration_s": out.duration_s, "rate_hz": out.rate_hz, "seed": out.seed}, "")
         return out
 
 
@@ -199,76 +259,51 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: Path | None = 
 
 
 def _build(doc: dict[str, Any], source: str, base_dir: Path | None) -> Scenario:
-    unknown = sorted(set(doc) - TOP_KEYS)
-    if unknown:
-        raise ConfigError(f"unknown key {unknown[0]!r}; allowed: {', '.join(sorted(TOP_KEYS))}")
-    name = _get(doc, "name", str, Path(source).stem)
-    duration = _num(doc, "duration_s", 8.0)
-    rate = _num(doc, "rate_hz", 1000.0)
-    seed = _get(doc, "seed", int, 1)
-    _check_run(duration, rate, seed, "")
-    arms = _table(doc, "arms")
-    _only(arms, {"local", "remote"}, "arms")
-    arm_l = _arm_spec(_get(arms, "local", str, "planar2", "arms"), base_dir)
-    arm_r = _arm_spec(_get(arms, "remote", str, arm_l, "arms"), base_dir)
-    init = _table(doc, "initial")
-    _only(init, {"q_local", "q_remote"}, "initial")
-    q_l = _initial_q(init.get("q_local"), "initial.q_local")
-    q_r = _initial_q(init.get("q_remote"), "initial.q_remote")
-    gains = _table(doc, "gains")
-    for k, v in gains.items():
-        if not isinstance(v, dict):
-            raise ConfigError(f"gains.{k} must be a table of gain = value")
-    human = _dataclass_from(HumanSpec, _table(doc, "human"), "human")
-    operator = _dataclass_from(OperatorSpec, _table(doc, "operator"), "operator")
-    if "operator" in doc and human.profile != "operator":
+    t = decode(ScenarioTable, doc, "")
+    for law, table in t.gains.items():
+        decode(dict[str, Any], table, field_name("gains", law))  # each law's: its Gains.schema()
+    if "operator" in doc and t.human.profile != "operator":
         raise ConfigError(f"[operator] is only used with [human] profile = \"operator\" (the "
-                          f"profile is {human.profile!r}): remove the table or set the profile")
-    env = _dataclass_from(EnvironmentSpec, _table(doc, "environment"), "environment")
-    ch = _table(doc, "channel")
-    _only(ch, {"local_to_remote", "remote_to_local"}, "channel")
-    l2r = DirectionSpec.from_spec(_table(ch, "local_to_remote", "channel"),
-                                  "channel.local_to_remote", base_dir)
-    r2l = DirectionSpec.from_spec(_table(ch, "remote_to_local", "channel"),
-                                  "channel.remote_to_local", base_dir)
-    site = dict(_table(doc, "site"))
-    dr = _dataclass_from(DelayRateConfig, site.pop("delay_rate", {}) or {}, "site.delay_rate")
-    policy = _dataclass_from(ReceivePolicy, site, "site", delay_rate=dr)
-    safety = (_dataclass_from(SafetyConfig, _table(doc, "safety"), "safety")
-              if "safety" in doc else None)
+                          f"profile is {t.human.profile!r}): remove the table or set the profile")
+    given = _given(doc)
+    arm_l = _arm_spec(t.arms.local, base_dir)
     return Scenario(
-        name=name,
-        description=_get(doc, "description", str, ""),
-        duration_s=duration,
-        seed=seed,
-        rate_hz=rate,
-        controller=_get(doc, "controller", str, "pd+d"),
+        name=t.name if given("name") else Path(source).stem,
+        description=t.description,
+        duration_s=t.duration_s,
+        seed=t.seed,
+        rate_hz=t.rate_hz,
+        controller=t.controller,
         arm_local=arm_l,
-        arm_remote=arm_r,
-        q_local=q_l,
-        q_remote=q_r,
-        gains={k: dict(v) for k, v in gains.items()},
-        human=human,
-        environment=env,
-        local_to_remote=l2r,
-        remote_to_local=r2l,
-        policy=policy,
-        safety=safety,
-        operator=operator,
-        wave_loss_source="scenario" if "wave_loss" in site else "default",
+        arm_remote=_arm_spec(t.arms.remote, base_dir) if given("arms", "remote") else arm_l,
+        q_local=t.initial.q_local if given("initial", "q_local") else None,
+        q_remote=t.initial.q_remote if given("initial", "q_remote") else None,
+        gains={k: dict(v) for k, v in t.gains.items()},
+        human=t.human,
+        environment=_environment(t.environment),
+        local_to_remote=DirectionSpec.from_spec(t.channel.local_to_remote,
+                                                "channel.local_to_remote", base_dir),
+        remote_to_local=DirectionSpec.from_spec(t.channel.remote_to_local,
+                                                "channel.remote_to_local", base_dir),
+        policy=t.site,
+        safety=t.safety if given("safety") else None,
+        operator=t.operator,
+        wave_loss_source="scenario" if given("site", "wave_loss") else "default",
         source=source,
         raw=doc,
     )
 
 
-def _check_run(duration: float, rate: float, seed: Any, where: str) -> None:
-    pre = f"{where}: " if where else ""
-    if not (math.isfinite(duration) and 0 < duration <= 3600):
-        raise ConfigError(f"{pre}duration_s = {duration!r}: must be in (0, 3600] seconds")
-    if not (math.isfinite(rate) and 10 <= rate <= 20000):
-        raise ConfigError(f"{pre}rate_hz = {rate!r}: must be in [10, 20000]")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-        raise ConfigError(f"{pre}seed = {seed!r}: must be an integer >= 0")
+def _given(doc: dict[str, Any]) -> Any:
+    """``given(table, ..., key)``: whether the file sets that key (its default otherwise)."""
+    def given(*path: str) -> bool:
+        d: Any = doc
+        for k in path:
+            if not isinstance(d, dict) or k not in d:
+                return False
+            d = d[k]
+        return True
+    return given
 
 
 def _arm_spec(spec: str, base_dir: Path | None) -> str:
@@ -277,88 +312,25 @@ def _arm_spec(spec: str, base_dir: Path | None) -> str:
     return spec
 
 
-def _table(doc: dict[str, Any], key: str, where: str = "") -> dict[str, Any]:
-    v = doc.get(key, {})
-    if not isinstance(v, dict):
-        raise ConfigError(f"{_path(where, key)} must be a table, got {type(v).__name__}")
-    return v
-
-
-def _only(d: dict[str, Any], allowed: set[str], where: str) -> None:
-    unknown = sorted(set(d) - allowed)
-    if unknown:
-        raise ConfigError(
-            f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}"
-        )
-
-
-def _path(where: str, key: str) -> str:
-    return f"{where}.{key}" if where else key
-
-
-def _get(d: dict[str, Any], key: str, typ: type, default: Any, where: str = "") -> Any:
-    v = d.get(key, default)
-    if typ is int and isinstance(v, bool):
-        raise ConfigError(f"{_path(where, key)} = {v!r}: must be an integer")
-    if not isinstance(v, typ):
-        what = {int: "an integer", str: "a string"}.get(typ, typ.__name__)
-        raise ConfigError(f"{_path(where, key)} = {v!r}: must be {what}")
-    return v
-
-
-def _num(d: dict[str, Any], key: str, default: float, where: str = "") -> float:
-    v = d.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{_path(where, key)} = {v!r}: must be a number")
-    return float(v)
-
-
-def _floats(v: Any, where: str) -> tuple[float, ...] | None:
-    if v is None:
-        return None
-    if not isinstance(v, list) or not all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
-    ):
-        raise ConfigError(f"{where} = {v!r}: must be a list of numbers (rad)")
-    out = tuple(float(x) for x in v)
-    if not all(math.isfinite(x) for x in out):
-        raise ConfigError(f"{where} = {v!r}: entries must be finite")
-    return out
-
-
-#: largest |q| accepted as an initial joint position (rad, or m for a prismatic joint): about
-#: 16 turns; far beyond it the dynamics overflow (1e308 ends in a numpy RuntimeWarning and null
-#: metrics) and no arm is ever started there
-MAX_INITIAL_Q = 100.0
-
-
-def _initial_q(v: Any, where: str) -> tuple[float, ...] | None:
-    out = _floats(v, where)
-    if out is not None and any(abs(x) > MAX_INITIAL_Q for x in out):
-        raise ConfigError(f"{where} = {v!r}: entries must be within ±{MAX_INITIAL_Q:g} rad "
-                          "(a joint position; the arm's limits are usually ±π)")
-    return out
-
-
-def _dataclass_from(cls: Any, table: dict[str, Any], where: str, **extra: Any) -> Any:
-    """Build a frozen spec dataclass from a TOML table with type checks and one-line errors."""
-    names = {f.name: f for f in fields(cls)}
+def _environment(table: dict[str, Any]) -> EnvironmentSpec:
+    """``[environment]`` as an ``EnvironmentSpec`` (a dataclass of ``teleopnet.environment``,
+    not a Struct yet: its own checks, and the key and type checks below)."""
+    names = {f.name: f for f in fields(EnvironmentSpec)}
     unknown = sorted(set(table) - set(names))
     if unknown:
         raise ConfigError(
-            f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(names))}"
+            f"environment: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(names))}"
         )
-    kwargs: dict[str, Any] = dict(extra)
-    for k, v in table.items():
-        default = names[k].default
-        kwargs[k] = _coerce(v, default, f"{where}.{k}")
+    kwargs = {k: _coerce(v, names[k].default, f"environment.{k}") for k, v in table.items()}
     try:
-        return cls(**kwargs)
+        return EnvironmentSpec(**kwargs)
     except TypeError as e:
-        raise ConfigError(f"{where}: {e}") from None
+        raise ConfigError(f"environment: {e}") from None
 
 
 def _coerce(v: Any, default: Any, where: str) -> Any:
+    """An ``[environment]`` value checked against the type of the field's default (goes when
+    ``EnvironmentSpec`` is a Struct: then ``decode`` does it)."""
     if isinstance(default, bool):
         if not isinstance(v, bool):
             raise ConfigError(f"{where} = {v!r}: must be true or false")

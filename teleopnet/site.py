@@ -41,18 +41,23 @@ layer), from which it resumes through the ramp when the new peer's packets arriv
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from mypy_extensions import mypyc_attr
 
-from teleopnet.delay_rate import DelayRateConfig, DelayRateEstimator
+from teleopnet.delay_rate import DelayRateEstimator
 from teleopnet.envelope import ReplayWindow
 from teleopnet.errors import ConfigError
 from teleopnet.laws.base import Half, Law, Measurement, PeerView, Side
 from teleopnet.packet import Packet, Vec
 from teleopnet.safety import RUNNING, SAFE_HOLD, SafetyConfig, SafetyMonitor, all_finite
+from teleopnet.site_config import (  # noqa: F401 - re-exported: the [site] table's schema
+    DEFAULT_WAVE_LOSS,
+    REALTIME_WAVE_LOSS,
+    WAVE_LOSSES,
+    ReceivePolicy,
+    WaveLoss,
+)
 from teleopnet.tdpa import FIELD as TDPA_FIELD
 from teleopnet.tdpa import PassivityController
 
@@ -63,49 +68,8 @@ if TYPE_CHECKING:
     from teleopnet.environment import Environment
     from teleopnet.human import Hand
 
-WaveLoss = Literal["zero", "hold", "energy-bounded"]
-WAVE_LOSSES = ("zero", "hold", "energy-bounded")
-#: ``wave_loss`` when the scenario does not set it, in the lockstep simulator (``teleop sim``,
-#: Table 1, sweeps): ``zero`` holds the newest wave within ``wave_hold_s``, the receiver's
-#: sample-and-hold of the tutorial's ``s(t − T(t))``, so a varying delay shows Prop. 8's effect
-DEFAULT_WAVE_LOSS: WaveLoss = "zero"
-#: ``wave_loss`` of the real-time sites (``teleop-local``/``-remote``, ``teleop demo``) when the
-#: scenario does not set it: a real link's jitter and clumped arrivals are a local Ṫ, under which
-#: ``zero`` with the constant-delay schemes (Props. 4–7) creates energy; ``energy-bounded`` stays
-#: passive under any arrival pattern (``Scenario.with_site_policy(realtime=True)`` applies it;
-#: an explicit ``[site] wave_loss`` or ``--wave-loss`` wins everywhere)
-REALTIME_WAVE_LOSS: WaveLoss = "energy-bounded"
 #: sequence numbers a site remembers to use each packet at most once
 SEQ_WINDOW = 256
-
-
-@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
-@dataclass(frozen=True, slots=True)
-class ReceivePolicy:
-    """How a site treats the peer's packets.
-
-    ``wave_hold_s``: how long after its arrival a wave sample stays valid (s). It covers the
-    sender period stretched by a growing delay and the jitter between arrivals; past it the
-    sample counts as lost. ``wave_loss``: what a lost wave becomes (``zero``: passive;
-    ``hold``: repeat the last one, not passive; ``energy-bounded``: hold or scale it within
-    the received energy, passive; default :data:`DEFAULT_WAVE_LOSS`, the real-time sites'
-    :data:`REALTIME_WAVE_LOSS`). ``tdpa``: run the time-domain passivity controller
-    (``teleopnet.tdpa``; both sites must agree, it adds a payload field).
-    """
-
-    wave_loss: WaveLoss = DEFAULT_WAVE_LOSS
-    wave_hold_s: float = 0.004
-    delay_rate: DelayRateConfig = field(default_factory=DelayRateConfig)
-    tdpa: bool = False
-
-    def __post_init__(self) -> None:
-        if self.wave_loss not in WAVE_LOSSES:
-            raise ConfigError(f"site.wave_loss = {self.wave_loss!r}: choose one of "
-                              f"{', '.join(WAVE_LOSSES)}")
-        if not isinstance(self.tdpa, bool):
-            raise ConfigError(f"site.tdpa = {self.tdpa!r}: must be true or false")
-        if not (math.isfinite(self.wave_hold_s) and self.wave_hold_s > 0):
-            raise ConfigError(f"site.wave_hold_s = {self.wave_hold_s!r}: must be > 0 (seconds)")
 
 
 class Site:

@@ -18,6 +18,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from teleopnet.config import decode
 from teleopnet.delay_rate import DelayRateConfig, DelayRateEstimator
 from teleopnet.errors import ConfigError
 
@@ -178,17 +179,31 @@ def test_defaults_match_the_api() -> None:
 )
 def test_config_validation_names_the_field(field: str, value: object) -> None:
     with pytest.raises(ConfigError) as ei:
-        DelayRateConfig(**{field: value})  # type: ignore[arg-type]
+        decode(DelayRateConfig, {field: value}, "site.delay_rate")
     msg = str(ei.value)
-    assert field in msg and "\n" not in msg
+    assert msg.startswith(f"site.delay_rate.{field} = ") and "\n" not in msg
 
 
 def test_gamma_min_above_gamma_max_rejected() -> None:
-    with pytest.raises(ConfigError, match="gamma_max"):
-        DelayRateConfig(gamma_min=0.9, gamma_max=0.5)
+    with pytest.raises(ConfigError, match=r"^d\.gamma_max = 0\.5: must be >= gamma_min = 0\.9$"):
+        decode(DelayRateConfig, {"gamma_min": 0.9, "gamma_max": 0.5}, "d")
+    assert decode(DelayRateConfig, {"gamma_min": 0.5, "gamma_max": 0.5}, "d").gamma_max == 0.5
 
 
 # ----------------------------------------------------------------------------- basic rules
+
+
+def test_a_packet_exactly_restart_jump_s_behind_is_out_of_order() -> None:
+    """The boundary of the timestamp rules: ``newest − restart_jump_s ≤ t_send_s < newest`` is
+    reordered (ignored), one further behind starts a restart candidate."""
+    e = DelayRateEstimator(DelayRateConfig(restart_confirm=1))
+    e.update(0.0, 10.0)
+    e.update(0.001, 9.0)  # exactly 1.0 s (restart_jump_s) behind
+    assert (e.n_out_of_order, e.n_restarts, e.newest_send_s()) == (1, 0, 10.0)
+    e.update(0.002, 8.5)  # further: a candidate, confirmed at once
+    assert (e.n_restarts, e.newest_send_s()) == (1, 8.5)
+    e.update(0.003, 8.5)
+    assert e.n_duplicates == 1
 
 
 def test_empty_estimator() -> None:

@@ -146,8 +146,10 @@ def test_text_report_and_all(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.parametrize(("argv", "needle"), [
-    (["--controller", "pd+d", "--gain", "bogus=1"], "unknown gain 'bogus'"),
-    (["--controller", "pd+d", "--gain", "B_l=-1"], "B_l = -1.0: must be a finite number > 0"),
+    (["--controller", "pd+d", "--gain", "bogus=1"],
+     "--gain for pd+d.bogus = 1.0: unknown key; allowed: "),
+    (["--controller", "pd+d", "--gain", "B_l=-1"],
+     "--gain for pd+d.B_l = -1.0: must be > 0 (N·m·s/rad)"),
     (["--all", "--gain", "B_l=1"], "--gain applies to one law"),
     (["--controller", "nope"], "unknown controller 'nope'"),
     (["--scenario", "nope"], "unknown scenario 'nope'"),

@@ -117,7 +117,7 @@ def test_a_duplicate_wave_is_credited_once() -> None:
 def test_a_bad_wave_loss_value_is_one_line() -> None:
     from teleopnet.errors import ScenarioError
 
-    with pytest.raises(ScenarioError, match=r"site\.wave_loss = 'repeat': choose one of zero, "
-                                            r"hold, energy-bounded") as ei:
+    with pytest.raises(ScenarioError, match=r'site\.wave_loss = "repeat": must be one of: '
+                                            r"energy-bounded, hold, zero") as ei:
         parse_scenario('[site]\nwave_loss = "repeat"\n')
     assert "\n" not in str(ei.value)

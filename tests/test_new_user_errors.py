@@ -220,7 +220,7 @@ def test_teleop_subcommand_errors_name_the_subcommand_help(tmp_path: Path) -> No
 def test_initial_q_far_out_is_rejected(tmp_path: Path) -> None:
     (tmp_path / "far.toml").write_text("[initial]\nq_local = [1e308, 0.0]\n")
     out = run("sim", "--scenario", "far.toml", "--json", tmp=tmp_path)
-    one_line_error(out, "initial.q_local = [1e+308, 0.0]: entries must be within", tmp_path)
+    one_line_error(out, "initial.q_local[0] = 1e+308: must be in [-100, 100] (rad", tmp_path)
     assert "RuntimeWarning" not in out.stderr and out.stdout == ""
 
 

@@ -8,11 +8,13 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import msgspec
 import numpy as np
 import pytest
 
 from teleopnet import lockstep
 from teleopnet.arm import Arm
+from teleopnet.config import decode
 from teleopnet.errors import ConfigError, ScenarioError
 from teleopnet.laws import get_law
 from teleopnet.operator.hand import LIMITS, OperatorHand, OperatorSpec
@@ -97,7 +99,7 @@ def test_cartesian_coupling_matches_an_independent_model() -> None:
     assert tau is not None
     assert np.allclose(tau, -grad - 10.0 * jac.T @ xdot, rtol=1e-6, atol=1e-8)
     # the force cap: |F| ≤ max_force_N, spring first, direction kept
-    far = OperatorHand(replace(spec, max_force_N=2.0), ARM, Q)
+    far = OperatorHand(msgspec.structs.replace(spec, max_force_N=2.0), ARM, Q)
     far.offer(Setpoint("cartesian", tuple(x_star), True), 0.0)
     settle(far, Q, dq)
     e = x_star - fk(Q)
@@ -233,14 +235,23 @@ def test_energy_supplied_is_bounded_by_the_caps(mode: str) -> None:
 
 
 def test_operator_spec_validation() -> None:
-    for name, (_lo, hi) in LIMITS.items():
-        with pytest.raises(ConfigError, match=f"operator.{name} = ") as ei:
-            OperatorSpec(**{name: hi * 2 + 1})
-        assert "\n" not in str(ei.value)
-    with pytest.raises(ConfigError, match=r"operator\.max_force_N = nan"):
-        OperatorSpec(max_force_N=math.nan)
-    with pytest.raises(ConfigError, match="stiffness_N_m = True"):
-        OperatorSpec(stiffness_N_m=True)
+    assert LIMITS == {  # the caps as they were before the schema (a wider one is a hammer)
+        "stiffness_Nm_rad": (0.0, 200.0), "damping_Nms_rad": (0.0, 50.0),
+        "stiffness_N_m": (0.0, 2000.0), "damping_Ns_m": (0.0, 200.0), "max_force_N": (0.0, 200.0),
+        "max_torque_Nm": (0.0, 100.0), "max_speed_m_s": (0.0, 10.0),
+        "max_speed_rad_s": (0.0, 20.0), "smoothing_s": (0.005, 1.0), "stale_after_s": (0.01, 2.0),
+    }
+    for name, (lo, hi) in LIMITS.items():
+        for bad in (hi * 2 + 1, lo - 1):
+            with pytest.raises(ConfigError, match=f"^operator.{name} = ") as ei:
+                decode(OperatorSpec, {name: bad}, "operator")
+            assert f": must be in [{lo:g}, {hi:g}] (" in str(ei.value)
+            assert "\n" not in str(ei.value)
+        assert getattr(decode(OperatorSpec, {name: hi}, "operator"), name) == hi
+    with pytest.raises(ConfigError, match=r"^operator\.max_force_N = nan: must be a finite number"):
+        decode(OperatorSpec, {"max_force_N": math.nan}, "operator")
+    with pytest.raises(ConfigError, match=r"^operator\.stiffness_N_m = true: must be a number"):
+        decode(OperatorSpec, {"stiffness_N_m": True}, "operator")
 
 
 def test_offer_checks_the_set_point() -> None:
@@ -268,14 +279,14 @@ def test_shipped_operator_scenarios_and_profile() -> None:
 
 @pytest.mark.parametrize(("text", "msg"), [
     ('[human]\nprofile = "operator"\n[operator]\nmax_force_N = 1e4\n',
-     "operator.max_force_N = 10000.0: must be a number in [0, 200]"),
+     "operator.max_force_N = 10000.0: must be in [0, 200] (N)"),
     ('[human]\nprofile = "operator"\n[operator]\nstiffnes_N_m = 1.0\n',
-     "operator: unknown key 'stiffnes_N_m'"),
+     "operator.stiffnes_N_m = 1.0: unknown key; allowed: damping_Nms_rad, "),
     ('[human]\nprofile = "operator"\n[operator]\nsmoothing_s = "fast"\n',
-     "operator.smoothing_s = 'fast': must be a number"),
+     'operator.smoothing_s = "fast": must be a number, got str (s)'),
     ('[human]\nprofile = "step"\n[operator]\nmax_force_N = 10.0\n',
      "[operator] is only used with [human] profile = \"operator\""),
-    ('[human]\nprofile = "operater"\n', "human.profile = 'operater': choose one of"),
+    ('[human]\nprofile = "operater"\n', 'human.profile = "operater": must be one of: '),
 ])
 def test_bad_operator_table_is_one_line(text: str, msg: str) -> None:
     with pytest.raises(ScenarioError) as ei:

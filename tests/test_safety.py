@@ -3,11 +3,14 @@ torque is never applied; actuator torques are clipped to the arm's limits."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from teleopnet import lockstep
 from teleopnet.arm import Arm
+from teleopnet.config import decode
 from teleopnet.errors import ConfigError
 from teleopnet.laws import get_law
 from teleopnet.packet import Packet
@@ -96,8 +99,15 @@ def test_actuator_torque_is_clipped_to_the_limits() -> None:
 
 
 def test_bad_safety_values() -> None:
-    with pytest.raises(ConfigError, match="watchdog_timeout_s"):
-        SafetyConfig(watchdog_timeout_s=-1.0)
+    with pytest.raises(ConfigError,
+                       match=r"^safety\.watchdog_timeout_s = -1\.0: must be >= 0 \(s\)$"):
+        decode(SafetyConfig, {"watchdog_timeout_s": -1.0}, "safety")
+    with pytest.raises(ConfigError, match=r"^safety\.velocity_limit_rad_s\[0\] = nan: must be a "
+                                          r"finite number > 0 \(rad/s\)$"):
+        decode(SafetyConfig, {"velocity_limit_rad_s": [math.nan]}, "safety")
+    with pytest.raises(ConfigError, match=r"^safety\.hold_damping = true: must be a number"):
+        decode(SafetyConfig, {"hold_damping": True}, "safety")
+    assert decode(SafetyConfig, {}, "safety") == SafetyConfig()
     with pytest.raises(ConfigError, match="2 joints"):
         site(torque_limit_Nm=(1.0,))
 

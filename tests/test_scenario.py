@@ -64,19 +64,47 @@ def test_contact_scenario_pushes_into_the_wall(sim: Callable[..., Any]) -> None:
 
 
 BAD = [
-    ("duration_s = -1", "duration_s = -1.0: must be in (0, 3600] seconds"),
-    ("seed = 1.5", "seed = 1.5: must be an integer"),
-    ("rate_hz = 'fast'", "rate_hz = 'fast': must be a number"),
-    ("colour = 'red'", "unknown key 'colour'"),
-    ("[human]\nprofile = 'shove'", "human.profile = 'shove'"),
-    ("[human]\nstiffness_Nm_rad = -3", "human.stiffness_Nm_rad = -3.0"),
+    ("duration_s = -1", "t.toml: duration_s = -1: must be in (0, 3600] (s, simulated)"),
+    ("duration_s = nan", "t.toml: duration_s = nan: must be a finite number in (0, 3600]"),
+    ("seed = 1.5", "t.toml: seed = 1.5: must be an integer, got float"),
+    ("rate_hz = 'fast'", 't.toml: rate_hz = "fast": must be a number, got str (Hz)'),
+    ("rate_hz = 5", "t.toml: rate_hz = 5: must be in [10, 20000] (Hz)"),
+    ("colour = 'red'", 't.toml: colour = "red": unknown key; allowed: arms, channel, '),
+    ("[human]\nprofile = 'shove'", 't.toml: human.profile = "shove": must be one of: '),
+    ("[human]\nstiffness_Nm_rad = -3",
+     "t.toml: human.stiffness_Nm_rad = -3: must be >= 0 (N·m/rad)"),
+    ("[human]\nstart_s = 2\nrelease_s = 1",
+     "t.toml: human.release_s = 1: must be later than start_s = 2 (s)"),
+    ("[human]\nstart_s = 2\nrelease_s = 2",
+     "t.toml: human.release_s = 2: must be later than start_s = 2 (s)"),
+    ("[human]\nrelease_s = nan", "t.toml: human.release_s = nan: must be later than start_s = 0"),
+    ("[human]\noffset_rad = [0.1, inf]",
+     "t.toml: human.offset_rad[1] = inf: must be a finite number"),
     ("[environment]\nkind = 'lava'", "environment.kind = 'lava'"),
     ("[channel.local_to_remote]\ndelay = { model = 'constant', delay_s = -0.1 }",
      "channel.local_to_remote.delay.delay_s"),
-    ("[channel.sideways]\ndelay = {}", "channel: unknown key 'sideways'"),
-    ("[initial]\nq_local = ['a']", "initial.q_local"),
-    ("[site]\nwave_loss = 'maybe'", "site.wave_loss = 'maybe'"),
-    ("[site.delay_rate]\nwindow_s = 0", "window_s"),
+    ("[channel.sideways]\ndelay = {}",
+     "t.toml: channel.sideways = {'delay': {}}: unknown key; allowed: local_to_remote, "
+     "remote_to_local"),
+    ("[initial]\nq_local = ['a']", 't.toml: initial.q_local[0] = "a": must be a number, got str'),
+    ("[initial]\nq_local = [0.1, 200]",
+     "t.toml: initial.q_local[1] = 200: must be in [-100, 100] (rad"),
+    ("[arms]\nlocal = 1", "t.toml: arms.local = 1: must be a string, got int"),
+    ('[gains]\n"p+d" = 3', 't.toml: gains."p+d" = 3: must be a table of keys, got int'),
+    ("[site]\nwave_loss = 'maybe'", 't.toml: site.wave_loss = "maybe": must be one of: '),
+    ("[site]\nwave_hold_s = 0", "t.toml: site.wave_hold_s = 0: must be > 0 (s)"),
+    ("[site]\ntdpa = 1", "t.toml: site.tdpa = 1: must be true or false, got int"),
+    ("[site.delay_rate]\nwindow_s = 0", "t.toml: site.delay_rate.window_s = 0: must be > 0 (s)"),
+    ("[site.delay_rate]\ngamma_min = 0.9\ngamma_max = 0.5",
+     "t.toml: site.delay_rate.gamma_max = 0.5: must be >= gamma_min = 0.9"),
+    ("[safety]\nwatchdog_timeout_s = -1",
+     "t.toml: safety.watchdog_timeout_s = -1: must be >= 0 (s)"),
+    ("[safety]\ntorque_limit_Nm = [1, 0]",
+     "t.toml: safety.torque_limit_Nm[1] = 0: must be > 0 (N·m)"),
+    ("[safety]\nbrakes = true", "t.toml: safety.brakes = true: unknown key; allowed: enabled, "),
+    ("[operator]\nmax_force_N = 1000",
+     "t.toml: operator.max_force_N = 1000: must be in [0, 200] (N)"),
+    ("[operator]\nmax_force_N = 10", "t.toml: [operator] is only used with [human] profile"),
     ("this is not toml", "not valid TOML"),
 ]
 
@@ -91,11 +119,18 @@ def test_bad_values_get_one_line_errors(text: str, message: str) -> None:
 
 def test_bad_gain_names_and_values() -> None:
     sc = parse_scenario('[gains."p+d"]\nB_l = -1\n')
-    with pytest.raises(ConfigError, match=r"gains\.p\+d: gain B_l = -1.0: must be"):
+    with pytest.raises(ConfigError, match=r"^gains\.p\+d\.B_l = -1: must be > 0 \(N·m·s/rad\)$"):
         lockstep.run(sc, "p+d")
     sc = parse_scenario('[gains."p+d"]\nbeta = 1\n')
-    with pytest.raises(ConfigError, match="unknown gain 'beta'; this law takes B_l, B_r, K_l, K_r"):
+    with pytest.raises(ConfigError,
+                       match=r"^gains\.p\+d\.beta = 1: unknown key; allowed: B_l, B_r, K_l, K_r$"):
         lockstep.run(sc, "p+d")
+    sc = parse_scenario('[gains."r-sync"]\nB_l = -1\n')  # B_l may be 0 here (NONNEGATIVE)
+    with pytest.raises(ConfigError, match=r"^gains\.r-sync\.B_l = -1: must be >= 0 \(N·m·s/rad\)$"):
+        lockstep.run(sc, "r-sync")
+    sc = parse_scenario('[gains."pd+d"]\nuse_gamma = 1\n')
+    with pytest.raises(ConfigError, match=r"^gains\.pd\+d\.use_gamma = 1: must be true or false"):
+        lockstep.run(sc, "pd+d")
 
 
 def test_unknown_names_and_missing_files() -> None:
@@ -123,3 +158,40 @@ def test_garbage_only_raises_scenario_errors(doc: dict[str, Any]) -> None:
         parse_scenario(text)
     except ScenarioError as e:
         assert "\n" not in str(e)
+
+
+def test_an_empty_file_gets_every_default() -> None:
+    """The schemas' defaults are the documented ones (a changed default changes every run)."""
+    from teleopnet.human import HumanSpec
+    from teleopnet.operator.hand import OperatorSpec
+    from teleopnet.site import ReceivePolicy
+
+    sc = parse_scenario("", source="dir/empty.toml")
+    assert (sc.name, sc.description, sc.duration_s, sc.rate_hz, sc.seed, sc.controller) == \
+        ("empty", "", 8.0, 1000.0, 1, "pd+d")
+    assert (sc.arm_local, sc.arm_remote, sc.q_local, sc.q_remote, sc.gains) == \
+        ("planar2", "planar2", None, None, {})
+    assert sc.human == HumanSpec() and sc.human.release_s == float("inf")
+    assert sc.policy == ReceivePolicy() and sc.policy.delay_rate.window_s == 0.2
+    assert sc.safety is None and sc.operator == OperatorSpec()
+    assert sc.wave_loss_source == "default"
+    sc = parse_scenario('[arms]\nlocal = "sample6"\n[initial]\nq_local = []\n[safety]\n'
+                        '[site]\nwave_loss = "zero"\n')
+    assert (sc.arm_remote, sc.q_local, sc.q_remote) == ("sample6", (), None)
+    assert parse_scenario('[arms]\nlocal = "sample6"\nremote = "planar2"\n').arm_remote == "planar2"
+    assert sc.safety is not None and sc.safety.enabled and sc.wave_loss_source == "scenario"
+
+
+def test_overrides_and_flags_are_checked_against_the_schema() -> None:
+    sc = parse_scenario("")
+    with pytest.raises(ConfigError,
+                       match=r"^duration_s = 1000000000000\.0: must be in \(0, 3600\] \(s"):
+        sc.with_overrides(duration_s=1e12)
+    with pytest.raises(ConfigError, match=r"^seed = -1: must be in \[0, "):
+        sc.with_overrides(seed=-1)
+    with pytest.raises(ConfigError, match=r'^site\.wave_loss = "maybe": must be one of: '):
+        sc.with_site_policy(wave_loss="maybe")
+    rt = sc.with_site_policy(realtime=True, tdpa=True)
+    assert rt.policy.wave_loss == "energy-bounded" and rt.policy.tdpa
+    assert rt.wave_loss_source == "real-time default"
+    assert sc.with_overrides(duration_s=2).duration_s == 2

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from teleopnet.arm import Arm
+from teleopnet.config import decode
 from teleopnet.errors import ConfigError
 from teleopnet.laws import get_law
 from teleopnet.packet import Packet
@@ -67,7 +68,10 @@ def test_a2_and_signs_hold_an_arm_still_against_gravity() -> None:
 
 
 def test_bad_policy_values() -> None:
-    with pytest.raises(ConfigError, match="wave_loss"):
-        ReceivePolicy(wave_loss="maybe")  # type: ignore[arg-type]
-    with pytest.raises(ConfigError, match="wave_hold_s"):
-        ReceivePolicy(wave_hold_s=0.0)
+    with pytest.raises(ConfigError, match=r'^site\.wave_loss = "maybe": must be one of: '):
+        decode(ReceivePolicy, {"wave_loss": "maybe"}, "site")
+    with pytest.raises(ConfigError, match=r"^site\.wave_hold_s = 0\.0: must be > 0 \(s\)$"):
+        decode(ReceivePolicy, {"wave_hold_s": 0.0}, "site")
+    with pytest.raises(ConfigError, match=r"^site\.delay_rate\.stale_s = -1: must be > 0 \(s\)$"):
+        decode(ReceivePolicy, {"delay_rate": {"stale_s": -1}}, "site")
+    assert decode(ReceivePolicy, {}, "site") == ReceivePolicy()

@@ -23,14 +23,20 @@ at the tick: the value used at ``t_k`` integrates up to ``t_k``, then advances b
 
 from __future__ import annotations
 
+import inspect
 import math
+import re
+import sys
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, fields
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, TypeVar, get_type_hints
 
+import msgspec
+import msgspec.structs
 import numpy as np
+from msgspec import Meta
 
-from teleopnet.errors import ConfigError
+from teleopnet.config import decode
 from teleopnet.packet import Vec
 
 if TYPE_CHECKING:
@@ -65,54 +71,72 @@ class PeerView:
     received: bool = False
 
 
+#: the largest float: as a gain's upper bound it means "finite" (NaN and ±Inf fail it)
+_MAX = sys.float_info.max
+#: a unit as the ``#:`` comment of a gain names it (``N·m/rad``, ``1/s``, ...)
+_UNIT = re.compile(r"(?:1|N|m|s|rad|kg|J|Hz|W)(?:[·/](?:N|m|s|rad|kg|J|Hz|W)²?)*")
+_SCHEMAS: dict[type, type[msgspec.Struct]] = {}
+G = TypeVar("G", bound="Gains")
+
+
 @dataclass(frozen=True, slots=True)
 class Gains:
-    """Base of every law's gains: all float fields must be finite and > 0 unless listed in
-    ``NONNEGATIVE`` (then ≥ 0). Units: stiffness N·m/rad, damping N·m·s/rad, impedance b
-    N·m·s/rad."""
+    """Base of every law's gains, a frozen dataclass of named fields with defaults (the laws
+    read them every tick as plain attributes).
+
+    The scenario's ``[gains."<law>"]`` table is validated against :meth:`schema`, derived from
+    the fields once: a ``float`` is finite and > 0 (≥ 0 if listed in ``NONNEGATIVE``), in the
+    unit its ``#:`` comment ends with; a ``bool`` is true or false; a field annotated
+    ``Annotated[float, msgspec.Meta(...)]`` keeps its own bounds. Units: stiffness N·m/rad,
+    damping N·m·s/rad, impedance b N·m·s/rad."""
 
     NONNEGATIVE: ClassVar[frozenset[str]] = frozenset()
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool):
-                continue
-            if isinstance(v, (int, float)):
-                ok = math.isfinite(v) and (v >= 0 if f.name in self.NONNEGATIVE else v > 0)
-                if not ok:
-                    rng = ">= 0" if f.name in self.NONNEGATIVE else "> 0"
-                    raise ConfigError(
-                        f"gain {f.name} = {v!r}: must be a finite number {rng}"
-                    )
+    @classmethod
+    def schema(cls) -> type[msgspec.Struct]:
+        """The gains table as a ``msgspec.Struct`` (built once per class)."""
+        if cls not in _SCHEMAS:
+            hints = get_type_hints(cls, include_extras=True)
+            units = gain_units(cls)
+            spec: list[tuple[str, Any, Any]] = []
+            for f in fields(cls):
+                t = hints[f.name]
+                if t is float:
+                    unit = units.get(f.name)
+                    t = (Annotated[float, Meta(ge=0.0, le=_MAX, description=unit)]
+                         if f.name in cls.NONNEGATIVE else
+                         Annotated[float, Meta(gt=0.0, le=_MAX, description=unit)])
+                spec.append((f.name, t, f.default))
+            _SCHEMAS[cls] = msgspec.defstruct(f"{cls.__name__}Table", spec, frozen=True,
+                                              forbid_unknown_fields=True)
+        return _SCHEMAS[cls]
 
     @classmethod
-    def from_mapping(cls, values: dict[str, Any], where: str = "gains") -> Gains:
-        """Build from a TOML table, rejecting unknown names and wrong types with one line."""
-        names = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(values) - set(names))
-        if unknown:
-            raise ConfigError(
-                f"{where}: unknown gain {unknown[0]!r}; this law takes {', '.join(sorted(names))}"
-            )
-        clean: dict[str, Any] = {}
-        for k, v in values.items():
-            default = names[k].default  # (a slotted class's attribute is a descriptor)
-            if isinstance(default, bool):
-                if not isinstance(v, bool):
-                    raise ConfigError(f"{where}.{k} = {v!r}: must be true or false")
-            elif isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ConfigError(f"{where}.{k} = {v!r}: must be a number")
-            else:
-                v = float(v)
-            clean[k] = v
-        try:
-            return cls(**clean)
-        except ConfigError as e:
-            raise ConfigError(f"{where}: {e}") from None
+    def from_mapping(cls: type[G], values: Any, where: str = "gains") -> G:
+        """The gains of a TOML table (``where`` names it in the one-line error)."""
+        table = decode(cls.schema(), values, where)
+        return cls(**msgspec.structs.asdict(table))
 
     def as_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def gain_units(gains: type) -> dict[str, str]:
+    """Field → unit, read from the ``#:`` comment of each field of ``gains``: the last
+    comma-separated part that starts with a unit (``#: local stiffness, N·m/rad``); a field
+    whose comment names no unit is left out."""
+    try:
+        src = inspect.getsource(gains)
+    except (OSError, TypeError):
+        return {}
+    out: dict[str, str] = {}
+    for m in re.finditer(r"^\s*(\w+)\s*:\s*[\w.]+\s*=.*?#:\s*(.*)$", src, re.M):
+        for chunk in reversed(m.group(2).split(",")[1:]):
+            word = chunk.strip().split(" ")[0]
+            if _UNIT.fullmatch(word):
+                out[m.group(1)] = word
+                break
+    return out
 
 
 @dataclass(frozen=True, slots=True)

@@ -159,6 +159,12 @@ def check_law_class(obj: Any, where: str) -> type[Law]:
         if not (inspect.isclass(v) and issubclass(v, base)):
             raise ConfigError(f"{where}: {attr} must be a subclass of "
                               f"teleopnet.laws.base.{base.__name__}; {HOWTO}")
+    try:  # the [gains."<law>"] schema, derived from the fields (once): fails here, not at a run
+        obj.GainsT.schema()
+    except Exception as e:
+        raise ConfigError(f"{where}: its gains {obj.GainsT.__name__} have no table schema "
+                          f"({_one_line(e)}): make it a frozen dataclass of float and bool "
+                          f"fields with defaults; {HOWTO}") from None
     return obj
 
 

@@ -47,10 +47,12 @@ In the lockstep simulator nothing publishes set-points: the operator hand applie
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated, Any
 
+import msgspec
+import msgspec.inspect
 import numpy as np
+from msgspec import Meta
 
 from teleopnet.errors import ConfigError
 from teleopnet.operator.messages import CARTESIAN_DIM, MODES, Setpoint
@@ -61,44 +63,45 @@ if TYPE_CHECKING:
 
 __all__ = ["LIMITS", "OperatorHand", "OperatorSpec"]
 
-#: the largest value each OperatorSpec field accepts (the caps themselves are capped: a
-#: mistyped stiffness must not turn the hand into a hammer)
+
+class OperatorSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """The operator hand's coupling (the scenario's ``[operator]`` table). Each value is
+    capped (the caps themselves too: a mistyped stiffness must not turn the hand into a
+    hammer); the bounds are declared here and checked by ``teleopnet.config.decode``."""
+
+    #: K_h, joint mode
+    stiffness_Nm_rad: Annotated[float, Meta(ge=0.0, le=200.0, description="N·m/rad")] = 20.0
+    #: B_h, joint mode
+    damping_Nms_rad: Annotated[float, Meta(ge=0.0, le=50.0, description="N·m·s/rad")] = 2.0
+    #: K_c, Cartesian mode
+    stiffness_N_m: Annotated[float, Meta(ge=0.0, le=2000.0, description="N/m")] = 100.0
+    #: B_c, Cartesian mode
+    damping_Ns_m: Annotated[float, Meta(ge=0.0, le=200.0, description="N·s/m")] = 10.0
+    #: cap of |F| (Cartesian mode)
+    max_force_N: Annotated[float, Meta(ge=0.0, le=200.0, description="N")] = 20.0
+    #: cap of |τ_h| (joint mode)
+    max_torque_Nm: Annotated[float, Meta(ge=0.0, le=100.0, description="N·m")] = 10.0
+    #: cap of the smoothed Cartesian target's speed
+    max_speed_m_s: Annotated[float, Meta(ge=0.0, le=10.0, description="m/s")] = 1.0
+    #: cap of the smoothed joint target's speed (norm)
+    max_speed_rad_s: Annotated[float, Meta(ge=0.0, le=20.0, description="rad/s")] = 3.0
+    #: time constant τ of the set-point filter
+    smoothing_s: Annotated[float, Meta(ge=0.005, le=1.0, description="s")] = 0.05
+    #: a set-point older than this (since its arrival) lets go
+    stale_after_s: Annotated[float, Meta(ge=0.01, le=2.0, description="s")] = 0.2
+
+
+def _bounds(t: Any) -> tuple[float, float]:
+    while isinstance(t, msgspec.inspect.Metadata):
+        t = t.type
+    return float(t.ge), float(t.le)
+
+
+#: each OperatorSpec field's ``(lo, hi)``, read back from the schema
 LIMITS: dict[str, tuple[float, float]] = {
-    "stiffness_Nm_rad": (0.0, 200.0),
-    "damping_Nms_rad": (0.0, 50.0),
-    "stiffness_N_m": (0.0, 2000.0),
-    "damping_Ns_m": (0.0, 200.0),
-    "max_force_N": (0.0, 200.0),
-    "max_torque_Nm": (0.0, 100.0),
-    "max_speed_m_s": (0.0, 10.0),
-    "max_speed_rad_s": (0.0, 20.0),
-    "smoothing_s": (0.005, 1.0),
-    "stale_after_s": (0.01, 2.0),
+    f.name: _bounds(f.type)
+    for f in msgspec.inspect.type_info(OperatorSpec).fields  # type: ignore[attr-defined]
 }
-
-
-@dataclass(frozen=True, slots=True)
-class OperatorSpec:
-    """The operator hand's coupling (the scenario's ``[operator]`` table)."""
-
-    stiffness_Nm_rad: float = 20.0  #: K_h, joint mode
-    damping_Nms_rad: float = 2.0  #: B_h, joint mode
-    stiffness_N_m: float = 100.0  #: K_c, Cartesian mode
-    damping_Ns_m: float = 10.0  #: B_c, Cartesian mode
-    max_force_N: float = 20.0  #: cap of |F| (Cartesian mode)
-    max_torque_Nm: float = 10.0  #: cap of |τ_h| (joint mode)
-    max_speed_m_s: float = 1.0  #: cap of the smoothed Cartesian target's speed
-    max_speed_rad_s: float = 3.0  #: cap of the smoothed joint target's speed (norm)
-    smoothing_s: float = 0.05  #: time constant τ of the set-point filter
-    stale_after_s: float = 0.2  #: a set-point older than this (since its arrival) lets go
-
-    def __post_init__(self) -> None:
-        for name, (lo, hi) in LIMITS.items():
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                    math.isfinite(v) and lo <= v <= hi):
-                raise ConfigError(f"operator.{name} = {v!r}: must be a number in [{lo:g}, "
-                                  f"{hi:g}]")
 
 
 def _sat(f: Vec, m: float) -> Vec:

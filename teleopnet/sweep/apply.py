@@ -32,9 +32,12 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from typing import Any
 
+from msgspec.structs import asdict
+
 from netem.channel import DirectionSpec
 from netem.delay import ConstantDelay, SinusoidDelay
 from netem.loss import BernoulliLoss, GilbertElliottLoss, LossModel, NoLoss
+from teleopnet.config import decode
 from teleopnet.errors import ConfigError
 from teleopnet.laws import REGISTRY, get_law
 from teleopnet.laws.base import Law
@@ -185,13 +188,13 @@ def apply_point(sc: Scenario, point: Point) -> tuple[Scenario, str]:
         elif name in ("wave_loss", "tdpa"):
             if name == "wave_loss":
                 mode, tdpa = _wave_loss(str(v))
-                policy = replace(policy, wave_loss=mode, tdpa=tdpa or policy.tdpa)  # type: ignore[arg-type]
+                policy = _with(policy, "site", wave_loss=mode, tdpa=tdpa or policy.tdpa)
             else:
-                policy = replace(policy, tdpa=_bool(v, "tdpa"))
+                policy = _with(policy, "site", tdpa=_bool(v, "tdpa"))
         elif name == "human_stiffness":
-            human = replace(human, stiffness_Nm_rad=float(v))
+            human = _with(human, "human", stiffness_Nm_rad=float(v))
         elif name == "human_damping":
-            human = replace(human, damping_Nms_rad=float(v))
+            human = _with(human, "human", damping_Nms_rad=float(v))
         elif name == "arm":
             over["arm_local"] = over["arm_remote"] = str(v)
         elif name == "seed":
@@ -245,3 +248,9 @@ def _rate_burst(m: LossModel) -> tuple[float, float]:
     if isinstance(m, BernoulliLoss):
         return m.p, 1.0
     return m.mean_loss_rate(), max(1.0, m.mean_burst_length())
+
+
+def _with(table: Any, where: str, **changes: Any) -> Any:
+    """A config Struct (``ReceivePolicy``, ``HumanSpec``) with ``changes``, checked against its
+    schema again (a bad axis value is its one line, as in the scenario file)."""
+    return decode(type(table), {**asdict(table), **changes}, where)

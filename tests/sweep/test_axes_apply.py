@@ -77,7 +77,7 @@ def test_unknown_axis_names_the_laws_gains() -> None:
 
 def test_a_value_out_of_range_is_an_error_of_the_point_not_of_the_sweep() -> None:
     plan = build_plan("push-release", ["p+d"], ["B=-1,1"])
-    with pytest.raises(ConfigError, match="must be a finite number > 0"):
+    with pytest.raises(ConfigError, match=r"^gains\.p\+d\.B_l = -1\.0: must be > 0 \(N·m·s/rad\)$"):
         apply_point(plan.scenario, plan.jobs[0].point)
     with pytest.raises(ConfigError, match="no point of the sweep can run"):
         build_plan("push-release", ["p+d"], ["B=-2,-1"])

@@ -291,9 +291,14 @@ def _bounds(s: Any) -> str:
     lo = ("[", ge) if ge is not None else ("(", s.gt) if s.gt is not None else None
     hi = ("]", le) if le is not None else (")", s.lt) if s.lt is not None else None
     if lo and hi:
-        return f"in {lo[0]}{lo[1]:g}, {hi[1]:g}{hi[0]}"
+        return f"in {lo[0]}{_num(lo[1])}, {_num(hi[1])}{hi[0]}"
     if lo:
-        return (">= " if lo[0] == "[" else "> ") + f"{lo[1]:g}"
+        return (">= " if lo[0] == "[" else "> ") + _num(lo[1])
     if hi:
-        return ("<= " if hi[0] == "]" else "< ") + f"{hi[1]:g}"
+        return ("<= " if hi[0] == "]" else "< ") + _num(hi[1])
     return ""
+
+
+def _num(x: float) -> str:
+    """A bound as written: an int exactly (``2**63 - 1``, not ``9.22337e+18``), a float short."""
+    return str(x) if isinstance(x, int) else f"{x:g}"

@@ -19,6 +19,13 @@ Event-driven, not a tick loop (a tick grid would add its own delay):
   by the receive callback itself. Pops and publications happen under the lock, so the two
   threads never reorder a direction.
 
+With ``--plant SIDE`` it also carries that side's site–plant link: the site's commands from
+``teleop/<session>/<side>/plant/command/netem`` to the plant's ``.../plant/command``, the
+plant's states from ``.../plant/state`` to ``.../plant/state/netem`` (the site runs with
+``--plant external --plant-via-proxy``), each way through ``--plant-delay-ms`` and
+``--plant-jitter-ms`` (bridges ``<side>_to_plant`` and ``plant_to_<side>``; the delay is drawn by
+the message's ``t``).
+
 Ground truth per packet (``--ground-truth PATH.npz`` or ``.csv``, written on exit): direction,
 submission index, sequence number, sender time, arrival, drawn delay, scheduled and actual
 release (and a duplicate's), dropped, duplicated; proxy times are absolute ``CLOCK_MONOTONIC``
@@ -42,6 +49,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 
 from netem.channel import Direction, DirectionSpec
@@ -56,6 +64,30 @@ DIRECTIONS = (("local", "remote"), ("remote", "local"))
 
 def _ns() -> int:
     return time.monotonic_ns()
+
+
+class _PlantHeader(msgspec.Struct):
+    """What the proxy reads of a plant message (``teleopnet.plant.messages``): the rest is
+    forwarded unread."""
+
+    ses: str
+    side: str
+    seq: int
+    t: float
+
+
+_PLANT_HEADER = msgspec.msgpack.Decoder(_PlantHeader)
+
+
+def peek_plant(body: bytes) -> tuple[str, str, int, float]:
+    """(session, side, seq, sender time) of a plant state or command (its trailer removed);
+    :class:`WireError` if it is not one."""
+    try:
+        h = _PLANT_HEADER.decode(body)
+    except (msgspec.DecodeError, msgspec.ValidationError) as e:
+        raise WireError("not_msgpack", f"not a plant message ({' '.join(str(e).split())[:80]})"
+                        ) from None
+    return h.ses, h.side, h.seq, h.t
 
 
 class _Item:
@@ -75,11 +107,17 @@ class _Item:
 
 
 class Bridge:
-    """One direction: ``src`` site's output → impairments → ``dst`` site's input."""
+    """One direction: ``src`` site's output → impairments → ``dst`` site's input; or, for a
+    plant link (``plant_side``), that side's site ↔ its plant (:func:`plant_bridges`)."""
 
-    def __init__(self, src: str, dst: str, spec: DirectionSpec, seed: int, record: bool) -> None:
+    def __init__(self, src: str, dst: str, spec: DirectionSpec, seed: int, record: bool,
+                 plant_side: str | None = None) -> None:
         self.src, self.dst = src, dst
         self.name = f"{src}_to_{dst}"
+        #: the ``side`` its messages carry (a plant message names the arm's side both ways)
+        self.side = plant_side or src
+        self.plant = plant_side is not None
+        self.sub_key = self.pub_key = ""  # set by Proxy.keys()
         self.direction: Direction[_Item] = Direction(spec, seed=seed, record_ground_truth=record)
         self.record = record
         self.rejected = 0
@@ -129,12 +167,17 @@ class Proxy:
     """The two bridges, the receive callbacks and the release thread."""
 
     def __init__(self, session_name: str, specs: dict[str, DirectionSpec], seed: int,
-                 record: bool) -> None:
+                 record: bool, plant: tuple[str, DirectionSpec] | None = None) -> None:
         self.session_name = session_name
         self.auth: Any = None  # teleopnet.auth.Authenticator with --key-file
-        seeds = np.random.SeedSequence(seed).generate_state(2)
+        seeds = np.random.SeedSequence(seed).generate_state(4)
         self.bridges = [Bridge(src, dst, specs[f"{src}_to_{dst}"], int(s), record)
-                        for (src, dst), s in zip(DIRECTIONS, seeds, strict=True)]
+                        for (src, dst), s in zip(DIRECTIONS, seeds[:2], strict=True)]
+        if plant is not None:  # --plant SIDE: that side's site ↔ its plant, each way
+            side, spec = plant
+            self.bridges += [Bridge(side, "plant", spec, int(seeds[2]), record, side),
+                             Bridge("plant", side, spec, int(seeds[3]), record, side)]
+        self.keys()
         self.cv = threading.Condition()
         self.stopping = False
         self.wake_at = math.inf  # when the release thread will wake next (s)
@@ -149,15 +192,35 @@ class Proxy:
         self.record_channel = -1
         self.unix_minus_mono_ns = time.time_ns() - time.monotonic_ns()
 
+    def keys(self) -> None:
+        """Each bridge's keys: a site's ``out`` → its peer's ``in``; for a plant link the
+        site's ``/netem`` twins of the plant's keys (``teleopnet.plant.flags.link_keys``) →
+        the plant's own, and back."""
+        from teleopnet import transport
+        from teleopnet.plant.flags import link_keys
+
+        name = self.session_name
+        for b in self.bridges:
+            if not b.plant:
+                b.sub_key, b.pub_key = transport.out_key(name, b.src), transport.in_key(name,
+                                                                                        b.dst)
+                continue
+            site_cmd, site_state = link_keys(name, b.side, via_proxy=True)
+            if b.dst == "plant":
+                b.sub_key, b.pub_key = site_cmd, transport.plant_command_key(name, b.side)
+            else:
+                b.sub_key, b.pub_key = transport.plant_state_key(name, b.side), site_state
+
     # -- receive (Zenoh callback thread) -------------------------------------------------------
     def on_sample(self, bridge: Bridge, sample: Any) -> None:
         t_arr = _ns() / 1e9
         try:
             data = sample.payload.to_bytes()
-            if self.auth is not None:
-                self.auth.verify(data)  # WireError if unsigned or forged; data stays as is
-            ses, side, seq, t_send = peek_header(data)
-            if ses != self.session_name or side != bridge.src:
+            body = data
+            if self.auth is not None:  # WireError if unsigned or forged; data stays as is
+                body = self.auth.verify(data)[0]
+            ses, side, seq, t_send = (peek_plant(body) if bridge.plant else peek_header(data))
+            if ses != self.session_name or side != bridge.side:
                 raise WireError("session" if ses != self.session_name else "side",
                                 "packet of another session or side")
         except WireError as e:
@@ -292,7 +355,30 @@ def _start_telemetry(args: argparse.Namespace, zs: Any, name: str, proxy: Proxy,
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``teleop-netem``; returns the exit status."""
-    return run_main("teleop-netem", build_parser(), _run, argv)
+    p = build_parser()
+    p.add_argument("--plant", choices=("local", "remote"), metavar="SIDE",
+                   help="also carry SIDE's site–plant link (teleop-plant and the site's "
+                        "--plant external --plant-via-proxy): its commands and states, each "
+                        "way through --plant-delay-ms/--plant-jitter-ms")
+    p.add_argument("--plant-delay-ms", type=float, default=0.0, metavar="MS",
+                   help="the plant link's mean one-way delay (default: 0)")
+    p.add_argument("--plant-jitter-ms", type=float, default=0.0, metavar="MS",
+                   help="the plant link's jitter: the delay is uniform in ±MS around the mean")
+    return run_main("teleop-netem", p, _run, argv)
+
+
+def plant_spec(args: argparse.Namespace) -> tuple[str, DirectionSpec] | None:
+    """``--plant SIDE`` and its link's impairment (the same models as the sites' link)."""
+    from netem.delay import delay_model_from_spec
+
+    side = getattr(args, "plant", None)
+    if side is None:
+        return None
+    d, j = args.plant_delay_ms / 1e3, args.plant_jitter_ms / 1e3
+    spec = ({"model": "uniform", "delay_s": d, "jitter_s": j} if j
+            else {"model": "constant", "delay_s": d})
+    return side, DirectionSpec(delay=delay_model_from_spec(spec, "--plant-delay-ms/"
+                                                                 "--plant-jitter-ms"))
 
 
 def _run(args: argparse.Namespace, stop: StopFlag) -> int:
@@ -305,7 +391,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     cfg = _zenoh_config(args)
     record_path = _check_output_paths(args)
     timer_slack = set_timer_slack(1)  # inherited by the threads created below
-    proxy = Proxy(name, specs, seed, record=bool(args.ground_truth))
+    proxy = Proxy(name, specs, seed, record=bool(args.ground_truth), plant=plant_spec(args))
     if args.key_file:
         from teleopnet.auth import Authenticator
 
@@ -319,7 +405,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     try:
         alive = transport.Liveliness(zs, name, "proxy")  # teleop/<session>/proxy/alive/<host>/...
         for b in proxy.bridges:
-            b.pub = zs.declare_publisher(transport.in_key(name, b.dst), **transport.CONTROL_QOS)
+            b.pub = zs.declare_publisher(b.pub_key, **transport.CONTROL_QOS)
         tel = _start_telemetry(args, zs, name, proxy, scenario, seed, record_path)
         proxy.start()
         _subscribe(proxy, zs, name)
@@ -389,15 +475,13 @@ def _subscribe(proxy: Proxy, zs: Any, name: str) -> None:
     """One subscriber per direction, on the sender's output key, feeding its bridge."""
     import zenoh
 
-    from teleopnet import transport
-
     for b in proxy.bridges:
         def cb(sample: Any, b: Bridge = b) -> None:
             proxy.on_sample(b, sample)
         # indirect=False: the callback runs in Zenoh's receive thread (no extra Python
         # thread hop); it only parses the header and pushes to the heap
         handler = zenoh.handlers.Callback(cb, indirect=False)
-        proxy.subs.append(zs.declare_subscriber(transport.out_key(name, b.src), handler))
+        proxy.subs.append(zs.declare_subscriber(b.sub_key, handler))
 
 
 def _write_outputs(args: argparse.Namespace, proxy: Proxy, summary: dict[str, Any],

@@ -26,6 +26,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from teleopnet.telemetry_schema import ProxyTelemetryMessage, SiteTelemetryMessage, json_schema
+
 __all__ = [
     "PROXY_PACKET_FIELDS",
     "SCHEMAS",
@@ -104,57 +106,19 @@ def _schema_of(title: str, fields: dict[str, tuple[str, str, str]]) -> dict[str,
             "type": "object", "properties": props, "required": list(fields)}
 
 
-_TELEMETRY_SITE: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": "teleopnet.SiteTelemetry",
-    "type": "object",
-    "description": "decimated snapshot of one site (teleopnet.telemetry.site_snapshot)",
-    "properties": {
-        "kind": {"const": "site"},
-        "side": {"type": "string"}, "session": {"type": "string"},
-        "controller": {"type": "string"}, "scenario": {"type": "string"},
-        "pid": {"type": "integer"}, "t0_unix_ns": {"type": "integer"},
-        "wall_unix_s": _num("when the snapshot was built", "s"),
-        "t_s": _num("site clock", "s"),
-        "q": _vec("joint positions", "rad"), "dq": _vec("joint velocities", "rad/s"),
-        "tau": _vec("law torque", "N·m"),
-        "tau_ext": _vec("τ_h (local: the hand) or τ_e (remote: the environment) applied at the "
-                        "last tick", "N·m"),
-        "error_norm": _num("|q − peer_q|", "rad"),
-        "loop": {"type": "object", "description": "rate_hz, jitter_max_us (window), late_ticks, "
-                                                  "late_ticks_1s, skipped_ticks, cpu_percent"},
-        "channel": {"type": "object", "description": "delay_s (clock-corrected, null until the "
-                                                     "peer is heard), delay_raw_s, delay_max_s, "
-                    "tdot, gamma, received, rejected, loss (fraction of peer seqs missing)"},
-        "energy": {"type": "object", "description": "kinetic_J, E_ext_J, E_port_J, beta_r, "
-                                                    "has_channel_energy"},
-        "gain_conditions": {"type": "object", "description": "the law's sufficient conditions "
-                            "(name → holds) for the measured delay bound, both directions"},
-        "state": {"type": "string", "enum": list(STATES)},
-        "state_reason": {"type": "string"},
-        "alerts": {"type": "array", "items": {"type": "string"}},
-        "recorder": {"type": ["object", "null"]},
-    },
-}
+def _titled(schema: dict[str, Any], title: str) -> dict[str, Any]:
+    return {**schema, "title": title}
 
-_TELEMETRY_PROXY: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": "teleopnet.ProxyTelemetry",
-    "type": "object",
-    "description": "decimated snapshot of teleop-netem: per direction the ground-truth delay",
-    "properties": {
-        "kind": {"const": "proxy"}, "session": {"type": "string"}, "pid": {"type": "integer"},
-        "wall_unix_s": _num("when the snapshot was built", "s"),
-        "directions": {"type": "object", "description": "per direction: delay_s (last drawn), "
-                       "imposed_delay_mean_ms, sent, dropped, duplicated, delivered, rejected"},
-    },
-}
 
 #: topic suffix → (schema name, schema)
 SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
     "tick": ("teleopnet.Tick", _schema_of("teleopnet.Tick", TICK_FIELDS)),
-    "telemetry": ("teleopnet.SiteTelemetry", _TELEMETRY_SITE),
-    "proxy_telemetry": ("teleopnet.ProxyTelemetry", _TELEMETRY_PROXY),
+    # the telemetry's, generated from its typed messages (units and bounds in each field's
+    # description; teleopnet.telemetry_schema)
+    "telemetry": ("teleopnet.SiteTelemetry", _titled(json_schema(SiteTelemetryMessage),
+                                                     "teleopnet.SiteTelemetry")),
+    "proxy_telemetry": ("teleopnet.ProxyTelemetry",
+                        _titled(json_schema(ProxyTelemetryMessage), "teleopnet.ProxyTelemetry")),
     "packet": ("teleopnet.ProxyPacket", _schema_of("teleopnet.ProxyPacket", PROXY_PACKET_FIELDS)),
 }
 

@@ -13,7 +13,9 @@ tracking error, the incoming channel: the site's delay estimate beside the proxy
 κ and V₃'s coupling terms left out, so not the paper's V ≥ 0, see ``teleopnet.energy``; with a
 PASSIVE / NOT PASSIVE mark: E(t) ≥ 0 for the wave laws, and every gain condition the proofs
 support holding for the measured delay bound, the sites' ``gain_conditions``, see ``telemetry``),
-sparklines of tracking error, delay and energy over the last ~15 s, and the alerts. A site whose
+sparklines of tracking error, delay and energy over the last ~15 s, with an external plant
+(``--plant external``) the site–plant port's energy per site (:func:`plant_port_text`), and
+the alerts. A site whose
 telemetry stops for ``--lost-after`` seconds is marked *silent*, one whose liveliness token
 disappears *gone*; a restarted site (new pid) starts fresh trend lines. ``q`` or Ctrl-C exits.
 """
@@ -62,6 +64,11 @@ def sparkline(values: Sequence[float | None], width: int) -> str:
         else:
             out.append(BARS[min(len(BARS) - 1, int((v - lo) / span * len(BARS)))])
     return "".join(out).rjust(width)
+
+
+#: a site–plant port energy below −this (J) is shown as created energy (rounding stays far
+#: under it)
+PORT_ROUNDING_J = 1e-6
 
 
 @dataclass
@@ -225,6 +232,23 @@ def _site_panel(d: Dashboard, side: str, now: float, width: int) -> Any:
                  padding=(0, 1))
 
 
+def plant_port_text(msg: dict[str, Any] | None) -> str | None:
+    """One line of a site's site–plant port (its telemetry's ``plant``), None without an
+    external plant: the mode, the port's energy, the plant-measured energy, the TDPA's
+    dissipation; "ENERGY CREATED" when the port's energy is below zero (the plant starts at
+    rest: a passive link and plant never take it there beyond rounding)."""
+    pl = (msg or {}).get("plant")
+    if not isinstance(pl, dict):
+        return None
+    mode = f"{pl.get('mode', '?')}{' + TDPA' if pl.get('tdpa') else ''}"
+    e_port = pl.get("E_port_J")
+    created = isinstance(e_port, (int, float)) and e_port < -PORT_ROUNDING_J
+    text = (f"{mode} · port {_f(e_port, '.3g', ' J')} · "
+            f"plant {_f(pl.get('E_plant_J'), '.3g', ' J')} · "
+            f"TDPA {_f(pl.get('tdpa_dissipated_J'), '.3g', ' J')} · {pl.get('status') or '—'}")
+    return text + (" · ENERGY CREATED" if created else "")
+
+
 def render(d: Dashboard, now: float, width: int = 80, height: int = 24) -> Any:
     """The whole screen for a ``width``×``height`` terminal."""
     from rich.console import Group
@@ -257,6 +281,13 @@ def render(d: Dashboard, now: float, width: int = 80, height: int = 24) -> Any:
     en.add_row("delay r→l", sparkline(list(vl.hist_delay), spark_w))
     en.add_row("delay l→r", sparkline(list(vr.hist_delay), spark_w))
     en.add_row(SHOWN_SUM, sparkline(list(d.hist_energy), spark_w))
+    plant_rows = 0
+    for s in SIDES:  # the site–plant ports (--plant external)
+        line = plant_port_text(d.views[s].msg) if d.status(s, now) == "live" else None
+        if line is not None:
+            en.add_row(f"plant {s}", Text(line, style="bold white on red"
+                                          if line.endswith("ENERGY CREATED") else ""))
+            plant_rows += 1
     energy = Panel(en, title="energy (3), (5) without κ, (25); no V₃ · trends (15 s)",
                    width=width, padding=(0, 1))
     alerts: list[Text] = []
@@ -266,7 +297,7 @@ def render(d: Dashboard, now: float, width: int = 80, height: int = 24) -> Any:
             alerts.append(Text(f"{s}: peer lost ({st})", style="bold red"))
         for a in ((d.views[s].msg or {}).get("alerts") or []) if st == "live" else []:
             alerts.append(Text(f"{s}: {a}", style="red", overflow="ellipsis", no_wrap=True))
-    room = max(1, height - 21)
+    room = max(1, height - 21 - plant_rows)
     if not alerts:
         alerts = [Text("no alerts", style="dim")]
     lines = alerts[:room] + ([Text(f"… {len(alerts) - room} more", style="dim")]

@@ -12,7 +12,9 @@ default), each time in the loop's idle gap right after a tick (:mod:`teleopnet.l
 timer of its own, by the phase it started at, it could hold the interpreter lock across every
 one of its ticks' deadlines), takes ``latest``, derives the rest (clock-corrected delay, loss, CPU,
 late-tick rate, alerts, the gain conditions for the measured delay bound), serialises one JSON
-object (schema ``teleopnet.SiteTelemetry`` in :mod:`teleopnet.channels`), publishes it on
+object (the typed :class:`~teleopnet.telemetry_schema.SiteTelemetryMessage`, encoded by
+``msgspec.json``; with an external plant its ``plant`` object is the site–plant port's
+energy, ``teleopnet.plant.port``), publishes it on
 ``teleop/<session>/<side>/telemetry`` at ``Priority.DATA_LOW`` with ``CongestionControl.DROP``
 (a slow dashboard or network loses snapshots, never delays anything), and records it on
 ``/<side>/telemetry``. It also subscribes to the peer's telemetry, for the peer's clock origin
@@ -45,7 +47,18 @@ import numpy as np
 
 from teleopnet import channels
 from teleopnet.loop_gap import LoopGap
-from teleopnet.recording.writer import McapRecorder, json_bytes, tick_encoder
+from teleopnet.recording.writer import McapRecorder, tick_encoder
+from teleopnet.telemetry_schema import (
+    ENCODER,
+    ChannelTelemetry,
+    EnergyTelemetry,
+    LoopTelemetry,
+    PlantTelemetry,
+    ProxyDirectionTelemetry,
+    ProxyTelemetryMessage,
+    RecorderTelemetry,
+    SiteTelemetryMessage,
+)
 
 if TYPE_CHECKING:
     from teleopnet.rt_clock import RtClock
@@ -96,6 +109,8 @@ class LoopTap:
         self.delay_max = -math.inf
         self.t0_unix_ns = 0
         self.latest: tuple[Any, ...] | None = None
+        #: the site–plant port with an external plant (``teleopnet.plant.port``), else None
+        self.port: Any = getattr(site.arm, "port", None)
         self._ch = -1
         if recorder is not None:
             self._ch = recorder.add_channel(channels.topic(self.side, "tick"), "tick",
@@ -157,6 +172,7 @@ class LoopTap:
             st.accepted, st.rejected, clk.ticks, clk.late_ticks, clk.skipped_ticks,
             self.jit_max_ns, self.delay_max, site.newest_arrival_s,
             self.recorder.stats.dropped if self.recorder is not None else None,
+            self.port.snapshot() if self.port is not None else None,
         )
         self.jit_max_ns = 0
         self.delay_max = -math.inf
@@ -268,7 +284,7 @@ class SiteTelemetry:
                 continue
             last = snap
             try:
-                data = json_bytes(self.build(snap))
+                data = ENCODER.encode(self.build(snap))
                 self.pub.put(data)
                 self.published += 1
                 if tap.recorder is not None and self.record_channel >= 0:
@@ -276,16 +292,43 @@ class SiteTelemetry:
             except Exception:  # a closed session at exit, ...: telemetry is best effort
                 continue
 
-    def build(self, snap: tuple[Any, ...]) -> dict[str, Any]:
+    def build(self, snap: tuple[Any, ...]) -> SiteTelemetryMessage:
         """The telemetry message of one snapshot (in this thread, never on the loop)."""
-        from teleopnet.laws.base import DelayBounds, supported
-
         (t, q, dq, tau, tau_ext, peer_q, peer_t, peer_seq, tdot, gamma, ke, e_ext, e_port,
          state, reason, received, rejected, ticks, late, skipped, jit_ns, dmax_raw,
-         last_arrival, rec_dropped) = snap
+         last_arrival, rec_dropped, port) = snap
         now = time.monotonic()
         tap = self._tap
         t0_self = tap.t0_unix_ns if tap is not None else 0
+        dt = tap.dt if tap is not None else 0.0
+        channel, late_1s = self._channel(now, t, peer_t, peer_seq, dmax_raw, late, received,
+                                         rejected, t0_self, float(tdot), float(gamma))
+        conds, alerts = self._conditions(channel.delay_max_s, dt)
+        alerts.extend(self._alerts(t, state, received, late_1s, last_arrival))
+        return SiteTelemetryMessage(
+            kind="site", side=self.side, session=self.session_name,
+            controller=self.law.name, scenario=self._meta.get("scenario"), pid=os.getpid(),
+            t0_unix_ns=t0_self, wall_unix_s=time.time(), t_s=t, q=q.tolist(), dq=dq.tolist(),
+            tau=tau.tolist(), tau_ext=_floats(tau_ext),
+            error_norm=float(np.linalg.norm(q - peer_q)) if peer_q is not None else None,
+            loop=LoopTelemetry(rate_hz=1.0 / dt if dt else None, ticks=ticks,
+                               jitter_max_us=jit_ns / 1e3, late_ticks=late,
+                               late_ticks_1s=late_1s, skipped_ticks=skipped,
+                               cpu_percent=self._cpu_percent(now)),
+            channel=channel,
+            energy=EnergyTelemetry(kinetic_J=float(ke), E_ext_J=float(e_ext),
+                                   E_port_J=float(e_port),
+                                   beta_r=float(self.law.beta_r(self.gains)),
+                                   has_channel_energy=bool(self.law.has_channel_energy())),
+            gain_conditions=conds, state=state, state_reason=reason, alerts=alerts,
+            recorder=None if rec_dropped is None else RecorderTelemetry(dropped=rec_dropped),
+            plant=None if port is None else PlantTelemetry(*port))
+
+    def _channel(self, now: float, t: float, peer_t: float, peer_seq: int, dmax_raw: float,
+                 late: int, received: int, rejected: int, t0_self: int, tdot: float,
+                 gamma: float) -> tuple[ChannelTelemetry, int]:
+        """The incoming channel (clock-corrected delays, the 5 s bound, the loss over 1 s)
+        and the late ticks of the last second."""
         peer = self.peer_info
         offset = ((t0_self - peer["t0_unix_ns"]) / 1e9 if "t0_unix_ns" in peer else None)
         raw = t - peer_t if math.isfinite(peer_t) else None
@@ -301,71 +344,73 @@ class SiteTelemetry:
         while len(self._hist) > 2 and self._hist[1][0] <= now - 1.0:
             self._hist.popleft()
         h0 = self._hist[0]
-        late_1s = late - h0[1]
         dseq, drecv = peer_seq - h0[2], received - h0[3]
         loss = max(0.0, 1.0 - drecv / dseq) if dseq > 0 else None
+        return ChannelTelemetry(delay_s=delay, delay_raw_s=raw, delay_max_s=delay_bound,
+                                tdot=tdot, gamma=gamma, received=received, rejected=rejected,
+                                loss=loss, peer_seq=peer_seq), late - h0[1]
+
+    def _cpu_percent(self, now: float) -> float | None:
+        """The process's CPU over the last second (%), None during the first second."""
         c0_wall, c0 = self._cpu
         if now - c0_wall >= 1.0:
             c1 = resource.getrusage(resource.RUSAGE_SELF)
             self._cpu_pct = (c1.ru_utime - c0.ru_utime + c1.ru_stime - c0.ru_stime) / (
                 now - c0_wall) * 100.0
             self._cpu = (now, c1)
-        err = float(np.linalg.norm(q - peer_q)) if peer_q is not None else None
+        return self._cpu_pct
+
+    def _conditions(self, delay_bound: float | None, dt: float
+                    ) -> tuple[dict[str, bool], list[str]]:
+        """The law's supported gain conditions for the measured delay bounds, and the alerts
+        of those violated (empty until a bound is measured)."""
+        from teleopnet.laws.base import DelayBounds, supported
+
+        if delay_bound is None:
+            return {}, []
+        mine = delay_bound + dt
+        other = self.peer_info.get("delay_max_s")
+        b = self.bounds
+        if self.side == "local":  # incoming is remote→local: T_r
+            T_r, T_l = mine, (other + dt if other is not None else b.T_l)
+        else:
+            T_l, T_r = mine, (other + dt if other is not None else b.T_r)
+        # the measured bound is the age of the newest applied peer sample (t − its sender
+        # time, clock-corrected, max over the window): it includes what a sample ages while
+        # held through a loss burst. PASSIVE rests on the conditions the proofs support.
+        # The gains are fixed, so the verdicts change only with the bounds: evaluated again
+        # only when they do (a max over 5 s: most snapshots repeat the previous one).
+        cached = self._conds
+        if cached is None or cached[0] != (T_l, T_r):
+            c_conds: dict[str, bool] = {}
+            c_alerts: list[str] = []
+            for c in supported(self.law.conditions(self.gains,
+                                                   DelayBounds(T_l, T_r, b.variable))):
+                c_conds[c.name] = c.holds
+                if not c.holds:
+                    c_alerts.append(f"gain condition {c.name} violated for the measured "
+                                    f"delay bound T̄_l={T_l * 1e3:.0f} ms, "
+                                    f"T̄_r={T_r * 1e3:.0f} ms")
+            cached = self._conds = ((T_l, T_r), c_conds, c_alerts)
+        return dict(cached[1]), list(cached[2])
+
+    @staticmethod
+    def _alerts(t: float, state: str, received: int, late_1s: int, last_arrival: float
+                ) -> list[str]:
+        """The late-tick burst and the lost peer."""
         alerts: list[str] = []
-        conds: dict[str, bool] = {}
-        if delay_bound is not None:
-            dt = tap.dt if tap is not None else 0.0
-            mine = delay_bound + dt
-            other = peer.get("delay_max_s")
-            b = self.bounds
-            if self.side == "local":  # incoming is remote→local: T_r
-                T_r, T_l = mine, (other + dt if other is not None else b.T_l)
-            else:
-                T_l, T_r = mine, (other + dt if other is not None else b.T_r)
-            # the measured bound is the age of the newest applied peer sample (t − its sender
-            # time, clock-corrected, max over the window): it includes what a sample ages while
-            # held through a loss burst. PASSIVE rests on the conditions the proofs support.
-            # The gains are fixed, so the verdicts change only with the bounds: evaluated again
-            # only when they do (a max over 5 s: most snapshots repeat the previous one).
-            cached = self._conds
-            if cached is None or cached[0] != (T_l, T_r):
-                c_conds: dict[str, bool] = {}
-                c_alerts: list[str] = []
-                for c in supported(self.law.conditions(self.gains,
-                                                       DelayBounds(T_l, T_r, b.variable))):
-                    c_conds[c.name] = c.holds
-                    if not c.holds:
-                        c_alerts.append(f"gain condition {c.name} violated for the measured "
-                                        f"delay bound T̄_l={T_l * 1e3:.0f} ms, "
-                                        f"T̄_r={T_r * 1e3:.0f} ms")
-                cached = self._conds = ((T_l, T_r), c_conds, c_alerts)
-            conds.update(cached[1])
-            alerts.extend(cached[2])
         if late_1s >= LATE_BURST:
             alerts.append(f"late-tick burst: {late_1s} ticks > 1 ms late in the last second")
         silent = t - last_arrival
         if state == "safe-hold" or (received > 0 and silent > PEER_LOST_S):
             alerts.append(f"peer lost: no packet for {silent:.1f} s" if math.isfinite(silent)
                           else "peer lost")
-        rate = 1.0 / tap.dt if tap is not None else None
-        return {
-            "kind": "site", "side": self.side, "session": self.session_name,
-            "controller": self.law.name, "scenario": self._meta.get("scenario"),
-            "pid": os.getpid(), "t0_unix_ns": t0_self, "wall_unix_s": time.time(), "t_s": t,
-            "q": q, "dq": dq, "tau": tau, "tau_ext": tau_ext, "error_norm": err,
-            "loop": {"rate_hz": rate, "ticks": ticks, "jitter_max_us": jit_ns / 1e3,
-                     "late_ticks": late, "late_ticks_1s": late_1s, "skipped_ticks": skipped,
-                     "cpu_percent": self._cpu_pct},
-            "channel": {"delay_s": delay, "delay_raw_s": raw, "delay_max_s": delay_bound,
-                        "tdot": tdot, "gamma": gamma, "received": received,
-                        "rejected": rejected, "loss": loss, "peer_seq": peer_seq},
-            "energy": {"kinetic_J": ke, "E_ext_J": e_ext, "E_port_J": e_port,
-                       "beta_r": self.law.beta_r(self.gains),
-                       "has_channel_energy": self.law.has_channel_energy()},
-            "gain_conditions": conds,
-            "state": state, "state_reason": reason, "alerts": alerts,
-            "recorder": None if rec_dropped is None else {"dropped": rec_dropped},
-        }
+        return alerts
+
+
+def _floats(x: Any) -> list[float]:
+    """A vector (an array, or a list) as a list of floats."""
+    return x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
 
 
 class ProxyTelemetry:
@@ -398,24 +443,23 @@ class ProxyTelemetry:
 
         close_quietly(self.pub)
 
-    def build(self) -> dict[str, Any]:
+    def build(self) -> ProxyTelemetryMessage:
         dirs = {}
         for b in self.proxy.bridges:
             st = b.direction.stats
-            dirs[b.name] = {"delay_s": getattr(b, "last_delay_s", None),
-                            "imposed_delay_mean_ms": (b.imposed_delay.sum_ns
-                                                      / b.imposed_delay.count / 1e6
-                                                      if b.imposed_delay.count else None),
-                            "sent": st.sent, "dropped": st.dropped,
-                            "duplicated": st.duplicated, "delivered": b.published,
-                            "rejected": b.rejected}
-        return {"kind": "proxy", "session": self.session_name, "pid": os.getpid(),
-                "wall_unix_s": time.time(), "directions": dirs}
+            n = b.imposed_delay.count
+            dirs[b.name] = ProxyDirectionTelemetry(
+                delay_s=getattr(b, "last_delay_s", None),
+                imposed_delay_mean_ms=b.imposed_delay.sum_ns / n / 1e6 if n else None,
+                sent=st.sent, dropped=st.dropped, duplicated=st.duplicated,
+                delivered=b.published, rejected=b.rejected)
+        return ProxyTelemetryMessage(kind="proxy", session=self.session_name, pid=os.getpid(),
+                                     wall_unix_s=time.time(), directions=dirs)
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
             try:
-                data = json_bytes(self.build())
+                data = ENCODER.encode(self.build())
                 self.pub.put(data)
                 if self.recorder is not None:
                     self.recorder.put(self.record_channel, time.time_ns(), data)

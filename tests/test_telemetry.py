@@ -147,8 +147,8 @@ def test_gain_verdicts_follow_the_measured_delay_bound(zsession: Any) -> None:
                                                            "dq": site.dq * 0})])
         assert tap.latest is not None
         m = tel.build(tap.latest)
-        verdicts.append((all(m["gain_conditions"].values()),
-                         any("gain condition" in a for a in m["alerts"])))
+        verdicts.append((all(m.gain_conditions.values()),
+                         any("gain condition" in a for a in m.alerts)))
     assert verdicts == [(True, False), (False, True)]
 
 

@@ -18,9 +18,13 @@ Three pieces, chosen once when the site is built (the in-process path runs none 
   taken out of the command.
 
 :func:`plant_tick` wraps ``Site.tick``: a fresh state becomes the site's ``(q, q̇)`` before
-the tick; with none (the plant is gone or not yet there) the site is put in the existing safe
-hold, re-entered each tick so the peer's packets alone cannot resume it; when states return the
-hold ends as every hold does — through the resume ramp on the peer's next packet.
+the tick, and its measured external torque (``tau_ext``, when the plant has one and it is not
+zero) is added to the tick's ``tau_ext`` after it (what the telemetry and the station's contact
+arrow show); with no state (the plant is gone or not yet there) the site is put in the existing
+safe hold, re-entered each tick so the peer's packets alone cannot resume it; when states
+return the hold ends as every hold does — through the resume ramp on the peer's next packet.
+Each fresh state and each command also go through the site's
+:class:`~teleopnet.plant.port.PlantPort` (the port's energy; the TDPA with ``--plant-tdpa``).
 """
 
 from __future__ import annotations
@@ -36,8 +40,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from teleopnet.arm import Arm
-from teleopnet.errors import WireError
+from teleopnet.errors import ConfigError, WireError
+from teleopnet.plant.flags import link_keys
 from teleopnet.plant.messages import PlantDecoder, PlantStateMessage, encode_command
+from teleopnet.plant.port import PlantPort
 from teleopnet.rt_clock import Histogram
 from teleopnet.safety import SAFE_HOLD
 
@@ -56,11 +62,10 @@ STATE_RING = 16
 class PlantLink:
     """The state subscriber and the command publisher of ``side``'s plant on ``session``."""
 
-    def __init__(self, zs: Any, session: str, side: str) -> None:
+    def __init__(self, zs: Any, session: str, side: str, via_proxy: bool = False) -> None:
         from teleopnet import transport
 
-        self.state_key = transport.plant_state_key(session, side)
-        self.command_key = transport.plant_command_key(session, side)
+        self.command_key, self.state_key = link_keys(session, side, via_proxy)
         self.samples: deque[bytes] = deque(maxlen=STATE_RING)
         self.arrived = threading.Event()
         self.pub: Any = None
@@ -100,6 +105,8 @@ class PlantClock:
         self.decoder = decoder
         self._clock = clock_ns
         self.link: PlantLink | None = None
+        self.port: PlantPort | None = None  # the site–plant port (its figures in the summary)
+        self.via_proxy = False  # the link runs through teleop-netem (--plant-via-proxy)
         self.state: PlantStateMessage | None = None
         self.fresh = False  # the previous tick had a state
         self.seen = False  # a state ever arrived
@@ -191,10 +198,16 @@ class PlantClock:
 
     def plant_summary(self) -> dict[str, Any]:
         st = self.decoder.stats.as_dict()
-        return {"states_accepted": st["accepted"], "states_rejected": st["rejected"],
-                "states_rejected_by_reason": st["rejected_by_reason"],
-                "plant_restarts": st["peer_restarts"], "stale_ticks": self.stale_ticks,
-                "timeout_s": self.timeout_ns / 1e9}
+        out = {"states_accepted": st["accepted"], "states_rejected": st["rejected"],
+               "states_rejected_by_reason": st["rejected_by_reason"],
+               "plant_restarts": st["peer_restarts"], "stale_ticks": self.stale_ticks,
+               "timeout_s": self.timeout_ns / 1e9}
+        port = self.port
+        if port is not None:  # the site–plant port's energy at exit (the telemetry's plant)
+            mode, tdpa, _, e_port, e_plant, diss, active, _ = port.snapshot()
+            out.update(mode=mode, tdpa=tdpa, E_port_J=e_port, E_plant_J=e_plant,
+                       tdpa_dissipated_J=diss, tdpa_active_ticks=active)
+        return out
 
 
 class ExternalArm(Arm):
@@ -212,14 +225,19 @@ class ExternalArm(Arm):
     gcomp: bool
     t_s: float
     cmd_seq: int
+    port: PlantPort | None
+    adds_gravity: bool
+    _g: Vec
+    _zero_g: Vec
 
     @classmethod
     def of(cls, arm: Arm, session: str, side: str, epoch: int,
-           auth: Authenticator | None = None, impedance: tuple[float, float] | None = None
-           ) -> ExternalArm:
+           auth: Authenticator | None = None, impedance: tuple[float, float] | None = None,
+           port: PlantPort | None = None, adds_gravity: bool = True) -> ExternalArm:
         """``arm`` (its model, limits and compiled step shared, not copied) as an external
         arm; ``impedance = (K, B)`` sends impedance commands with those gains on every joint,
-        None effort commands."""
+        None effort commands; ``port`` measures the site–plant port (and runs its TDPA);
+        ``adds_gravity``: the site's torques carry ``g(q)`` (A2)."""
         ext = cls.__new__(cls)
         ext.__dict__.update(arm.__dict__)
         ext.session, ext.side, ext.epoch, ext.auth = session, side, epoch, auth
@@ -230,6 +248,8 @@ class ExternalArm(Arm):
         ext.gcomp = False
         ext.t_s = 0.0
         ext.cmd_seq = 0
+        ext.port, ext.adds_gravity = port, adds_gravity
+        ext._g, ext._zero_g = np.zeros(arm.nq), np.zeros(arm.nq)
         return ext
 
     def with_parameters(self, theta: Any) -> Arm:
@@ -240,10 +260,25 @@ class ExternalArm(Arm):
         return plain.with_parameters(theta)
 
     def step(self, q: Vec, v: Vec, tau: Vec, dt_s: float) -> tuple[Vec, Vec]:
-        """Publish the command for the state ``(q, v)`` (module doc); returns it unchanged."""
-        if self.gcomp:  # the plant adds g(q) itself
+        """Publish the command for the state ``(q, v)`` (module doc); returns it unchanged.
+        With a :class:`~teleopnet.plant.port.PlantPort` the port's energy is counted and, in
+        effort mode with its TDPA, the torque is the passivity controller's."""
+        port, imp = self.port, self.impedance
+        if port is not None:
+            g = self._g
+            g.fill(0.0)
+            if self.adds_gravity:
+                self.add_gravity(g, q)  # the site's A2 term, left out of the port's torque
+            tau_port = tau - g
+            out = port.command(tau_port, v) if imp is None else tau_port
+            if self.gcomp:  # the plant adds g(q) itself
+                tau, port.g_sent = out, self._zero_g
+            else:
+                if out is not tau_port:  # the TDPA's damping (else τ as it was, bit for bit)
+                    tau = out + g
+                port.g_sent = g.copy()
+        elif self.gcomp:  # the plant adds g(q) itself
             tau = tau - self.gravity(q)
-        imp = self.impedance
         data = encode_command(self.session, self.side, self.epoch, self.cmd_seq, self.t_s,
                               self.ref, tau, None if imp is None else (q, v, imp[0], imp[1]),
                               self.auth)
@@ -264,23 +299,36 @@ def plant_tick(site: Any, clock: PlantClock, arm: ExternalArm,
         nonlocal lost
         st = clock.state
         sm = site.safety
+        port = arm.port
+        if port is not None:
+            port.tick(t)
         if st is not None:
             site.q = np.array(st.q)
             site.dq = np.array(st.dq)
             arm.ref, arm.gcomp = st.seq, st.gcomp
+            if port is not None:  # before this tick's command replaces port.g_sent
+                port.state(st)
             if lost and sm is not None:  # back: the peer's next packet resumes (the ramp)
                 sm.enter_hold(t, "the plant's states are back", site.q, site.newest_arrival_s)
             lost = False
-        elif sm is not None:
-            why = (f"no state from the plant for {timeout_s:.3f} s (its watchdog)" if clock.seen
-                   else "waiting for the plant's first state")
-            # an arrival time no packet reaches: only the plant's return ends this hold
-            # (re-entered each tick: a peer restart's hold must not end it; since: unchanged)
-            since = sm.since_s if lost and sm.state == SAFE_HOLD else t
-            sm.enter_hold(since, why, site.q, math.inf)
-            lost = True
+        else:
+            if port is not None:
+                port.stale_ticks += 1
+            if sm is not None:
+                why = (f"no state from the plant for {timeout_s:.3f} s (its watchdog)"
+                       if clock.seen else "waiting for the plant's first state")
+                # an arrival time no packet reaches: only the plant's return ends this hold
+                # (re-entered each tick: a peer restart's hold must not end it; since: kept)
+                since = sm.since_s if lost and sm.state == SAFE_HOLD else t
+                sm.enter_hold(since, why, site.q, math.inf)
+                lost = True
         arm.t_s = t
-        return tick(t, arrived, send)
+        out = tick(t, arrived, send)
+        if st is not None and len(st.tau_ext) == site.n and any(st.tau_ext):
+            # the plant measures the external torque (a contact): the tick's τ_h or τ_e as
+            # the telemetry and the station show it, beside the site's own environment's
+            site.tau_ext = site.tau_ext + np.array(st.tau_ext)
+        return out
 
     return run
 
@@ -293,16 +341,26 @@ def external_site(site: Any, session: str, side: str, auth: Authenticator | None
 
     imp = ((args.plant_stiffness, args.plant_damping) if args.plant_mode == "impedance"
            else None)
-    site.arm = ExternalArm.of(site.arm, session, side, PROCESS_EPOCH, auth, imp)
+    tdpa = bool(getattr(args, "plant_tdpa", False))
+    if tdpa and args.plant_mode != "effort":
+        raise ConfigError("--plant-tdpa runs the TDPA on an effort port: use it with "
+                          "--plant-mode effort (impedance closes its spring-damper at the "
+                          "plant, without the link's delay)")
+    port = PlantPort(site.n, site.dt_s, args.plant_mode, tdpa)
+    site.arm = ExternalArm.of(site.arm, session, side, PROCESS_EPOCH, auth, imp, port,
+                              site.gravity_compensated)
     sm = site.safety
     timeout = args.plant_timeout_s or (sm.timeout_s if sm is not None else 0.1)
     dec = PlantDecoder(PlantStateMessage, session, side, site.n, auth=auth, dt_s=site.dt_s)
-    return PlantClock(1.0 / site.dt_s, timeout, dec, prog=f"teleop-{side}")
+    clock = PlantClock(1.0 / site.dt_s, timeout, dec, prog=f"teleop-{side}")
+    clock.port = port
+    clock.via_proxy = bool(getattr(args, "plant_via_proxy", False))
+    return clock
 
 
 def attach(zs: Any, session: str, side: str, clock: PlantClock, arm: ExternalArm) -> PlantLink:
     """Declare the plant link on ``zs`` and connect the clock and the arm to it."""
-    link = PlantLink(zs, session, side)
+    link = PlantLink(zs, session, side, clock.via_proxy)
     clock.link = link
     arm.put = link.pub.put
     return link

@@ -6,13 +6,28 @@ import argparse
 
 from teleopnet.argtypes import nonneg_float, positive_float
 
-__all__ = ["PLANTS", "add_plant_arguments"]
+__all__ = ["PLANTS", "VIA_PROXY", "add_plant_arguments", "link_keys"]
 
 PLANTS = ("internal", "external")
+#: the key suffix of the site's end of a plant link that runs through teleop-netem
+#: (``--plant-via-proxy``; the proxy's ``--plant SIDE`` forwards it to and from the plant's keys)
+VIA_PROXY = "netem"
+
+
+def link_keys(session: str, side: str, via_proxy: bool = False) -> tuple[str, str]:
+    """(the key the site publishes its commands on, the key it reads the states on): the
+    plant's own keys, or with ``via_proxy`` their ``/netem`` twins, which teleop-netem's
+    ``--plant SIDE`` bridges to them through its impairments."""
+    from teleopnet import transport
+
+    cmd = transport.plant_command_key(session, side)
+    state = transport.plant_state_key(session, side)
+    return (f"{cmd}/{VIA_PROXY}", f"{state}/{VIA_PROXY}") if via_proxy else (cmd, state)
 
 
 def add_plant_arguments(p: argparse.ArgumentParser) -> None:
-    """--plant, --plant-mode, --plant-stiffness, --plant-damping, --plant-timeout-s."""
+    """--plant, --plant-mode, --plant-stiffness, --plant-damping, --plant-timeout-s,
+    --plant-via-proxy, --plant-tdpa."""
     p.add_argument("--plant", choices=PLANTS, default="internal",
                    help="who runs the arm: internal (Pinocchio in this process, the default) "
                         "or external (a plant process on teleop/<session>/<side>/plant/...: "
@@ -27,3 +42,10 @@ def add_plant_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant-timeout-s", type=positive_float, metavar="S",
                    help="external plant: safe hold after S seconds without a valid state "
                         "(default: the site's watchdog timeout)")
+    p.add_argument("--plant-via-proxy", action="store_true",
+                   help="external plant: reach it through teleop-netem --plant SIDE (commands "
+                        "on .../plant/command/netem, states from .../plant/state/netem)")
+    p.add_argument("--plant-tdpa", action="store_true",
+                   help="effort mode: run the TDPA passivity observer and controller on the "
+                        "site-plant port (the damping that keeps the delayed link passive; "
+                        "its energy and dissipation are in the telemetry's plant object)")

@@ -12,8 +12,9 @@ It joins the session as one more Zenoh peer (``--session``, ``--connect``, ``--l
   running / safe hold / peer lost and PASSIVE / NOT PASSIVE verdicts as ``teleop dash``), and
   updates the scene: the local arm from the feedback's ``q`` (≥ 100 Hz; its telemetry when no
   feedback is heard), the remote from its telemetry, the set-point, the felt force (feedback
-  ``force``) and the contact force (the remote's ``tau_ext``); the plots every 100 ms, the status
-  every 250 ms;
+  ``force``) and the contact force (the remote's ``tau_ext``: with an external plant that
+  measures one, its contact torque); the plots every 100 ms (the energy plot with the site–plant
+  port's, ``plant.E_port_J``), the status every 250 ms (with a line per site–plant port);
 - publishes set-points from the drag handle and the joint sliders (:mod:`.operate`).
 
 The station never touches the control keys: a slow page or network costs the sites nothing but
@@ -35,6 +36,7 @@ import threading
 import time
 from typing import Any
 
+from teleopnet.dash import plant_port_text
 from teleopnet.energy import SHOWN_SUM_KEY
 from teleopnet.errors import ConfigError
 
@@ -219,6 +221,10 @@ class LiveStation:
             extra = [f"session {self.feed.session} · view {self.frame_hz:.0f} Hz · feedback "
                      + (f"{fb_age * 1e3:.0f} ms old" if math.isfinite(fb_age) else "none")
                      + f" · felt {self.felt_N:.1f} N · contact {self.contact_N:.1f} N"]
+            with d.lock:  # the site–plant ports (--plant external), beside the energy
+                extra += [f"plant {s}: {line}" for s in ("local", "remote")
+                          if d.status(s, now) == "live"
+                          and (line := plant_port_text(d.views[s].msg)) is not None]
             with d.lock:
                 text = _status(d, now, extra)
             if text != self._status_text:
@@ -270,8 +276,19 @@ class LiveStation:
             "tdot_l": ((ml or {}).get("channel") or {}).get("tdot"),
             "tdot_r": ((mr or {}).get("channel") or {}).get("tdot"),
             "E": e["E"] if e else None, SHOWN_SUM_KEY: e[SHOWN_SUM_KEY] if e else None,
+            "E_plant_port": _plant_port_J(ml, mr),
             "felt": self.felt_N if heard else None,
             "contact": self.contact_N if heard else None})
+
+
+def _plant_port_J(ml: Any, mr: Any) -> float | None:
+    """The site–plant port's energy (J) of the remote's plant, else the local's (the plot's
+    series; None without an external plant)."""
+    for m in (mr, ml):
+        pl = (m or {}).get("plant")
+        if isinstance(pl, dict) and isinstance(pl.get("E_port_J"), (int, float)):
+            return float(pl["E_port_J"])
+    return None
 
 
 def _status(d: Any, now: float, extra: list[str]) -> str:

@@ -34,7 +34,8 @@ PLOTS: dict[str, list[tuple[str, str, str]]] = {
         ("l→r site", "#2ca02c", "delay_lr"), ("l→r proxy", "#98df8a", "delay_lr_proxy")],
     "Ṫ estimates": [("local", "#1f77b4", "tdot_l"), ("remote", "#ff7f0e", "tdot_r")],
     f"energy (J): E(t) (25) and {SHOWN_SUM} (κ, V₃ left out)": [
-        ("E(t)", "#9467bd", "E"), (SHOWN_SUM, "#8c564b", SHOWN_SUM_KEY)],
+        ("E(t)", "#9467bd", "E"), (SHOWN_SUM, "#8c564b", SHOWN_SUM_KEY),
+        ("plant port", "#17becf", "E_plant_port")],
     "force (N): felt and contact": [("felt", "#c71585", "felt"),
                                     ("contact", "#d62728", "contact")],
 }

@@ -58,7 +58,7 @@ class _Telemetry(SiteTelemetry):
     plain_timer = False
     holds: list[list[int]]
 
-    def build(self, snap: tuple[Any, ...]) -> dict[str, Any]:
+    def build(self, snap: tuple[Any, ...]) -> Any:
         self.holds.append([time.monotonic_ns(), 0])
         return super().build(snap)
 

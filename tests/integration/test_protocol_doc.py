@@ -252,6 +252,7 @@ def test_tables_and_constants_agree() -> None:
     assert [code(r[0]) for r in table_after("### Feedback")] == m["feedback"]
     for marker, names in (("### Site telemetry", t["site"]), ("`loop`:", t["loop"]),
                           ("`channel`:", t["channel"]), ("`energy`:", t["energy"]),
+                          ("`plant`:", t["plant"]),
                           ("### Proxy telemetry", t["proxy"]),
                           ("Per direction:", t["proxy_direction"])):
         assert [code(r[0]) for r in table_after(marker)] == names, marker
@@ -570,6 +571,8 @@ def _check_telemetry(sn: Sniffer, run: dict[str, Any]) -> None:
             check_object(m["loop"], "`loop`:", "loop")
             check_object(m["channel"], "`channel`:", "channel")
             check_object(m["energy"], "`energy`:", "energy")
+            if m["plant"] is not None:  # (an external plant: not in this run)
+                check_object(m["plant"], "`plant`:", "plant")
             assert m["kind"] == "site" and m["state"] in t["states"]
             assert len(m["q"]) == len(m["dq"]) == len(m["tau"]) == len(m["tau_ext"])
         assert [m["t_s"] for m in msgs] == sorted(m["t_s"] for m in msgs)

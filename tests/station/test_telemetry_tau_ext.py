@@ -63,9 +63,9 @@ def test_snapshot_carries_the_last_ticks_tau_ext(zsession: Any, side: str,
         snap = tap.latest
         assert snap is not None
         assert np.abs(site.tau_ext).max() > 0.1  # the hand pushes / the wall pushes back
+        assert snap[4] is site.tau_ext  # a reference on the loop; the thread converts it
         m = tel.build(snap)
-        assert m["tau_ext"] is site.tau_ext  # a reference on the loop; json_bytes converts it
-        np.testing.assert_array_equal(m["tau_ext"], site.tau_ext)
+        np.testing.assert_array_equal(m.tau_ext, site.tau_ext)
         assert "tau_ext" in SCHEMAS["telemetry"][1]["properties"]
     finally:
         tap.stop()

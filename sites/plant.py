@@ -2,7 +2,8 @@
 
 It loads the side's arm as its site does (``--scenario``, ``--arm``: ``planar2``, ``sample6``
 or a URDF; the scenario's initial position) into MuJoCo (``teleopnet.plant.mujoco_arm``: the
-same ``M`` and ``g``, RK4 at the period), prints ``READY plant <side> <session>``, publishes
+same ``M`` and ``g``, RK4 at the period; the remote's in the scenario's environment as MuJoCo
+geometry: the wall, the plane, the boxes), prints ``READY plant <side> <session>``, publishes
 its first state and then, on the absolute schedule of ``teleopnet.rt_clock.RtClock``
 (``--rate-hz``, default the scenario's), each tick:
 
@@ -13,6 +14,11 @@ its first state and then, on the absolute schedule of ``teleopnet.rt_clock.RtClo
    arrived for ``--hold-timeout-s``;
 3. steps MuJoCo one period with that torque held;
 4. publishes the new state on ``teleop/<session>/<side>/plant/state``.
+
+With ``--key-file`` the states are signed over the site's receiver nonce (its liveliness token
+``teleop/<session>/<side>/nonce/<epoch>/<hex>``, followed with history); until the plant has
+seen one it publishes nothing (a state over no nonce would be refused: ``states_unsent``). The
+commands must be signed over the plant's own nonce of this run, which each state carries.
 
 A command answers a state (its ``ref``): the state it was computed from is the one this tick
 steps from when it arrived within the period (command age 0 ticks), so the plant's step is the
@@ -81,6 +87,7 @@ class _Plant:
     core: Any  # teleopnet.plant.core.PlantCore
     clock: Any  # teleopnet.rt_clock.RtClock
     n_ticks: int | None
+    unsent: int = 0  # states not published: the site's nonce was not known yet
 
 
 def _build(args: argparse.Namespace) -> _Plant:
@@ -102,7 +109,10 @@ def _build(args: argparse.Namespace) -> _Plant:
     auth = Authenticator.from_file(args.key_file) if args.key_file else None
     sc, _, site = build_site(args.side, args.scenario, None, args.arm, args.rate_hz)
     q_l, q_r = initial_positions(sc, site.n)
-    sim = MujocoArm(site.arm, sc.dt_s, gravity_compensated=args.gravity_compensated)
+    # the remote's world: the scenario's environment (wall, plane, boxes) as MuJoCo geometry
+    env = sc.environment if args.side == "remote" else None
+    sim = MujocoArm(site.arm, sc.dt_s, gravity_compensated=args.gravity_compensated,
+                    environment=env)
     sim.set_state(q_l if args.side == "local" else q_r, np.zeros(site.n))
     set_timer_slack(1)
     core = PlantCore(sim, session, args.side, PROCESS_EPOCH, auth=auth,
@@ -112,12 +122,18 @@ def _build(args: argparse.Namespace) -> _Plant:
     return _Plant(args, core, RtClock(sc.rate_hz), n_ticks)
 
 
-def _loop(p: _Plant, sub: Any, put: Any, stop: StopFlag) -> None:
-    """The plant's ticks (module doc, steps 1–4) until a stop or the duration."""
+def _loop(p: _Plant, sub: Any, put: Any, stop: StopFlag, watch: Any = None) -> None:
+    """The plant's ticks (module doc, steps 1–4) until a stop or the duration; ``watch``
+    (signed mode): the site's nonce (``teleopnet.transport.NonceWatch``)."""
     core, clock, n_ticks = p.core, p.clock, p.n_ticks
     samples: list[bytes] = []
     reported: set[str] = set()
-    put(core.state())
+    if watch is not None:
+        core.site_nonce = watch.nonce
+    if core.ready():
+        put(core.state())
+    else:
+        p.unsent += 1
     clock.start()
     k = 0
     while not stop.set and (n_ticks is None or k < n_ticks):
@@ -127,7 +143,13 @@ def _loop(p: _Plant, sub: Any, put: Any, stop: StopFlag) -> None:
         while s is not None:
             samples.append(s.payload.to_bytes())
             s = sub.try_recv()
-        put(core.tick(samples))
+        if watch is not None:  # one attribute read: the site's newest run
+            core.site_nonce = watch.nonce
+        data = core.tick(samples)
+        if core.ready():
+            put(data)
+        else:
+            p.unsent += 1
         k += 1
         if len(core.first_refusal) > len(reported):  # a new reason: say it once
             for reason, line in core.first_refusal.items():
@@ -143,7 +165,8 @@ def _summary(p: _Plant, stop: StopFlag, wall: float, cpu: float, fault: str | No
     return {"prog": PROG, "side": core.side, "session": core.session, "arm": core.sim.name,
             "rate_hz": 1.0 / core.sim.dt_s, "integrator": "RK4",
             "gravity_compensated": core.sim.gravity_compensated, "wall_s": wall,
-            "cpu_percent": cpu, **p.clock.summary(), "states_sent": core.seq + 1,
+            "cpu_percent": cpu, **p.clock.summary(), "states_sent": core.seq + 1 - p.unsent,
+            "states_unsent": p.unsent,
             "commands_accepted": st["accepted"], "commands_rejected": st["rejected"],
             "commands_rejected_by_reason": st["rejected_by_reason"],
             "site_restarts": st["peer_restarts"], **core.age_summary(), "holds": core.holds,
@@ -157,7 +180,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     p = _build(args)
     zs = transport.open_session(transport.zenoh_config(args.listen, args.connect,
                                                        args.zenoh_config))
-    pub = sub = None
+    pub = sub = watch = None
     fault: str | None = None
     wall0, ru0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF)
     try:
@@ -168,14 +191,18 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
                                    **transport.CONTROL_QOS)
         sub = zs.declare_subscriber(transport.plant_command_key(session, side),
                                     zenoh.handlers.RingChannel(64))
+        if p.core.auth is not None:  # the states are signed over the site's nonce
+            watch = transport.NonceWatch(zs, session, side)
         print(f"READY plant {side} {session}", flush=True)
         wall0, ru0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF)
-        _loop(p, sub, pub.put, stop)
+        _loop(p, sub, pub.put, stop, watch)
     except TeleopError as e:
         fault = str(e)
     finally:
         wall = max(time.monotonic() - wall0, 1e-9)
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
+        if watch is not None:
+            watch.close()
         transport.close_quietly(sub, pub, zs)
     cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall * 100.0
     if fault:

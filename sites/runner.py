@@ -380,7 +380,7 @@ def _build(side: str, args: argparse.Namespace) -> _SiteRun:
     if args.plant == "external":  # the plant's states drive the ticks (teleopnet.plant)
         from teleopnet.plant.external import external_site
 
-        clock = external_site(site, session_name, side, auth, args)
+        clock = external_site(site, session_name, side, auth, args, nonce)
     cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
     n_ticks = round(args.duration * sc.rate_hz) if args.duration else None
     dec = Decoder(session=session_name, expect_side=peer, fields=site.receives, n=site.n,

@@ -7,6 +7,8 @@ to it) for ``--duration`` seconds (default: until Ctrl-C), stops them, and print
 computed from what they wrote on exit (:mod:`teleopnet.demo_analysis`; the tables:
 :mod:`teleopnet.demo_print`; ``--json``: one JSON object). While it runs, a terminal shows a status
 line or the live dashboard (``teleop dash``), and ``--view`` starts the operator station.
+``--plant mujoco`` runs the arm of ``--plant-side`` (default the remote's) as a ``teleop-plant``
+beside them (MuJoCo, with the scenario's environment as geometry; its counts in the summary).
 """
 
 from __future__ import annotations
@@ -93,9 +95,25 @@ def validate(o: DemoOptions) -> tuple[Any, Any, dict[str, Any]]:
         Arm.load(o.arm)
     if o.rate_hz is not None:
         sc = sc.with_overrides(rate_hz=o.rate_hz)
+    if o.plant is not None:
+        _check_plant(o, sc)
     pargs = proxy_parser().parse_args(common_args(o) + proxy_args(o))
     specs, _, _ = direction_specs(pargs)
     return sc, law, specs
+
+
+def _check_plant(o: DemoOptions, sc: Any) -> None:
+    """``--plant mujoco``: MuJoCo importable and the plants' models buildable (one line)."""
+    from teleopnet.arm import Arm
+
+    try:
+        from teleopnet.plant.mujoco_arm import MujocoArm
+    except ImportError as e:
+        raise ConfigError(f"--plant mujoco: MuJoCo is not installed ({e.name}): pip install "
+                          "'teleopnet[plant]'") from None
+    for side in o.plant_sides():
+        arm = Arm.load(o.arm or (sc.arm_local if side == "local" else sc.arm_remote))
+        MujocoArm(arm, sc.dt_s, environment=sc.environment if side == "remote" else None)
 
 
 def run_demo(o: DemoOptions, on_tick: Callable[[float, list[Proc]], bool] | None = None,
@@ -167,6 +185,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="record the three processes to DIR/local.mcap, remote.mcap, proxy.mcap "
                         "(see teleop report)")
     add_safety_arguments(d)  # --key-file, --tdpa, --wave-loss: passed to both sites
+    d.add_argument("--plant", choices=("internal", "mujoco"), default="internal",
+                   help="who runs the arms: internal (each site's own Pinocchio arm, the "
+                        "default) or mujoco (a teleop-plant process beside the sites, MuJoCo "
+                        "with the scenario's environment; see --plant-side)")
+    d.add_argument("--plant-side", choices=("remote", "local", "both"), default="remote",
+                   help="with --plant mujoco: whose arm is the plant (default: remote)")
     d.add_argument("--no-dash", action="store_true",
                    help="no live dashboard (default: teleop dash runs while the demo does, "
                         "when stdout is a terminal)")
@@ -237,7 +261,9 @@ def _options(args: argparse.Namespace) -> DemoOptions:
                        delay_ms=args.delay_ms, jitter_ms=args.jitter_ms, loss=args.loss,
                        seed=args.seed, rate_hz=args.rate_hz, sched_fifo=args.sched_fifo,
                        log_dir=args.log_dir, record_dir=args.record, key_file=args.key_file,
-                       tdpa=args.tdpa, wave_loss=args.wave_loss)
+                       tdpa=args.tdpa, wave_loss=args.wave_loss,
+                       plant=None if args.plant == "internal" else args.plant,
+                       plant_side=args.plant_side)
 
 
 def _exit_status(res: DemoResult) -> int:

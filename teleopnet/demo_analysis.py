@@ -16,7 +16,10 @@ Summary (``teleop demo --json``: one JSON object):
   receiver's online Ṫ estimate, logged at 100 Hz, against the imposed delay model's Ṫ at the
   receiver time, after 1 s);
 - ``final_position_error`` (max ``|q_l − q_r|`` over the last second), ``rms_position_error``,
-  ``channel_energy_min`` (wave laws), as the lockstep simulator computes them.
+  ``channel_energy_min`` (wave laws), as the lockstep simulator computes them;
+- ``plants.<side>`` (``teleop demo --plant mujoco``): each plant's states sent, commands
+  accepted and refused (by reason), command age p50/p99 (plant ticks), holds, CPU, and ``site``:
+  its states as its site counted them (accepted, refused by reason, watchdog ticks).
 """
 
 from __future__ import annotations
@@ -29,7 +32,27 @@ import numpy as np
 
 from teleopnet.metrics import align_on_local, tracking_metrics
 
-__all__ = ["SITE_KEYS", "WARMUP_S", "analyze"]
+__all__ = ["PLANT_KEYS", "SITE_KEYS", "WARMUP_S", "analyze", "plant_figures"]
+
+#: the figures of a ``teleop-plant``'s exit summary the demo's ``plants.<side>`` keeps
+PLANT_KEYS = ("ticks", "states_sent", "states_unsent", "commands_accepted", "commands_rejected",
+              "commands_rejected_by_reason", "age_p50_ticks", "age_p99_ticks", "age_max_ticks",
+              "holds", "status", "cpu_percent", "period_jitter_p99_us", "site_restarts")
+
+
+def plant_figures(summaries: dict[str, dict[str, Any] | None]) -> dict[str, Any]:
+    """``plants.<side>``: each ``teleop-plant-<side>``'s figures (:data:`PLANT_KEYS`) and,
+    as ``site``, what its site counted of its states (the site summary's ``plant``)."""
+    out: dict[str, Any] = {}
+    for side in ("local", "remote"):
+        name = f"teleop-plant-{side}"
+        if name not in summaries:
+            continue
+        ps = summaries.get(name) or {}
+        fig = {k: ps.get(k) for k in PLANT_KEYS}
+        fig["site"] = (summaries.get(f"teleop-{side}") or {}).get("plant")
+        out[side] = fig
+    return out
 
 WARMUP_S = 1.0  # Ṫ errors are scored after the first packet + this
 
@@ -115,6 +138,9 @@ def analyze(local_log: Path, remote_log: Path, ground_truth: Path | None,
             ch["tdot_rms_error"] = _tdot_error(rl, t_dst, t_src,
                                                specs.get(name) if specs else None)
         out["channel"][name] = ch
+    plants = plant_figures(summaries)
+    if plants:
+        out["plants"] = plants
     out.update(_tracking(logs, t0, has_channel_energy))
     out["has_channel_energy"] = has_channel_energy  # a wave law (its channel holds energy)
     return out

@@ -68,8 +68,27 @@ def print_summary(console: Any, s: dict[str, Any]) -> None:
         console.print(f"  {' / '.join(sides)}: {lost} ticks past the wave hold, {scaled} "
                       "scaled down", overflow="fold")
     console.print(f"proxy CPU {f((s.get('proxy') or {}).get('cpu_percent'), 3)} %")
+    if s.get("plants"):
+        console.print(_plants_table(s["plants"], f, Table, box))
     for line in _legend(s):
         console.print(line, overflow="fold", style="dim")
+
+
+def _plants_table(plants: dict[str, Any], f: Any, table: Any, box: Any) -> Any:
+    """The plants (``--plant mujoco``): states sent and accepted by the site, commands
+    accepted and refused by the plant, their age at the plant (plant ticks), holds, CPU."""
+    t = table(box=box.SIMPLE_HEAD, show_edge=False, padding=(0, 1, 0, 0))
+    t.add_column("\nplant", no_wrap=True)
+    for col in ("states\nsent", "site\nrefused", "cmds\naccepted", "\nrefused",
+                "age p50\nticks", "\np99", "\nholds", "\nCPU %"):
+        t.add_column(col, justify="right", no_wrap=True)
+    for side, v in plants.items():
+        site = v.get("site") or {}
+        t.add_row(side, f(v.get("states_sent")), f(site.get("states_rejected")),
+                  f(v.get("commands_accepted")), f(v.get("commands_rejected")),
+                  f(v.get("age_p50_ticks")), f(v.get("age_p99_ticks")), f(v.get("holds")),
+                  f(v.get("cpu_percent"), 3))
+    return t
 
 
 def _late_share(v: dict[str, Any]) -> str:

@@ -7,6 +7,12 @@ subprocess (``python -m ...``, a :class:`~teleopnet.process.Proc`) whose ``READY
 for. They run until the duration, a stop asked by the caller, or one of them stopping on its own
 (a fault), then all are stopped (SIGINT; SIGTERM, then SIGKILL after timeouts), the local first.
 
+With ``--plant mujoco`` a ``teleop-plant`` (``sites/plant.py``, MuJoCo) runs the arm of each side
+of ``--plant-side`` (``remote`` by default, ``local`` or ``both``): it starts right after its site
+has started (the remote's plant once the remote listens; the local's before the local), connected
+to the remote's endpoint, and is waited for (``READY plant <side> <session>``); its site runs
+with ``--plant external``. Its exit summary is in the demo's (``plants``).
+
 The logs the summary is made of go to a private temp folder unless ``--log-dir`` is given
 (:class:`DemoTmp`).
 """
@@ -34,6 +40,7 @@ __all__ = [
     "Supervised",
     "clean_stale_tmp",
     "common_args",
+    "plant_name",
     "proxy_args",
     "run_processes",
 ]
@@ -130,6 +137,15 @@ class DemoOptions:
     #: summary's delays, Ṫ and tracking figures); off for long runs (teleop bench soak), where
     #: they grow by ~90 MB/h per site and ~360 MB/h in the proxy
     analysis_logs: bool = True
+    #: ``mujoco``: the arm of each side of ``plant_side`` is a ``teleop-plant`` (None: in-process)
+    plant: str | None = None
+    plant_side: str = "remote"  # local, remote or both
+
+    def plant_sides(self) -> tuple[str, ...]:
+        """The sides whose arm is a ``teleop-plant`` (none without ``plant``)."""
+        if self.plant is None:
+            return ()
+        return ("local", "remote") if self.plant_side == "both" else (self.plant_side,)
 
 
 def common_args(o: DemoOptions) -> list[str]:
@@ -199,12 +215,24 @@ class _Argv:
         return ["--record", str(self.rec_dir / f"{side}.mcap")] if self.rec_dir is not None \
             else []
 
+    def _external(self, side: str) -> list[str]:  # the site's arm is a teleop-plant
+        return ["--plant", "external"] if side in self.o.plant_sides() else []
+
     def remote(self, endpoint: str) -> list[str]:
         o = self.o
         flags = [x for e in (o.listen or [endpoint]) for x in ("--listen", e)]
         flags += [x for e in o.connect for x in ("--connect", e)]
         return [sys.executable, "-m", "sites.remote", *common_args(o), *flags, *_site_args(o),
-                *self._log("remote", "--log"), *self._rec("remote")]
+                *self._external("remote"), *self._log("remote", "--log"), *self._rec("remote")]
+
+    def plant(self, side: str, ep: str) -> list[str]:
+        """``teleop-plant`` for ``side``'s arm (the sites' arm, rate and key)."""
+        o = self.o
+        a = ["--arm", o.arm] if o.arm else []
+        a += ["--rate-hz", repr(o.rate_hz)] if o.rate_hz else []
+        a += ["--key-file", o.key_file] if o.key_file else []
+        return [sys.executable, "-m", "sites.plant", "--side", side, *common_args(o),
+                "--connect", ep, *a]
 
     def proxy(self, ep: str, to_proxy: list[str]) -> list[str]:
         return [sys.executable, "-m", "netem.proxy", *common_args(self.o), "--connect", ep,
@@ -213,8 +241,8 @@ class _Argv:
 
     def local(self, ep: str, to_proxy: list[str]) -> list[str]:
         return [sys.executable, "-m", "sites.local", *common_args(self.o), "--connect", ep,
-                *to_proxy, *_site_args(self.o), "--wait-peer", "15", *self._log("local", "--log"),
-                *self._rec("local")]
+                *to_proxy, *_site_args(self.o), *self._external("local"), "--wait-peer", "15",
+                *self._log("local", "--log"), *self._rec("local")]
 
 
 def run_processes(o: DemoOptions, log_dir: Path, rec_dir: Path | None, fds: Sequence[int],
@@ -232,6 +260,8 @@ def run_processes(o: DemoOptions, log_dir: Path, rec_dir: Path | None, fds: Sequ
         endpoint = _start_remote(o, argv, log_dir, fds, procs)
         if on_endpoint:
             on_endpoint(endpoint)
+        if "remote" in o.plant_sides():
+            _start_plant(argv, "remote", connectable(endpoint), log_dir, fds, procs)
         _start_proxy_and_local(argv, connectable(endpoint), log_dir, fds, procs)
         fault = _watch(o, procs, on_tick)
     finally:
@@ -276,10 +306,27 @@ def _start_proxy_and_local(argv: _Argv, ep: str, log_dir: Path, fds: Sequence[in
                  pass_fds=fds)
     procs.append(proxy)
     proxy.wait_ready()
+    if "local" in argv.o.plant_sides():
+        _start_plant(argv, "local", ep, log_dir, fds, procs)
     local = Proc("teleop-local", argv.local(ep, to_proxy), log_dir / "local.stderr",
                  pass_fds=fds)
     procs.append(local)
     local.wait_ready()
+
+
+def _start_plant(argv: _Argv, side: str, ep: str, log_dir: Path, fds: Sequence[int],
+                 procs: list[Proc]) -> None:
+    """Start ``side``'s ``teleop-plant`` connected to ``ep`` and wait for it (in ``procs``
+    from its start, named :func:`plant_name`)."""
+    plant = Proc(plant_name(side), argv.plant(side, ep), log_dir / f"plant-{side}.stderr",
+                 pass_fds=fds)
+    procs.append(plant)
+    plant.wait_ready()
+
+
+def plant_name(side: str) -> str:
+    """The name of ``side``'s ``teleop-plant`` among the demo's processes."""
+    return f"teleop-plant-{side}"
 
 
 def _watch(o: DemoOptions, procs: list[Proc],

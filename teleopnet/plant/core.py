@@ -12,6 +12,13 @@ the bytes of the next state:
 3. MuJoCo steps one period with it held;
 4. the new state is encoded (signed with a key).
 
+Freshness across restarts (signed mode): the plant draws its receiver nonce per run
+(:attr:`nonce`, carried in each state) and refuses a command signed over another
+(``stale_nonce``: a recorded command stream replayed into a freshly started plant); it signs
+its states over :attr:`site_nonce`, the site's receiver nonce, which the loop keeps at the
+site's token (``teleopnet.transport.NonceWatch``). :meth:`ready` says whether a state sent now
+can be accepted: without a key always, with one once the site's nonce is known.
+
 A command answers a state (``ref``): the *command age* is the plant's seq at the step minus
 ``ref`` — 0 when the command for the state this tick steps from arrived within the period;
 counted per tick in :attr:`ages` (the bench's p50/p99).
@@ -25,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from teleopnet.auth import NO_NONCE, new_nonce
 from teleopnet.plant.command import command_torque, hold_torque
 from teleopnet.plant.messages import (
     PlantCommandMessage,
@@ -48,12 +56,17 @@ class PlantCore:
 
     def __init__(self, sim: MujocoArm, session: str, side: str, epoch: int, *,
                  auth: Authenticator | None = None, hold_ticks: int = 50,
-                 hold_damping: float = 2.0) -> None:
+                 hold_damping: float = 2.0, nonce: bytes | None = None) -> None:
         self.sim = sim
         self.session, self.side, self.epoch, self.auth = session, side, epoch, auth
         self.hold_ticks = hold_ticks
         self.hold_damping = hold_damping
-        self.dec = PlantDecoder(PlantCommandMessage, session, side, sim.n, auth=auth)
+        #: this run's receiver nonce (module doc); the commands must be signed over it
+        self.nonce = nonce if nonce is not None else new_nonce()
+        #: the site's receiver nonce, which the states are signed over (kept by the loop)
+        self.site_nonce = NO_NONCE
+        self.dec = PlantDecoder(PlantCommandMessage, session, side, sim.n, auth=auth,
+                                nonce=self.nonce if auth is not None else None)
         self.ages = array("q", bytes(8 * AGE_BINS))
         self.first_refusal: dict[str, str] = {}
         self.seq = 0  # the seq of the newest state
@@ -72,12 +85,17 @@ class PlantCore:
         sim = self.sim
         sim.compensate_gravity(on or sim.gravity_compensated)
 
+    def ready(self) -> bool:
+        """A state sent now can be accepted: unsigned, or the site's nonce is known."""
+        return self.auth is None or self.site_nonce != NO_NONCE
+
     def state(self) -> bytes:
         """The bytes of the newest state."""
         sim = self.sim
         return encode_state(self.session, self.side, self.epoch, self.seq, sim.t_s, sim.dt_s,
                             sim.q, sim.dq, self.tau, sim.external_torque(),
-                            sim.gravity_compensated, self.status, self.auth)
+                            sim.gravity_compensated, self.status, self.auth,
+                            plant_nonce=self.nonce, nonce=self.site_nonce)
 
     def _receive(self, samples: Iterable[bytes]) -> None:
         dec = self.dec

@@ -40,9 +40,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from teleopnet.arm import Arm
+from teleopnet.auth import NO_NONCE
 from teleopnet.errors import ConfigError, WireError
 from teleopnet.plant.flags import link_keys
-from teleopnet.plant.messages import PlantDecoder, PlantStateMessage, encode_command
+from teleopnet.plant.messages import (
+    PlantDecoder,
+    PlantStateMessage,
+    encode_command,
+    rate_ratio,
+)
 from teleopnet.plant.port import PlantPort
 from teleopnet.rt_clock import Histogram
 from teleopnet.safety import SAFE_HOLD
@@ -119,6 +125,10 @@ class PlantClock:
         self.period_error = Histogram()
         self._prev_wake_ns = 0
         self._t_ns = -self.period_ns  # the previous tick's t, ns on the grid
+        #: site ticks per plant state (a slower plant: ``rate_ratio``); of the newest state,
+        #: ``held`` ticks so far beyond its own (``held_ticks`` in all)
+        self.ratio = 1
+        self.held = self.held_ticks = 0
 
     @property
     def period_s(self) -> float:
@@ -160,21 +170,31 @@ class PlantClock:
         P = self.period_ns
         now = self._clock()
         self.idle_ns = now
-        limit = self._prev_wake_ns + (self.timeout_ns if self.fresh else P)
-        state = self._take()
-        while state is None and now < limit:
-            if self.link is not None:
-                self.link.arrived.wait((limit - now) / 1e9)
-            else:
-                time.sleep((limit - now) / 1e9)
-            state = self._take()
-            now = self._clock()
-        self.state = state
-        self.fresh = state is not None
-        if state is None:
-            self.stale_ticks += 1
+        if self.fresh and self.held < self.ratio - 1:  # a slower plant: its state holds on
+            self.held += 1
+            self.held_ticks += 1
+            due = self.t0_ns + self._t_ns + P  # this tick's grid point
+            if now < due:
+                time.sleep((due - now) / 1e9)
+                now = self._clock()
         else:
-            self.seen = True
+            self.held = 0
+            limit = self._prev_wake_ns + (self.timeout_ns if self.fresh else P)
+            state = self._take()
+            while state is None and now < limit:
+                if self.link is not None:
+                    self.link.arrived.wait((limit - now) / 1e9)
+                else:
+                    time.sleep((limit - now) / 1e9)
+                state = self._take()
+                now = self._clock()
+            self.state = state
+            self.fresh = state is not None
+            if state is None:
+                self.stale_ticks += 1
+            else:
+                self.seen = True
+                self.ratio = rate_ratio(state.dt, P / 1e9) or 1
         t_ns = max(self._t_ns + P, (now - self.t0_ns) // P * P)
         self._t_ns = t_ns
         self.deadline_ns = self.t0_ns + t_ns
@@ -201,6 +221,7 @@ class PlantClock:
         out = {"states_accepted": st["accepted"], "states_rejected": st["rejected"],
                "states_rejected_by_reason": st["rejected_by_reason"],
                "plant_restarts": st["peer_restarts"], "stale_ticks": self.stale_ticks,
+               "rate_ratio": self.ratio, "held_ticks": self.held_ticks,
                "timeout_s": self.timeout_ns / 1e9}
         port = self.port
         if port is not None:  # the site–plant port's energy at exit (the telemetry's plant)
@@ -225,6 +246,7 @@ class ExternalArm(Arm):
     gcomp: bool
     t_s: float
     cmd_seq: int
+    nonce: bytes  # the plant's receiver nonce (its newest state's): commands are signed over it
     port: PlantPort | None
     adds_gravity: bool
     _g: Vec
@@ -248,6 +270,7 @@ class ExternalArm(Arm):
         ext.gcomp = False
         ext.t_s = 0.0
         ext.cmd_seq = 0
+        ext.nonce = NO_NONCE
         ext.port, ext.adds_gravity = port, adds_gravity
         ext._g, ext._zero_g = np.zeros(arm.nq), np.zeros(arm.nq)
         return ext
@@ -281,10 +304,10 @@ class ExternalArm(Arm):
             tau = tau - self.gravity(q)
         data = encode_command(self.session, self.side, self.epoch, self.cmd_seq, self.t_s,
                               self.ref, tau, None if imp is None else (q, v, imp[0], imp[1]),
-                              self.auth)
+                              self.auth, nonce=self.nonce)
         self.cmd_seq += 1
         put = self.put
-        if put is not None:
+        if put is not None and (self.auth is None or self.nonce != NO_NONCE):  # acceptable
             put(data)
         return q, v
 
@@ -305,9 +328,9 @@ def plant_tick(site: Any, clock: PlantClock, arm: ExternalArm,
         if st is not None:
             site.q = np.array(st.q)
             site.dq = np.array(st.dq)
-            arm.ref, arm.gcomp = st.seq, st.gcomp
-            if port is not None:  # before this tick's command replaces port.g_sent
-                port.state(st)
+            arm.ref, arm.gcomp, arm.nonce = st.seq, st.gcomp, clock.decoder.peer_nonce
+            if port is not None and not clock.held:  # once per state; before this
+                port.state(st)  # tick's command replaces port.g_sent
             if lost and sm is not None:  # back: the peer's next packet resumes (the ramp)
                 sm.enter_hold(t, "the plant's states are back", site.q, site.newest_arrival_s)
             lost = False
@@ -334,7 +357,7 @@ def plant_tick(site: Any, clock: PlantClock, arm: ExternalArm,
 
 
 def external_site(site: Any, session: str, side: str, auth: Authenticator | None,
-                  args: Any) -> PlantClock:
+                  args: Any, nonce: bytes | None = None) -> PlantClock:
     """Make ``site`` run an external plant (``--plant external``): its arm becomes an
     :class:`ExternalArm`; returns the :class:`PlantClock` that replaces its timer."""
     from teleopnet.envelope import PROCESS_EPOCH
@@ -349,9 +372,13 @@ def external_site(site: Any, session: str, side: str, auth: Authenticator | None
     port = PlantPort(site.n, site.dt_s, args.plant_mode, tdpa)
     site.arm = ExternalArm.of(site.arm, session, side, PROCESS_EPOCH, auth, imp, port,
                               site.gravity_compensated)
+    # the plant is the arm's world: teleop-plant builds the scenario's environment as MuJoCo
+    # geometry, a robot touches the real one; the site adds no spring wall of its own
+    site.environment = None
     sm = site.safety
     timeout = args.plant_timeout_s or (sm.timeout_s if sm is not None else 0.1)
-    dec = PlantDecoder(PlantStateMessage, session, side, site.n, auth=auth, dt_s=site.dt_s)
+    dec = PlantDecoder(PlantStateMessage, session, side, site.n, auth=auth, dt_s=site.dt_s,
+                       nonce=nonce)  # the site's receiver nonce: states over another refused
     clock = PlantClock(1.0 / site.dt_s, timeout, dec, prog=f"teleop-{side}")
     clock.port = port
     clock.via_proxy = bool(getattr(args, "plant_via_proxy", False))

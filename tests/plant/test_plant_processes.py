@@ -51,6 +51,8 @@ def test_remote_runs_on_the_mujoco_plant_and_holds_when_it_dies(tmp_path: Path) 
         errors = [m["error_norm"] for m in tel if m["state"] == "running"]
         assert max(errors) > 0.1  # the push moved the arms apart
         assert errors[-1] < 0.05 * max(errors)  # Prop. 10: the remote tracks the local again
+        q0 = [m["q"][0] for m in tel if m["state"] == "running"]
+        assert max(q0) - min(q0) > 0.05  # the plant applied the remote's commands: it moved
         walls = [m["wall_unix_s"] for m in tel]
         pace = max(b - a for a, b in zip(walls[-40:], walls[-39:], strict=False))  # baseline
         killed = time.time()

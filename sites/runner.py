@@ -50,7 +50,7 @@ from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -62,7 +62,7 @@ from teleopnet.argtypes import (
     telemetry_hz,
     wait_seconds,
 )
-from teleopnet.errors import ConfigError, TeleopError
+from teleopnet.errors import ConfigError, TeleopError, WireError
 from teleopnet.plant.flags import add_plant_arguments
 from teleopnet.process import StopFlag, add_safety_arguments, add_zenoh_arguments, emit_summary
 from teleopnet.rt_site import build_site
@@ -525,44 +525,73 @@ def _peer_gone(r: _SiteRun, t: float) -> None:
         print(f"{r.prog}: safe hold at t={t:.3f} s: {gone}", file=sys.stderr)
 
 
-def _loop(r: _SiteRun, ents: _Entities, stop: StopFlag) -> _LoopEnd:
-    """The 1 kHz loop (module doc, steps 1–4) until a stop, the duration, a fault or a
-    displacement. Keep it lean: every name the tick uses is a local bound here, once."""
-    from teleopnet.wire import WireError
+class _TickHooks(NamedTuple):
+    """What the loop calls each tick besides the clock and the decoder, bound once before
+    the first tick (``None``: that part is off in this run)."""
 
-    prog = r.prog
-    site, clock, dec, rec, logging, n_ticks = r.site, r.clock, r.dec, r.rec, r.logging, r.n_ticks
-    tap, oplink = ents.tap, ents.oplink
-    sent = 0
-    k = 0
-    fault: str | None = None
-    displaced: str | None = None
-    arrived: list[Any] = []
-    try_recv = ents.link.sub.try_recv
-    decode = dec.decode
+    tick: Callable[..., Any]  # Site.tick (behind the plant's state with --plant external)
+    send: Callable[[Any], None]  # encode, sign, publish (:func:`_sender`)
+    after_tick: Callable[[float], Any] | None  # the telemetry tap / recorder, after the put
+    op_poll: Callable[[float], Any] | None  # the operator's newest set-point, for the hand
+    op_after: Callable[[float], Any] | None  # the operator feedback's snapshot
+    peer_gone: Callable[[float], bool]  # the peer's liveliness token gone for the grace
+    side_guard: Any  # transport.SideGuard: displaced_by, set once by a Zenoh callback
+
+
+def _tick_hooks(r: _SiteRun, ents: _Entities) -> _TickHooks:
+    """The loop's per-tick callables, bound here so that the tick itself looks up nothing
+    (the plant wraps ``Site.tick`` here, before the clock starts)."""
+    site, tap, oplink = r.site, ents.tap, ents.oplink
     tick = site.tick
     if ents.plant is not None:  # the plant's state in front of each tick
         from teleopnet.plant.external import plant_tick
 
-        tick = plant_tick(site, clock, site.arm, tick)
-    send = _sender(r, ents)
-    every = r.log_every
-    vmax2 = DIVERGED_SPEED_RAD_S**2
-    rx_log = rec.rx_seq
-    rx_seq, rx_ts, rx_tr = rec.rx_seq.append, rec.rx_t_send.append, rec.rx_t_recv.append
+        tick = plant_tick(site, r.clock, site.arm, tick)
+    assert ents.guard is not None
+    return _TickHooks(tick, _sender(r, ents),
+                      tap.after_tick if tap is not None else None,
+                      oplink.poll if oplink is not None else None,
+                      oplink.after_tick if oplink is not None else None,
+                      ents.alive.poll_gone, ents.guard)
+
+
+def _start_ticking(r: _SiteRun, ents: _Entities) -> None:
+    """Right before the first tick: freeze what was built out of the cyclic collector's
+    reach, start the clock's grid, then the telemetry tap / recorder (its run metadata)."""
     # everything built so far (Pinocchio models, Zenoh entities, the modules: ~30 000
     # objects) leaves the cyclic collector's generations: a full collection, which the
     # telemetry's or the recorder's allocations can trigger, then costs µs, not ~35 ms
     gc.freeze()
-    clock.start()
-    if tap is not None:
-        tap.start(_run_meta(r))
-    after_tick = tap.after_tick if tap is not None else None
-    op_poll = oplink.poll if oplink is not None else None
-    op_after = oplink.after_tick if oplink is not None else None
-    peer_gone = ents.alive.poll_gone
-    side_guard = ents.guard  # displaced_by: set once by a Zenoh callback (SideGuard)
-    assert side_guard is not None
+    r.clock.start()
+    if ents.tap is not None:
+        ents.tap.start(_run_meta(r))
+
+
+def _diverged(t: float) -> str:
+    """The fault of an arm whose joint speed left :data:`DIVERGED_SPEED_RAD_S` at ``t``."""
+    return f"diverged at t={t:.3f} s: joint speed exceeds {DIVERGED_SPEED_RAD_S:g} rad/s; stopping"
+
+
+def _rejected_once(prog: str, dec: Any, e: WireError) -> None:
+    """A rejected packet: its reason's first one is reported on stderr (all are counted)."""
+    if dec.stats.rejected_by_reason[e.reason] == 1:
+        print(f"{prog}: rejected a packet ({e.reason}): {e}", file=sys.stderr)
+
+
+def _loop(r: _SiteRun, ents: _Entities, stop: StopFlag) -> _LoopEnd:
+    """The 1 kHz loop (module doc, steps 1–4) until a stop, the duration, a fault or a
+    displacement. Keep it lean: every name the tick uses is a local bound here, once."""
+    prog, site, clock, dec, rec = r.prog, r.site, r.clock, r.dec, r.rec
+    logging, n_ticks, every = r.logging, r.n_ticks, r.log_every
+    tick, send, after_tick, op_poll, op_after, peer_gone, side_guard = _tick_hooks(r, ents)
+    sent = k = 0
+    fault: str | None = None
+    displaced: str | None = None
+    arrived: list[Any] = []
+    try_recv, decode, vmax2 = ents.link.sub.try_recv, dec.decode, DIVERGED_SPEED_RAD_S**2
+    rx_log = rec.rx_seq
+    rx_seq, rx_ts, rx_tr = rec.rx_seq.append, rec.rx_t_send.append, rec.rx_t_recv.append
+    _start_ticking(r, ents)
     try:
         while not stop.set:
             t = clock.wait()
@@ -576,8 +605,7 @@ def _loop(r: _SiteRun, ents: _Entities, stop: StopFlag) -> _LoopEnd:
                 try:
                     pkt = decode(s.payload.to_bytes(), t)
                 except WireError as e:
-                    if dec.stats.rejected_by_reason[e.reason] == 1:
-                        print(f"{prog}: rejected a packet ({e.reason}): {e}", file=sys.stderr)
+                    _rejected_once(prog, dec, e)  # (a rejection only)
                 else:
                     if dec.new_epoch:  # the peer restarted: drop its previous run's packets
                         arrived.clear()
@@ -599,15 +627,12 @@ def _loop(r: _SiteRun, ents: _Entities, stop: StopFlag) -> _LoopEnd:
             if logging and k % every == 0:
                 rec.row(t, site)
             k += 1
-            # after the put (its ~10 µs stay out of the one-way latency): the peer's liveliness
-            # token went away (for the monitor's grace): its process is gone; the next tick
-            # holds
-            if peer_gone(t):
+            # after the put (its ~10 µs out of the one-way latency): the peer's liveliness token
+            if peer_gone(t):  # gone for the monitor's grace: its process is gone; next tick holds
                 _peer_gone(r, t)
             dq = site.dq
             if not float(dq.dot(dq)) < vmax2:
-                fault = (f"diverged at t={t:.3f} s: joint speed exceeds "
-                         f"{DIVERGED_SPEED_RAD_S:g} rad/s; stopping")
+                fault = _diverged(t)
                 break
             if n_ticks is not None and k >= n_ticks:
                 break

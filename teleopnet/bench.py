@@ -237,6 +237,21 @@ def _zenoh_pub_main(argv: Sequence[str]) -> int:
     return 0
 
 
+#: what ``teleop bench rt`` keeps of a site's exit summary (then its ``late_percent``)
+_SITE_FIELDS = ("ticks", "late_ticks", "skipped_ticks", "stalls", "period_jitter_p50_us",
+                "period_jitter_p99_us", "period_jitter_p999_us", "period_jitter_max_us",
+                "lateness_p50_us", "lateness_p99_us", "tick_busy_p50_us", "tick_busy_p99_us",
+                "cpu_percent", "sched_fifo")
+
+
+def _site_fields(v: dict[str, Any]) -> dict[str, Any]:
+    """A site's clock, tick and CPU figures from its exit summary ``v``, and the share of its
+    ticks that woke > 1 ms late."""
+    out = {k: v.get(k) for k in _SITE_FIELDS}
+    out["late_percent"] = 100.0 * (v["late_ticks"] or 0) / max(v["ticks"] or 0, 1)
+    return out
+
+
 def _rt_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0, direct: bool = False
              ) -> dict[str, Any]:
     """One run of remote + proxy + local (``teleop demo``'s processes) with a constant delay
@@ -290,28 +305,16 @@ def _rt_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0, direct:
     row.update(loadavg_1min_before=load0[0], loadavg_1min_after=load1[0],
                exit_codes=res.exit_codes, proxy=s.get("proxy"))
     for side in ("local", "remote"):
-        v = s["sites"][side]
-        ticks = v["ticks"] or 0
-        row["sites"][side] = {
-            k: v.get(k) for k in ("ticks", "late_ticks", "skipped_ticks", "stalls",
-                                  "period_jitter_p50_us", "period_jitter_p99_us",
-                                  "period_jitter_p999_us", "period_jitter_max_us",
-                                  "lateness_p50_us", "lateness_p99_us", "tick_busy_p50_us",
-                                  "tick_busy_p99_us", "cpu_percent",
-                                  "sched_fifo")}
-        row["sites"][side]["late_percent"] = 100.0 * (v["late_ticks"] or 0) / max(ticks, 1)
+        row["sites"][side] = _site_fields(s["sites"][side])
     # added one-way latency: sender's tick (its deadline: the packet's t on the sender's
     # clock) + the imposed delay → the packet available at a subscriber of the receiver's key
     for src, dst in (("local", "remote"), ("remote", "local")):
         rows = probe.rows.get(dst, [])
         if not rows:
             continue
-        a = np.array([(ts, tr) for _, ts, tr in rows], dtype=np.float64)
-        lat = a[:, 1] - (t0[src] + a[:, 0] * 1e9) - delay_ms * 1e6
-        lat = lat[a[:, 0] > 0.5]  # the first 0.5 s of the sender: connection warm-up
         ch = s["channel"][f"{src}_to_{dst}"]
         row["latency"][f"{src}_to_{dst}"] = {
-            "samples": int(lat.size), **{f"{k}_us": v for k, v in _pcts(lat, 1e-3).items()},
+            **_added_latency(rows, t0[src], delay_ms),
             "sender_to_proxy_p50_us": None if direct else (
                 (ch.get("sender_to_proxy_p50_ms") or math.nan) * 1e3)}
     return row
@@ -367,30 +370,34 @@ def _wire_fields() -> dict[str, tuple[tuple[str, ...], tuple[str, ...], int]]:
             "remote": (site.receives, site.sends, site.n)}
 
 
-def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
-               direct: bool = False, wire: bool = False) -> dict[str, Any]:
-    """Two bare ``exchange`` processes (``teleop demo``'s topology: "remote" listens, the
-    ``forwarder`` connects to it and listens, "local" connects to both; ``direct``: no
-    forwarder), a sleep loop beside them, and the probe subscriber of :func:`_rt_case` on the
-    keys the ends receive: CPU, jitter and one-way latency measured as for the sites.
-    ``wire``: the ends speak teleopnet's wire format (the wire exchange)."""
-    import zenoh
+class _BarePair:
+    """The processes of one bare or wire exchange (``teleop demo``'s topology: "remote"
+    listens, the ``forwarder`` connects to it and listens, "local" connects to both;
+    ``direct``: no forwarder) and the probe subscribers here on the keys the ends receive, which
+    note each packet's (seq, sender time, arrival ns) in :attr:`rows`, as :class:`_Probe` does
+    for the sites. ``wire``: the ends speak teleopnet's wire format (the wire exchange)."""
 
-    from teleopnet import transport
-    from teleopnet.bench_baselines import unpack_probe, wire_arg
-    from teleopnet.wire import peek_header
+    def __init__(self, sched_fifo: bool, delay_ms: float, direct: bool, wire: bool) -> None:
+        from teleopnet.bench_baselines import wire_arg
 
-    session = (f"{'wire' if wire else 'bare'}-{os.getpid()}-{int(sched_fifo)}-"
-               f"{round(delay_ms)}-{int(direct)}")
-    fifo = "1" if sched_fifo else "0"
-    rows: dict[str, list[tuple[int, float, int]]] = {"local": [], "remote": []}
-    now = time.monotonic_ns
-    fields = _wire_fields() if wire else {}
-    wire_args = {side: [wire_arg(session, *fields[side])] if wire else []
-                 for side in ("local", "remote")}
+        self.session = (f"{'wire' if wire else 'bare'}-{os.getpid()}-{int(sched_fifo)}-"
+                        f"{round(delay_ms)}-{int(direct)}")
+        self.fifo = "1" if sched_fifo else "0"
+        self.delay_ms, self.direct, self.wire = delay_ms, direct, wire
+        self.rows: dict[str, list[tuple[int, float, int]]] = {"local": [], "remote": []}
+        fields = _wire_fields() if wire else {}
+        self.wire_args = {side: [wire_arg(self.session, *fields[side])] if wire else []
+                          for side in ("local", "remote")}
+        self.procs: list[Any] = []
+        self.ents: list[Any] = []
+        self.zs: Any = None
 
-    def probe(side: str) -> Callable[[Any], None]:
-        append = rows[side].append
+    def probe(self, side: str) -> Callable[[Any], None]:
+        """The probe callback of ``side``'s input key (in Zenoh's receive thread)."""
+        from teleopnet.bench_baselines import unpack_probe
+        from teleopnet.wire import peek_header
+
+        append, now, wire = self.rows[side].append, time.monotonic_ns, self.wire
 
         def cb(sample: Any) -> None:
             t = now()
@@ -403,52 +410,91 @@ def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
 
         return cb
 
-    def sub_key(side: str) -> str:
-        return (transport.out_key(session, transport.peer_of(side)) if direct
-                else transport.in_key(session, side))
+    def sub_key(self, side: str) -> str:
+        """The key ``side`` receives on: the proxy's output, or ``direct`` the peer's."""
+        from teleopnet import transport
 
+        return (transport.out_key(self.session, transport.peer_of(side)) if self.direct
+                else transport.in_key(self.session, side))
+
+    def start(self, tmp: Path, duration_s: float) -> None:
+        """Remote, the probes, the forwarder (unless direct), local; each waited ready. The
+        ends run far longer than ``duration_s``: :meth:`stop` ends them (SIGINT, as
+        ``run_demo``)."""
+        import zenoh
+
+        from teleopnet import transport
+
+        session, fifo = self.session, self.fifo
+        ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+        long = repr(duration_s + 600.0)
+        remote = Proc("remote", _baseline_cmd(
+            "exchange", "remote", ep, "-", transport.out_key(session, "remote"),
+            self.sub_key("remote"), long, "1000", "0.0005", fifo, "0", *self.wire_args["remote"]),
+            tmp / "r.stderr")
+        self.procs.append(remote)
+        remote.wait_ready()
+        self.zs = transport.open_session(transport.zenoh_config([], [ep]))
+        for side in ("local", "remote"):
+            self.ents.append(self.zs.declare_subscriber(
+                self.sub_key(side), zenoh.handlers.Callback(self.probe(side), indirect=False)))
+        connect = ep
+        if not self.direct:
+            fep = f"tcp/127.0.0.1:{free_tcp_port()}"
+            fwd = Proc("forwarder", _baseline_cmd(
+                "forwarder", fep, ep, session, repr(self.delay_ms / 1e3), long, fifo),
+                tmp / "f.stderr")
+            self.procs.append(fwd)
+            fwd.wait_ready()
+            connect = f"{ep},{fep}"
+        local = Proc("local", _baseline_cmd(
+            "exchange", "local", "-", connect, transport.out_key(session, "local"),
+            self.sub_key("local"), long, "1000", "0", fifo, "15", *self.wire_args["local"]),
+            tmp / "l.stderr")
+        self.procs.append(local)
+        local.wait_ready()
+
+    def stop(self) -> dict[str, int]:
+        """Stop every process started (the last first) and close the probes; their exit
+        codes."""
+        from teleopnet import transport
+
+        codes = stop_all(list(reversed(self.procs)))
+        transport.close_quietly(*self.ents, self.zs)
+        return codes
+
+
+def _added_latency(rows: list[tuple[int, float, int]], t0_ns: float, delay_ms: float
+                   ) -> dict[str, Any]:
+    """The added one-way latency of the probed packets ``rows`` (seq, sender time s, arrival
+    ns): from the sender's tick deadline (its ``t0_ns`` + the packet's time) plus the imposed
+    ``delay_ms`` to the packet at the probe, without the sender's first 0.5 s (connection
+    warm-up)."""
+    a = np.array([(ts, tr) for _, ts, tr in rows], dtype=np.float64)
+    lat = a[:, 1] - (t0_ns + a[:, 0] * 1e9) - delay_ms * 1e6
+    lat = lat[a[:, 0] > 0.5]
+    return {"samples": int(lat.size), **{f"{k}_us": v for k, v in _pcts(lat, 1e-3).items()}}
+
+
+def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
+               direct: bool = False, wire: bool = False) -> dict[str, Any]:
+    """Two bare ``exchange`` processes (:class:`_BarePair`), a sleep loop beside them, and the
+    probe subscribers on the keys the ends receive, for ``duration_s`` once all are ready: CPU,
+    jitter and one-way latency measured as :func:`_rt_case` measures the sites'. ``wire``: the
+    ends speak teleopnet's wire format (the wire exchange)."""
+    pair = _BarePair(sched_fifo, delay_ms, direct, wire)
     load0 = os.getloadavg()
-    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
-    procs: list[Any] = []
-    ents: list[Any] = []
-    zs: Any = None
     with tempfile.TemporaryDirectory(prefix="teleop-bench-bare-") as tmp:
         beside = _SleepBeside(Path(tmp))
-        long = repr(duration_s + 600.0)  # stopped by SIGINT after duration_s, as run_demo
         try:
-            remote = Proc("remote", _baseline_cmd(
-                "exchange", "remote", ep, "-", transport.out_key(session, "remote"),
-                sub_key("remote"), long, "1000", "0.0005", fifo, "0", *wire_args["remote"]),
-                Path(tmp) / "r.stderr")
-            procs.append(remote)
-            remote.wait_ready()
-            zs = transport.open_session(transport.zenoh_config([], [ep]))
-            for side in ("local", "remote"):
-                ents.append(zs.declare_subscriber(
-                    sub_key(side), zenoh.handlers.Callback(probe(side), indirect=False)))
-            connect = ep
-            if not direct:
-                fep = f"tcp/127.0.0.1:{free_tcp_port()}"
-                fwd = Proc("forwarder", _baseline_cmd(
-                    "forwarder", fep, ep, session, repr(delay_ms / 1e3), long, fifo),
-                    Path(tmp) / "f.stderr")
-                procs.append(fwd)
-                fwd.wait_ready()
-                connect = f"{ep},{fep}"
-            local = Proc("local", _baseline_cmd(
-                "exchange", "local", "-", connect, transport.out_key(session, "local"),
-                sub_key("local"), long, "1000", "0", fifo, "15", *wire_args["local"]),
-                Path(tmp) / "l.stderr")
-            procs.append(local)
-            local.wait_ready()
+            pair.start(Path(tmp), duration_s)
             beside.start()
             time.sleep(duration_s)
         finally:
-            codes = stop_all(list(reversed(procs)))
-            transport.close_quietly(*ents, zs)
+            codes = pair.stop()
             sleep_loop = beside.stop()
     load1 = os.getloadavg()
-    sums = {p.name: p.summary or {} for p in procs}
+    sums = {p.name: p.summary or {} for p in pair.procs}
     row: dict[str, Any] = {
         "sched_fifo": sched_fifo, "duration_s": duration_s, "delay_ms": delay_ms,
         "direct": direct, "wire": wire, "exit_codes": codes, "loadavg_1min_before": load0[0],
@@ -460,15 +506,11 @@ def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
             row["ends"][side].update(received=sums[side].get("received"),
                                      rejected=sums[side].get("rejected"))
     for src, dst in (("local", "remote"), ("remote", "local")):
-        r = rows[dst]
+        r = pair.rows[dst]
         t0 = sums.get(src, {}).get("t0_mono_ns")
         if not r or t0 is None:
             continue
-        a = np.array([(ts, tr) for _, ts, tr in r], dtype=np.float64)
-        lat = a[:, 1] - (t0 + a[:, 0] * 1e9) - delay_ms * 1e6
-        lat = lat[a[:, 0] > 0.5]
-        row["latency"][f"{src}_to_{dst}"] = {
-            "samples": int(lat.size), **{f"{k}_us": v for k, v in _pcts(lat, 1e-3).items()}}
+        row["latency"][f"{src}_to_{dst}"] = _added_latency(r, t0, delay_ms)
     return row
 
 
@@ -620,12 +662,8 @@ def bench_pairs(n: int, duration_s: float = 20.0, sched_fifo: bool = False,
 
 
 def _print_pairs(out: dict[str, Any]) -> None:
-    def f(v: Any, nd: int = 0) -> str:
-        return "—" if v is None else f"{v:.{nd}f}"
-
-    con = Console()
-    if not con.is_terminal:
-        con = Console(width=150)
+    f = _fmt
+    con = _wide_console()
     sl = out["sleep_loop"] or {}
     con.print(f"teleop bench rt --pairs {out['pairs']} — {out['date']}, {out['machine']}; "
               f"{out['duration_s']:g} s, {'SCHED_FIFO' if out['sched_fifo'] else 'normal'} "
@@ -736,19 +774,20 @@ def _sched(c: dict[str, Any]) -> str:
     return "FIFO" if ok else "FIFO refused (not root?)"
 
 
-def _print_rt(out: dict[str, Any]) -> None:
-    def f(v: Any, nd: int = 0) -> str:
-        return "—" if v is None else f"{v:.{nd}f}"
+def _fmt(v: Any, nd: int = 0) -> str:
+    """A figure of a table: ``nd`` decimals, or "—" when it was not measured."""
+    return "—" if v is None else f"{v:.{nd}f}"
 
+
+def _wide_console() -> Console:
+    """The terminal, or (a pipe, a file) 150 columns: the rt tables are wide."""
     con = Console()
-    if not con.is_terminal:
-        con = Console(width=150)
-    b = out["bare_zenoh"]
-    con.print(f"teleop bench rt — {out['date']}, {out['machine']}; zero impairment, "
-              f"{out['scenario']}")
-    con.print(f"bare zenoh-python one-way latency (process → process, callback): p50 "
-              f"{f(b['one_way_p50_us'])} µs, p99 {f(b['one_way_p99_us'])} µs, max "
-              f"{f(b['one_way_max_us'])} µs ({b['samples']} samples)")
+    return con if con.is_terminal else Console(width=150)
+
+
+def _rt_sites_table(out: dict[str, Any]) -> Table:
+    """The sites' clock figures of the zero-impairment cases through the proxy."""
+    f = _fmt
     t = Table(title="sites: period jitter |wake_k − wake_{k−1} − P| (µs), late = wake > 1 ms "
                     "after its deadline, stalls = ≥ 3 periods late (skipped); wake = "
                     "lateness, wake→put = the tick's work until its packet is published")
@@ -765,30 +804,40 @@ def _print_rt(out: dict[str, Any]) -> None:
                       f"{v['late_ticks']} ({v['late_percent']:.2f} %)",
                       f"{v['stalls']} ({v['skipped_ticks']})", f(v["lateness_p50_us"]),
                       f(v["tick_busy_p50_us"]), f(v["cpu_percent"], 1))
-    con.print(t)
-    t2 = Table(title="added one-way latency: sender's tick deadline (+ the imposed delay) → "
-                     "packet at a subscriber of the receiver's key, through the proxy, µs")
+    return t
+
+
+def _rt_latency_table(out: dict[str, Any]) -> Table:
+    """Every case's added one-way latency, with the proxy's release error and CPU."""
+    f = _fmt
+    t = Table(title="added one-way latency: sender's tick deadline (+ the imposed delay) → "
+                    "packet at a subscriber of the receiver's key, through the proxy, µs")
     for col in ("sched", "delay", "direction", "p50", "p99", "max", "× bare p50", "→ proxy p50",
                 "proxy release err p50", "p99", "proxy CPU %", "load 1 min"):
-        t2.add_column(col, justify="right")
+        t.add_column(col, justify="right")
     for c in out["cases"]:
         px = {} if c["direct"] else (c.get("proxy") or {})
         for name, v in c["latency"].items():
-            t2.add_row(_sched(c),
-                       "direct" if c["direct"] else f"{c['delay_ms']:g} ms",
-                       name.replace("_", " "),
-                       f(v["p50_us"]), f(v["p99_us"]), f(v["max_us"]),
-                       f(v.get("ratio_to_bare_p50"), 2), f(v["sender_to_proxy_p50_us"]),
-                       f(px.get(f"{name}_release_error_p50_us")),
-                       f(px.get(f"{name}_release_error_p99_us")), f(px.get("cpu_percent"), 1),
-                       f"{c['loadavg_1min_before']:.2f}→{c['loadavg_1min_after']:.2f}")
-    con.print(t2)
-    t3 = Table(title="the bare baselines of each case, same run (bench_baselines: two bare "
-                     "exchange processes, through a bare forwarder unless direct; a sleep loop "
-                     "beside every case)")
+            t.add_row(_sched(c),
+                      "direct" if c["direct"] else f"{c['delay_ms']:g} ms",
+                      name.replace("_", " "),
+                      f(v["p50_us"]), f(v["p99_us"]), f(v["max_us"]),
+                      f(v.get("ratio_to_bare_p50"), 2), f(v["sender_to_proxy_p50_us"]),
+                      f(px.get(f"{name}_release_error_p50_us")),
+                      f(px.get(f"{name}_release_error_p99_us")), f(px.get("cpu_percent"), 1),
+                      f"{c['loadavg_1min_before']:.2f}→{c['loadavg_1min_after']:.2f}")
+    return t
+
+
+def _rt_baselines_table(out: dict[str, Any]) -> Table:
+    """Each case's bare baseline (its ends, the forwarder, the sleep loops beside)."""
+    f = _fmt
+    t = Table(title="the bare baselines of each case, same run (bench_baselines: two bare "
+                    "exchange processes, through a bare forwarder unless direct; a sleep loop "
+                    "beside every case)")
     for col in ("sched", "path", "end", "jitter p99", "late > 1 ms", "CPU %", "forwarder CPU %",
                 "latency p50", "sleep loop jitter p99", "sleep late", "load 1 min"):
-        t3.add_column(col, justify="right")
+        t.add_column(col, justify="right")
     for c in out["cases"]:
         b = c.get("baseline") or {}
         sl, fw = b.get("sleep_loop") or {}, b.get("forwarder") or {}
@@ -796,38 +845,63 @@ def _print_rt(out: dict[str, Any]) -> None:
             v = v or {}
             peer = "remote" if side == "local" else "local"
             lat = (b.get("latency") or {}).get(f"{peer}_to_{side}") or {}
-            t3.add_row(_sched(c), _path(c), side, f(v.get("period_jitter_p99_us")),
-                       f"{v.get('late_ticks')} ({f(v.get('late_percent'), 2)} %)",
-                       f(v.get("cpu_percent"), 1), f(fw.get("cpu_percent"), 1),
-                       f(lat.get("p50_us")), f(sl.get("period_jitter_p99_us")),
-                       f"{f(sl.get('late_percent'), 2)} %",
-                       f"{b.get('loadavg_1min_before', 0):.2f}→"
-                       f"{b.get('loadavg_1min_after', 0):.2f}")
+            t.add_row(_sched(c), _path(c), side, f(v.get("period_jitter_p99_us")),
+                      f"{v.get('late_ticks')} ({f(v.get('late_percent'), 2)} %)",
+                      f(v.get("cpu_percent"), 1), f(fw.get("cpu_percent"), 1),
+                      f(lat.get("p50_us")), f(sl.get("period_jitter_p99_us")),
+                      f"{f(sl.get('late_percent'), 2)} %",
+                      f"{b.get('loadavg_1min_before', 0):.2f}→"
+                      f"{b.get('loadavg_1min_after', 0):.2f}")
         sl = c.get("sleep_loop") or {}
-        t3.add_row(_sched(c), _path(c), "(teleop case) sleep loop", "", "", "", "", "",
-                   f(sl.get("period_jitter_p99_us")), f"{f(sl.get('late_percent'), 2)} %", "")
-    con.print(t3)
-    t5 = Table(title="where a site's CPU goes, same run: the bare exchange, the wire exchange "
-                     "(the bare loop + teleopnet's wire format: decode with its checks, encode; "
-                     "no law, no arm), the site; CPU % of one core, latency p50 µs (sender → "
-                     "the peer's key)")
+        t.add_row(_sched(c), _path(c), "(teleop case) sleep loop", "", "", "", "", "",
+                  f(sl.get("period_jitter_p99_us")), f"{f(sl.get('late_percent'), 2)} %", "")
+    return t
+
+
+def _rt_floor_table(out: dict[str, Any]) -> Table:
+    """:func:`wire_floor`'s rows: bare exchange, wire exchange and site, side by side."""
+    f = _fmt
+    t = Table(title="where a site's CPU goes, same run: the bare exchange, the wire exchange "
+                    "(the bare loop + teleopnet's wire format: decode with its checks, encode; "
+                    "no law, no arm), the site; CPU % of one core, latency p50 µs (sender → "
+                    "the peer's key)")
     for col in ("sched", "path", "end", "bare CPU", "wire CPU", "site CPU", "wire / bare",
                 "site / wire", "site / bare", "bare lat", "wire lat", "site lat"):
-        t5.add_column(col, justify="right")
+        t.add_column(col, justify="right")
     for r in out.get("wire_floor", []):
-        t5.add_row(r["sched"], r["path"], r["end"], f(r["bare_cpu_percent"], 1),
-                   f(r["wire_cpu_percent"], 1), f(r["site_cpu_percent"], 1),
-                   f(r["wire_over_bare"], 2), f(r["site_over_wire"], 2),
-                   f(r["site_over_bare"], 2), f(r["bare_latency_p50_us"]),
-                   f(r["wire_latency_p50_us"]), f(r["site_latency_p50_us"]))
-    con.print(t5)
-    t4 = Table(title="issue 10's targets, each against its baseline in the same run")
+        t.add_row(r["sched"], r["path"], r["end"], f(r["bare_cpu_percent"], 1),
+                  f(r["wire_cpu_percent"], 1), f(r["site_cpu_percent"], 1),
+                  f(r["wire_over_bare"], 2), f(r["site_over_wire"], 2),
+                  f(r["site_over_bare"], 2), f(r["bare_latency_p50_us"]),
+                  f(r["wire_latency_p50_us"]), f(r["site_latency_p50_us"]))
+    return t
+
+
+def _rt_verdicts_table(out: dict[str, Any]) -> Table:
+    """:func:`rt_verdicts`' rows: each target against its same-run baseline."""
+    t = Table(title="issue 10's targets, each against its baseline in the same run")
     for col in ("sched", "path", "what", "value", "baseline", "target", "met"):
-        t4.add_column(col, justify="right")
+        t.add_column(col, justify="right")
     for v in out.get("verdicts", []):
-        t4.add_row(v["sched"], v["path"], v["what"], f(v["value"], 2), f(v["baseline"], 1),
-                   v["target"], "—" if v["met"] is None else ("yes" if v["met"] else "no"))
-    con.print(t4)
+        t.add_row(v["sched"], v["path"], v["what"], _fmt(v["value"], 2), _fmt(v["baseline"], 1),
+                  v["target"], "—" if v["met"] is None else ("yes" if v["met"] else "no"))
+    return t
+
+
+def _print_rt(out: dict[str, Any]) -> None:
+    """``teleop bench rt``'s report: the bare zenoh latency, then one table per view of the
+    cases (sites, latency, baselines, where a site's CPU goes, the targets)."""
+    f = _fmt
+    con = _wide_console()
+    b = out["bare_zenoh"]
+    con.print(f"teleop bench rt — {out['date']}, {out['machine']}; zero impairment, "
+              f"{out['scenario']}")
+    con.print(f"bare zenoh-python one-way latency (process → process, callback): p50 "
+              f"{f(b['one_way_p50_us'])} µs, p99 {f(b['one_way_p99_us'])} µs, max "
+              f"{f(b['one_way_max_us'])} µs ({b['samples']} samples)")
+    for table in (_rt_sites_table(out), _rt_latency_table(out), _rt_baselines_table(out),
+                  _rt_floor_table(out), _rt_verdicts_table(out)):
+        con.print(table)
 
 
 if __name__ == "__main__":

@@ -118,3 +118,36 @@ def test_wake_cost_bench_runs_every_mode_on_fresh_packets() -> None:
     assert rows["sleep only"][2] == "—"
     for mode in ("decode", "Site.tick", "encode", "all three"):  # every part has a warm cost
         assert float(rows[mode][2]) > 0.0, rows[mode]
+
+
+def test_added_latency_skips_the_senders_first_half_second_and_the_imposed_delay() -> None:
+    """``teleop bench rt``'s one-way latency (sites and bare pairs alike): arrival − (the
+    sender's t0 + its tick time) − the imposed delay, without the sender's first 0.5 s."""
+    from teleopnet.bench import _added_latency
+
+    t0_ns, delay_ms = 5_000_000_000, 20.0
+    extra_us = {0.1: 9000.0, 0.6: 100.0, 0.7: 300.0, 0.8: 200.0}  # 0.1 s: warm-up, left out
+    rows = [(k, ts, int(t0_ns + ts * 1e9 + delay_ms * 1e6 + us * 1e3))
+            for k, (ts, us) in enumerate(extra_us.items())]
+    got = _added_latency(rows, t0_ns, delay_ms)
+    assert got["samples"] == 3
+    assert got["p50_us"] == pytest.approx(200.0, abs=1e-3)
+    assert got["max_us"] == pytest.approx(300.0, abs=1e-3)
+    assert list(got) == ["samples", "p50_us", "p99_us", "max_us"]
+
+
+def test_print_rt_prints_every_table_in_order(capsys: pytest.CaptureFixture[str]) -> None:
+    """The report's header, then its five tables (sites, latency, baselines, where a site's CPU
+    goes, the targets), each titled, even with no case to fill them."""
+    from teleopnet.bench import _print_rt
+
+    _print_rt({"date": "today", "machine": "this one", "scenario": "push-release", "cases": [],
+               "bare_zenoh": {"one_way_p50_us": 101.0, "one_way_p99_us": None,
+                              "one_way_max_us": 300.0, "samples": 5}})
+    text = " ".join(capsys.readouterr().out.split())
+    assert "bare zenoh-python one-way latency (process → process, callback): p50 101 µs, " \
+           "p99 — µs, max 300 µs (5 samples)" in text
+    titles = ["sites: period jitter", "added one-way latency", "the bare baselines of each case",
+              "where a site's CPU goes", "issue 10's targets"]
+    at = [text.find(t) for t in titles]
+    assert -1 not in at and at == sorted(at), dict(zip(titles, at, strict=True))

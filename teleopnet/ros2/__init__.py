@@ -9,12 +9,17 @@ installation is needed. The specification is ``docs/design.md`` of the ros2/rmw_
 liveliness_utils.cpp``), which design.md names.
 
 - :mod:`teleopnet.ros2.names`: domain id, names, topic keys, liveliness tokens, the QoS field;
-- :mod:`teleopnet.ros2.attachment`: the 33-byte attachment (sequence, source time, GID);
+- :mod:`teleopnet.ros2.attachment`: the 33-byte attachment (sequence, source time, GID as
+  rmw_zenoh computes it: XXH3-128 of the entity's liveliness token);
 - :mod:`teleopnet.ros2.messages`: type hashes and CDR of the messages used, through ``rosbags``;
 - :mod:`teleopnet.ros2.node`: a node, its publishers and subscriptions on a Zenoh session;
 - :mod:`teleopnet.ros2.inbound`: set-points from ROS 2 messages, bad input counted by reason;
-- :mod:`teleopnet.ros2.bridge`: ``teleop-ros2``.
+- :mod:`teleopnet.ros2.status`: the session's status as a ``diagnostic_msgs/DiagnosticArray``;
+- :mod:`teleopnet.ros2.bridge`: ``teleop-ros2``;
+- :mod:`teleopnet.ros2.plant_bridge`: ``teleop-ros2 plant``, a ros2_control robot as a site's
+  external plant;
+- :mod:`teleopnet.ros2.bench_case`: the ROS 2 case of ``teleop bench rt``.
 
-Requires the ``ros2`` extra (``rosbags``); nothing of the sites imports this package.
+Requires the ``ros2`` extra (``rosbags``, ``xxhash``); nothing of the sites imports this package.
 User documentation: ``docs/ros2.md``.
 """

@@ -7,18 +7,22 @@ number (int64_t), encoded as a little-endian; 8 bytes for the timestamp (number 
 EPOCH as int64_t), encoded as a little-endian; 1 byte for the length of the publisher GID
 (currently always 16); 16 bytes for the publisher GID". 33 bytes in all.
 
-The GID identifies the publisher. rmw_zenoh_cpp derives it as the XXH3-128 hash of the
-publisher's liveliness token; :func:`gid_of` takes 16 bytes of BLAKE2b of the same token instead
-(no XXH3 in the standard library). Both are stable per token and unique per entity; a receiver
-copies the GID into the message info and compares GIDs for equality, it does not recompute them.
+The GID identifies the publisher, as rmw_zenoh_cpp derives it (``rmw_zenoh_cpp/src/detail/
+liveliness_utils.cpp``, ``Entity::Entity``): ``simplified_XXH3_128bits`` (its
+``simplified_xxhash3.cpp``, XXH3-128 with seed 0 and the default secret) of the entity's whole
+liveliness token key, the 128-bit result stored ``memcpy(gid, &low64, 8)`` then
+``memcpy(gid + 8, &high64, 8)``: on the little-endian hosts ROS 2 runs on, the low half's 8
+bytes little-endian, then the high half's; that is the 128-bit integer little-endian, *not*
+xxHash's canonical (big-endian) digest. The publisher puts it in every attachment
+(``rmw_publisher_data.cpp``: ``entity_->copy_gid()``), and ``ros2 topic info -v`` shows the same
+GID from the token. Its sequence numbers start at 1 (``sequence_number_(1)``).
 """
 
 from __future__ import annotations
 
-import hashlib
 import struct
 
-from teleopnet.errors import WireError
+from teleopnet.errors import ConfigError, WireError
 
 __all__ = ["ATTACHMENT_BYTES", "GID_BYTES", "AttachmentError", "decode_attachment",
            "encode_attachment", "gid_of"]
@@ -33,8 +37,14 @@ class AttachmentError(WireError):
 
 
 def gid_of(token_key: str) -> bytes:
-    """A publisher's 16-byte GID, from its liveliness token (module docstring)."""
-    return hashlib.blake2b(token_key.encode(), digest_size=GID_BYTES).digest()
+    """An entity's 16-byte GID, from its liveliness token: XXH3-128 of the key's bytes, low
+    64 bits first, each half little-endian (module docstring)."""
+    try:
+        import xxhash
+    except ImportError:
+        raise ConfigError("the ROS 2 bridge needs xxhash (rmw_zenoh's GIDs): pip install "
+                          "'teleopnet[ros2]'") from None
+    return int(xxhash.xxh3_128_intdigest(token_key.encode())).to_bytes(GID_BYTES, "little")
 
 
 def encode_attachment(seq: int, source_ns: int, gid: bytes) -> bytes:

@@ -11,6 +11,7 @@ topic (in the namespace)       dir.    type                        from / to
 ``local/joint_states``         pub     ``sensor_msgs/JointState``  the local site's telemetry
 ``remote/joint_states``        pub     ``sensor_msgs/JointState``  the remote site's telemetry
 ``operator/wrench``            pub     ``geometry_msgs/WrenchStamped``  the operator feedback
+``status``                     pub     ``diagnostic_msgs/DiagnosticArray``  both sites' state
 ``operator/joint_setpoint``    sub     ``sensor_msgs/JointState``  joint-mode set-points
 ``operator/pose_setpoint``     sub     ``geometry_msgs/PoseStamped``  Cartesian set-points
 =============================  ======  ==========================  ==========================
@@ -23,6 +24,10 @@ recorder need). The feedback exists only at a local site with ``[human] profile 
 and its torque is the hand's coupling torque τ_h alone, not the joint effort; it is the source of
 the felt force (``force``, N, at the end effector in the arm model's world frame, the protocol's
 field unchanged), published as a WrenchStamped with zero torque.
+
+Status: at ``--status-hz`` (default 2) one DiagnosticArray with one DiagnosticStatus per site,
+from its newest telemetry: running/waiting/safe-hold, the law, the delay estimate, the energy
+terms (``teleopnet.ros2.status``).
 
 Set-points: the newest accepted ROS 2 message of each poll (``--poll-hz``) becomes one operator
 set-point (``teleopnet.operator.messages``, engaged, signed with ``--key-file``); a rejected one
@@ -39,6 +44,7 @@ from __future__ import annotations
 import argparse
 import json
 import resource
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -47,16 +53,16 @@ from typing import Any
 import zenoh
 
 from teleopnet import transport
-from teleopnet.argtypes import OneLineParser, positive_float, run_seconds
+from teleopnet.argtypes import OneLineParser, nonneg_float, positive_float, run_seconds
 from teleopnet.auth import NO_NONCE
 from teleopnet.errors import TeleopError
 from teleopnet.operator.messages import Setpoint, decode_feedback, encode_setpoint
 from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary, run_main
-from teleopnet.ros2 import messages, names
+from teleopnet.ros2 import messages, names, status
 from teleopnet.ros2.inbound import Inbound
 from teleopnet.ros2.node import Node, Publisher
 
-__all__ = ["DEFAULT_ROUTER", "build_parser", "main"]
+__all__ = ["DEFAULT_ROUTER", "build_parser", "config_of", "joint_state_of_telemetry", "main"]
 
 PROG = "teleop-ros2"
 DEFAULT_ROUTER = "tcp/localhost:7447"
@@ -65,7 +71,8 @@ SIDES = ("local", "remote")
 
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog=PROG, description="Show the sites of a session to ROS 2 (rmw_zenoh): "
-                      "joint states, felt force, set-points from ROS 2.")
+                      "joint states, felt force, status, set-points from ROS 2. 'teleop-ros2 "
+                      "plant --help': a ros2_control robot as a site's external plant.")
     add_zenoh_arguments(p)
     p.add_argument("--router", default=DEFAULT_ROUTER, metavar="ENDPOINT",
                    help=f"the ROS 2 Zenoh router to connect to (default {DEFAULT_ROUTER}: "
@@ -84,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "and verify the feedback")
     p.add_argument("--poll-hz", type=positive_float, default=200.0, metavar="HZ",
                    help="how often the bridge drains what arrived (default 200)")
+    p.add_argument("--status-hz", type=nonneg_float, default=2.0, metavar="HZ",
+                   help="how often the session's status (DiagnosticArray) is published "
+                        "(default 2; 0: never)")
     p.add_argument("--duration", type=run_seconds, default=None, metavar="S",
                    help="stop after S seconds (default: run until Ctrl-C)")
     p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary here")
@@ -113,6 +123,21 @@ class Counts:
     put_errors: int = 0
 
 
+def joint_state_of_telemetry(data: bytes, joints: Sequence[str]) -> tuple[dict[str, Any],
+                                                                       bytes]:
+    """(the telemetry, the JointState CDR) of one site telemetry sample: ``q``, ``dq``,
+    ``tau`` by the arm's ``joints``, stamped with its ``wall_unix_s``; ValueError, KeyError or
+    TypeError when it is not one."""
+    tel = json.loads(data)
+    if not isinstance(tel, dict):
+        raise TypeError("telemetry is not a JSON object")
+    q, dq, tau = tel["q"], tel["dq"], tel["tau"]
+    stamp = round(float(tel["wall_unix_s"]) * 1e9)
+    if not all(len(v) == len(joints) for v in (q, dq, tau)):
+        raise ValueError("dimension")
+    return tel, messages.joint_state(stamp, joints, q, dq, tau)
+
+
 class Bridge:
     """The node, the teleop subscriptions and publishers, and one :meth:`poll` step."""
 
@@ -135,6 +160,11 @@ class Bridge:
                                                                 messages.JOINT_STATE)
                                          for s in SIDES}
         self.wrench = self.node.publisher("operator/wrench", messages.WRENCH_STAMPED)
+        self.status = self.node.publisher("status", messages.DIAGNOSTIC_ARRAY)
+        self.status_period_ns = round(1e9 / args.status_hz) if args.status_hz > 0 else 0
+        self.next_status_ns = 0
+        #: each side's newest telemetry and when it arrived (monotonic ns)
+        self.tel_newest: dict[str, tuple[dict[str, Any], int]] = {}
         self.ros_in = [self.node.subscription("operator/joint_setpoint", messages.JOINT_STATE),
                        self.node.subscription("operator/pose_setpoint", messages.POSE_STAMPED)]
         ring = zenoh.handlers.RingChannel
@@ -159,19 +189,28 @@ class Bridge:
                 newest = self.inbound.accept(rs, sample) or newest
         if newest is not None:
             self._setpoint(newest[0], newest[1], True)
+        if self.status_period_ns:
+            now = time.monotonic_ns()
+            if now >= self.next_status_ns:
+                self.next_status_ns = now + self.status_period_ns
+                self._put(self.status, self.status_cdr(time.time_ns(), now), "status")
+
+    def status_cdr(self, wall_ns: int, now_ns: int) -> bytes:
+        """The session's status (``teleopnet.ros2.status``) as of ``now_ns`` (monotonic)."""
+        out = []
+        for side in SIDES:
+            tel, at = self.tel_newest.get(side, (None, 0))
+            age = None if tel is None else (now_ns - at) / 1e9
+            out.append(status.site_status(self.session, side, tel, age))
+        return messages.diagnostic_array(wall_ns, out)
 
     def _joint_state(self, side: str, data: bytes) -> None:
-        names_ = self.joints[side]
         try:
-            tel = json.loads(data)
-            q, dq, tau = tel["q"], tel["dq"], tel["tau"]
-            stamp = round(float(tel["wall_unix_s"]) * 1e9)
-            if not all(len(v) == len(names_) for v in (q, dq, tau)):
-                raise ValueError("dimension")
-            cdr = messages.joint_state(stamp, names_, q, dq, tau)
+            tel, cdr = joint_state_of_telemetry(data, self.joints[side])
         except (ValueError, KeyError, TypeError):
             self.counts.telemetry_rejected += 1
             return
+        self.tel_newest[side] = (tel, time.monotonic_ns())
         self._put(self.js[side], cdr, f"{side}/joint_states")
 
     def _wrench(self, data: bytes) -> None:
@@ -229,7 +268,9 @@ def _newest(sub: Any) -> Any:
     return last
 
 
-def _config(args: argparse.Namespace) -> Any:
+def config_of(args: argparse.Namespace) -> Any:
+    """The Zenoh configuration of a bridge: the teleoperation peers' endpoints and the ROS 2
+    router (``--router``, unless ``none``)."""
     connect = list(args.connect)
     if args.router != "none":
         connect.append(transport.check_endpoint(args.router, "--router"))
@@ -242,7 +283,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     ns = names.namespace(args.namespace)
     joints = _joint_names(args)
     messages.store()  # the ros2 extra is there (one-line error otherwise)
-    cfg = _config(args)
+    cfg = config_of(args)
     zs = transport.open_session(cfg)
     bridge: Bridge | None = None
     wall0, ru0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF)
@@ -271,8 +312,14 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``teleop-ros2``; returns the exit status."""
-    return run_main(PROG, build_parser(), _run, argv)
+    """Entry point of ``teleop-ros2``; returns the exit status. ``teleop-ros2 plant ...`` is
+    the plant bridge (``teleopnet.ros2.plant_bridge``)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["plant"]:
+        from teleopnet.ros2 import plant_bridge
+
+        return plant_bridge.main(args[1:])
+    return run_main(PROG, build_parser(), _run, args)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ import numpy as np
 from teleopnet.errors import ConfigError, WireError
 
 __all__ = [
+    "DIAGNOSTIC_ARRAY",
     "FLOAT64_MULTI_ARRAY",
     "JOINT_STATE",
     "MAX_CDR_BYTES",
@@ -31,6 +32,7 @@ __all__ = [
     "WRENCH_STAMPED",
     "Ros2InputError",
     "decode",
+    "diagnostic_array",
     "encode",
     "float64_multi_array",
     "joint_state",
@@ -44,7 +46,8 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
-TYPES = (JOINT_STATE, POSE_STAMPED, WRENCH_STAMPED, FLOAT64_MULTI_ARRAY)
+DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
+TYPES = (JOINT_STATE, POSE_STAMPED, WRENCH_STAMPED, FLOAT64_MULTI_ARRAY, DIAGNOSTIC_ARRAY)
 #: a received payload larger than this is refused unread (a 64-joint JointState is ~3.6 kB)
 MAX_CDR_BYTES = 65536
 
@@ -141,6 +144,20 @@ def float64_multi_array(data: Iterable[float]) -> bytes:
     t = store().types
     layout = t["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
     return encode(t[FLOAT64_MULTI_ARRAY](layout=layout, data=_f64(data)), FLOAT64_MULTI_ARRAY)
+
+
+def diagnostic_array(stamp_ns: int,
+                     statuses: Iterable[tuple[int, str, str, str, Sequence[tuple[str, str]]]]
+                     ) -> bytes:
+    """``diagnostic_msgs/DiagnosticArray``: one ``DiagnosticStatus`` per ``(level, name,
+    message, hardware_id, [(key, value), ...])`` (``level`` 0 OK, 1 WARN, 2 ERROR, 3 STALE)."""
+    t = store().types
+    status_t, kv = t["diagnostic_msgs/msg/DiagnosticStatus"], t["diagnostic_msgs/msg/KeyValue"]
+    status = [status_t(level=int(level), name=name, message=message, hardware_id=hw,
+                       values=[kv(key=k, value=v) for k, v in values])
+              for level, name, message, hw, values in statuses]
+    return encode(t[DIAGNOSTIC_ARRAY](header=_header(stamp_ns, ""), status=status),
+                  DIAGNOSTIC_ARRAY)
 
 
 def msg_files(types: Iterable[str] = TYPES) -> dict[str, str]:

@@ -13,12 +13,16 @@ token says best effort, volatile, keep-last depth 1 (:data:`~teleopnet.ros2.name
 A subscription listens on ``<domain>/<topic>/*/*``, every type, so that a publisher of the wrong
 type or type hash on the topic is seen and counted (``type``, ``type_hash``) instead of passing
 unnoticed; samples go to a ring (the oldest dropped first) drained by :meth:`Subscription.drain`
-from the caller's thread, never worked on in a Zenoh callback.
+from the caller's thread, never worked on in a Zenoh callback. With ``wake`` (an event) the ring
+is a bounded deque filled by a callback that only appends and sets the event, so that a loop
+can block until a sample arrives (the plant bridge ticks on the robot's joint states).
 """
 
 from __future__ import annotations
 
+import threading
 import time
+from collections import deque
 from collections.abc import Iterator
 from typing import Any
 
@@ -47,7 +51,7 @@ class Publisher:
         self.key = key
         self.token_key = token
         self.gid = gid_of(token)
-        self.seq = 0
+        self.seq = 1  # rmw_zenoh's first sequence number (attachment.py)
         self.pub = zs.declare_publisher(key, **ROS2_QOS)
         self.token = zs.liveliness().declare_token(token)
 
@@ -64,15 +68,27 @@ class Subscription:
     """One ROS 2 subscription of ``ros_type`` on ``fq_topic``; :meth:`drain` what arrived."""
 
     def __init__(self, zs: zenoh.Session, domain: int, fq_topic: str, ros_type: str,
-                 token: str, ring: int) -> None:
+                 token: str, ring: int, wake: threading.Event | None = None) -> None:
         self.ros_type = ros_type
         self.dds_type = names.dds_type(ros_type)
         self.type_hash = type_hash(ros_type)
         self.key = names.topic_key(domain, fq_topic, ros_type, self.type_hash)
         self.listen_key = f"{domain}/{fq_topic.strip('/')}/*/*"
         self.token_key = token
-        self.sub = zs.declare_subscriber(self.listen_key, zenoh.handlers.RingChannel(ring))
+        self.wake = wake
+        self._ring: deque[Any] = deque(maxlen=ring)
+        self.sub: Any
+        if wake is None:
+            self.sub = zs.declare_subscriber(self.listen_key, zenoh.handlers.RingChannel(ring))
+        else:
+            self.sub = zs.declare_subscriber(self.listen_key, self._on_sample)
         self.token = zs.liveliness().declare_token(token)
+
+    def _on_sample(self, sample: Any) -> None:
+        """(Zenoh thread) keep the sample, wake the loop; nothing else runs here."""
+        self._ring.append(sample)
+        if self.wake is not None:
+            self.wake.set()
 
     def check(self, sample: Any) -> bytes:
         """The CDR payload of ``sample`` if it is one of this topic's messages from an rmw_zenoh
@@ -97,6 +113,11 @@ class Subscription:
 
     def drain(self) -> Iterator[Any]:
         """The samples received since the last call (never blocks)."""
+        if self.wake is not None:
+            ring = self._ring
+            while ring:
+                yield ring.popleft()
+            return
         s = self.sub.try_recv()
         while s is not None:
             yield s
@@ -145,12 +166,14 @@ class Node:
         self.entities.append(p)
         return p
 
-    def subscription(self, topic: str, ros_type: str, ring: int = 8) -> Subscription:
-        """A subscription of ``ros_type`` on ``topic`` (relative to the node's namespace)."""
+    def subscription(self, topic: str, ros_type: str, ring: int = 8,
+                     wake: threading.Event | None = None) -> Subscription:
+        """A subscription of ``ros_type`` on ``topic`` (relative to the node's namespace);
+        ``wake``: set at each sample (module doc)."""
         fq = names.qualify(self.ns, topic)
         try:
             s = Subscription(self.zs, self.domain, fq, ros_type,
-                             self._entity_token(names.SUBSCRIPTION, fq, ros_type), ring)
+                             self._entity_token(names.SUBSCRIPTION, fq, ros_type), ring, wake)
         except zenoh.ZError as e:
             raise TransportError(f"cannot declare a subscription on {fq}: {e}") from None
         self.entities.append(s)

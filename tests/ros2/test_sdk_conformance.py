@@ -7,8 +7,9 @@ clones message repositories; it computes the type hashes itself from those files
 
 One run, several claims:
 - the SDK receives the bridge's JointState of both sites (joint names, q of the right length)
-  and its graph discovery lists the bridge's five topics with their types, on the domain of
-  ``ROS_DOMAIN_ID`` (the bridge's environment);
+  and its graph discovery lists the bridge's six topics with their types, on the domain of
+  ``ROS_DOMAIN_ID`` (the bridge's environment); it reads the session's status
+  (DiagnosticArray): both sites running, the law, a delay estimate;
 - the SDK's JointState set-points (joints named in the other order) and then its PoseStamped
   set-points are forwarded, and the real local site applies them: the arm goes to the joint
   target, then its end effector toward the Cartesian one; the felt force arrives as
@@ -57,6 +58,7 @@ RATE_HZ = 50.0
 class Run:
     joint_states: dict[str, list[tuple[float, Any]]]
     wrenches: list[tuple[float, Any]]
+    statuses: list[tuple[float, Any]]
     topics: dict[str, list[str]]
     marks: dict[str, float]
     summaries: dict[str, Any]
@@ -103,7 +105,8 @@ WANT = {f"{NS}/local/joint_states": messages.JOINT_STATE,
         f"{NS}/remote/joint_states": messages.JOINT_STATE,
         f"{NS}/operator/wrench": messages.WRENCH_STAMPED,
         f"{NS}/operator/joint_setpoint": messages.JOINT_STATE,
-        f"{NS}/operator/pose_setpoint": messages.POSE_STAMPED}
+        f"{NS}/operator/pose_setpoint": messages.POSE_STAMPED,
+        f"{NS}/status": messages.DIAGNOSTIC_ARRAY}
 
 
 def _discover(get_topics: Any, port: int, timeout_s: float = 15.0) -> dict[str, list[str]]:
@@ -131,6 +134,7 @@ def _run(tmp: Path) -> Run:
     procs: list[Proc] = []
     got: dict[str, list[tuple[float, Any]]] = {"local": [], "remote": []}
     wrenches: list[tuple[float, Any]] = []
+    statuses: list[tuple[float, Any]] = []
     lock = threading.Lock()
     marks: dict[str, float] = {}
     bad: dict[str, int] = {}
@@ -159,6 +163,13 @@ def _run(tmp: Path) -> Run:
                                       on(side), domain_id=DOMAIN, router_port=port))
         sdk.append(ROS2Subscriber(f"{NS}/operator/wrench", messages.WRENCH_STAMPED, on_wrench,
                                   domain_id=DOMAIN, router_port=port))
+
+        def on_status(msg: Any) -> None:
+            with lock:
+                statuses.append((time.monotonic(), msg))
+
+        sdk.append(ROS2Subscriber(f"{NS}/status", messages.DIAGNOSTIC_ARRAY, on_status,
+                                  domain_id=DOMAIN, router_port=port))
         t_end = time.monotonic() + 30
         while not (got["local"] and got["remote"]) and time.monotonic() < t_end:
             time.sleep(0.05)
@@ -179,7 +190,7 @@ def _run(tmp: Path) -> Run:
             ZenohSession._instance.close()
         transport.close_quietly(raw, router)
     summaries = {p.name: p.summary for p in procs}
-    return Run(got, wrenches, topics, marks, summaries, codes, bad)
+    return Run(got, wrenches, statuses, topics, marks, summaries, codes, bad)
 
 
 def _phases(jpub: Any, ppub: Any, raw: zenoh.Session, marks: dict[str, float],
@@ -271,3 +282,20 @@ def test_bad_samples_counted_and_never_forwarded(run: Run) -> None:
     op = loc["operator"]
     assert op["setpoints_rejected"] == 0  # nothing bad reached the site
     assert op["setpoints_accepted"] <= br["setpoints_forwarded"] + 1  # + the let-go
+
+
+def test_sdk_receives_the_session_status(run: Run) -> None:
+    """The DiagnosticArray (teleopnet.ros2.status), read by the independent implementation:
+    one status per site, both running during the set-point phases, with the law's name and a
+    delay estimate."""
+    msgs = [m for t, m in run.statuses if run.marks["joint"] < t < run.marks["end"]]
+    print(f"{len(run.statuses)} DiagnosticArray received, {len(msgs)} during the phases")
+    assert msgs
+    last = msgs[-1]
+    assert [s.name.rsplit("/", 1)[1] for s in last.status] == ["local", "remote"]
+    for s in last.status:
+        v = {kv.key: kv.value for kv in s.values}
+        print(s.name, s.level, s.message, v)
+        assert (s.level, s.message, v["state"]) == (0, "running", "running")
+        # the clock-corrected estimate: finite, near zero on loopback (either sign)
+        assert v["controller"] and abs(float(v["delay_s"])) < 0.5

@@ -1,4 +1,5 @@
-"""The one place that relies on private names of the ``mcap`` writer (``mcap`` 1.x).
+"""The one place that relies on private names of the ``mcap`` writer (``mcap`` pinned exactly in
+pyproject.toml for it).
 
 Two memory changes for long recordings and one look into the chunk in progress, each checked
 against the installed ``mcap`` when it is applied (a False return leaves the stock writer as it

@@ -20,98 +20,20 @@ has no geometry: it feels the wall's spring and no box.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
-from mypy_extensions import mypyc_attr
 
 from teleopnet.errors import ConfigError
 from teleopnet.packet import Vec
 
+# the ``[environment]`` schema lives in a module mypyc does not compile (its docstring says why)
+from teleopnet.site_config import KINDS, BoxSpec, EnvironmentSpec, Kind, Side
+
 if TYPE_CHECKING:
     from teleopnet.arm import Arm
 
-Kind = Literal["free", "joint-wall", "plane"]
-KINDS: tuple[str, ...] = ("free", "joint-wall", "plane")
-
-
-@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
-@dataclass(frozen=True, slots=True)
-class BoxSpec:
-    """One rigid box of the scene: its centre (world frame, m) and full edge lengths (m)."""
-
-    position_m: tuple[float, float, float]
-    size_m: tuple[float, float, float]
-
-
-def _vec3(v: Any, where: str, positive: bool) -> tuple[float, float, float]:
-    """Three finite numbers (> 0 when ``positive``), or a one-line ``ConfigError``."""
-    bound = " > 0" if positive else ""
-    ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-        and (x > 0 or not positive) for x in v)
-    if not ok:
-        raise ConfigError(f"{where} = {v!r}: must be 3 finite numbers{bound} (x, y, z in m)")
-    return (float(v[0]), float(v[1]), float(v[2]))
-
-
-def _boxes(v: Any) -> tuple[BoxSpec, ...]:
-    """``[[environment.boxes]]`` (a list of tables) as specs; one-line errors."""
-    if v is None:
-        return ()
-    if not isinstance(v, (list, tuple)):
-        raise ConfigError(f"environment.boxes = {v!r}: must be an array of tables "
-                          "([[environment.boxes]] with position_m and size_m)")
-    out = []
-    for i, b in enumerate(v):
-        where = f"environment.boxes[{i}]"
-        if isinstance(b, BoxSpec):
-            out.append(b)
-            continue
-        if not isinstance(b, dict):
-            raise ConfigError(f"{where} = {b!r}: must be a table with position_m and size_m")
-        extra = sorted(set(b) - {"position_m", "size_m"})
-        missing = sorted({"position_m", "size_m"} - set(b))
-        if extra or missing:
-            what = f"unknown key {extra[0]!r}" if extra else f"missing key {missing[0]!r}"
-            raise ConfigError(f"{where}: {what}; a box has position_m and size_m")
-        out.append(BoxSpec(_vec3(b["position_m"], f"{where}.position_m", False),
-                           _vec3(b["size_m"], f"{where}.size_m", True)))
-    return tuple(out)
-
-
-@mypyc_attr(native_class=False)  # a plain Python class (see native.py)
-@dataclass(frozen=True, slots=True)
-class EnvironmentSpec:
-    kind: Kind = "free"
-    stiffness: float = 2000.0  #: N·m/rad (joint-wall) or N/m (plane)
-    damping: float = 20.0  #: N·m·s/rad or N·s/m
-    joint: int = 0
-    position_rad: float = 0.3
-    side: Literal["upper", "lower"] = "upper"
-    point_m: tuple[float, float, float] = (0.5, 0.0, 0.0)
-    normal: tuple[float, float, float] = (-1.0, 0.0, 0.0)
-    #: rigid boxes (module doc); None or a list of tables as read, a tuple of specs after
-    boxes: tuple[BoxSpec, ...] | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "boxes", _boxes(self.boxes))
-        if self.kind not in KINDS:
-            raise ConfigError(f"environment.kind = {self.kind!r}: choose one of {', '.join(KINDS)}")
-        for name in ("stiffness", "damping"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ConfigError(f"environment.{name} = {v!r}: must be a finite number >= 0")
-        if self.side not in ("upper", "lower"):
-            raise ConfigError(f"environment.side = {self.side!r}: choose upper or lower")
-        if len(self.normal) != 3 or len(self.point_m) != 3:
-            raise ConfigError("environment.normal and point_m must have 3 entries (x, y, z)")
-        if not math.isclose(sum(c * c for c in self.normal), 1.0, rel_tol=1e-6):
-            norm = math.sqrt(sum(c * c for c in self.normal))
-            if norm == 0 or not math.isfinite(norm):
-                raise ConfigError(f"environment.normal = {list(self.normal)}: must be non-zero")
+__all__ = ["KINDS", "BoxSpec", "Environment", "EnvironmentSpec", "Kind", "Side"]
 
 
 class Environment:

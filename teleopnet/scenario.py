@@ -51,7 +51,7 @@ law's gains by ``Gains.schema()``) and decoded by ``teleopnet.config.decode``; a
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any
@@ -62,11 +62,11 @@ from msgspec import Meta
 
 from netem.channel import DirectionSpec
 from teleopnet.config import decode, field_name
-from teleopnet.environment import EnvironmentSpec
 from teleopnet.errors import ConfigError, ScenarioError
 from teleopnet.operator.hand import OperatorSpec
 from teleopnet.site_config import (
     REALTIME_WAVE_LOSS,
+    EnvironmentSpec,
     HumanSpec,
     ReceivePolicy,
     SafetyConfig,
@@ -127,7 +127,7 @@ class ScenarioTable(Run, frozen=True, forbid_unknown_fields=True):
     gains: dict[str, Any] = {}
     human: HumanSpec = msgspec.field(default_factory=HumanSpec)
     operator: OperatorSpec = msgspec.field(default_factory=OperatorSpec)
-    environment: dict[str, Any] = {}  #: ``teleopnet.environment.EnvironmentSpec``
+    environment: EnvironmentSpec = msgspec.field(default_factory=EnvironmentSpec)
     channel: Channel = msgspec.field(default_factory=Channel)
     site: ReceivePolicy = msgspec.field(default_factory=ReceivePolicy)
     safety: SafetyConfig = msgspec.field(default_factory=SafetyConfig)
@@ -280,7 +280,7 @@ def _build(doc: dict[str, Any], source: str, base_dir: Path | None) -> Scenario:
         q_remote=t.initial.q_remote if given("initial", "q_remote") else None,
         gains={k: dict(v) for k, v in t.gains.items()},
         human=t.human,
-        environment=_environment(t.environment),
+        environment=t.environment,
         local_to_remote=DirectionSpec.from_spec(t.channel.local_to_remote,
                                                 "channel.local_to_remote", base_dir),
         remote_to_local=DirectionSpec.from_spec(t.channel.remote_to_local,
@@ -310,47 +310,3 @@ def _arm_spec(spec: str, base_dir: Path | None) -> str:
     if spec.endswith(".urdf") and base_dir is not None and not Path(spec).is_absolute():
         return str((base_dir / spec).resolve())
     return spec
-
-
-def _environment(table: dict[str, Any]) -> EnvironmentSpec:
-    """``[environment]`` as an ``EnvironmentSpec`` (a dataclass of ``teleopnet.environment``,
-    not a Struct yet: its own checks, and the key and type checks below)."""
-    names = {f.name: f for f in fields(EnvironmentSpec)}
-    unknown = sorted(set(table) - set(names))
-    if unknown:
-        raise ConfigError(
-            f"environment: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(names))}"
-        )
-    kwargs = {k: _coerce(v, names[k].default, f"environment.{k}") for k, v in table.items()}
-    try:
-        return EnvironmentSpec(**kwargs)
-    except TypeError as e:
-        raise ConfigError(f"environment: {e}") from None
-
-
-def _coerce(v: Any, default: Any, where: str) -> Any:
-    """An ``[environment]`` value checked against the type of the field's default (goes when
-    ``EnvironmentSpec`` is a Struct: then ``decode`` does it)."""
-    if isinstance(default, bool):
-        if not isinstance(v, bool):
-            raise ConfigError(f"{where} = {v!r}: must be true or false")
-        return v
-    if isinstance(default, int):  # bool was handled above
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ConfigError(f"{where} = {v!r}: must be an integer")
-        return v
-    if isinstance(default, float):
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(f"{where} = {v!r}: must be a number")
-        return float(v)
-    if isinstance(default, str):
-        if not isinstance(v, str):
-            raise ConfigError(f"{where} = {v!r}: must be a string")
-        return v
-    if isinstance(default, tuple):
-        if not isinstance(v, list) or not all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
-        ):
-            raise ConfigError(f"{where} = {v!r}: must be a list of numbers")
-        return tuple(float(x) for x in v)
-    return v

@@ -1,5 +1,6 @@
 """The typed schemas of a site's scenario tables: ``[human]``, ``[site]`` (with
-``[site.delay_rate]``) and ``[safety]``, as ``msgspec.Struct``\\ s.
+``[site.delay_rate]``), ``[safety]`` and ``[environment]`` (with ``[[environment.boxes]]``), as
+``msgspec.Struct``\\ s.
 
 Each field is declared once here, with its unit (the ``description``) and its bounds
 (``Meta``); :func:`teleopnet.config.decode` turns a TOML table into the Struct in one pass and a
@@ -7,11 +8,12 @@ refused value into the one line ``<table>.<key> = <value>: <allowed> (<unit>)``.
 across fields are code, in ``__post_init__`` (:func:`teleopnet.config.invalid`).
 
 Why a module of its own: the code that uses these tables (``teleopnet.human``,
-``teleopnet.site``, ``teleopnet.delay_rate``, ``teleopnet.safety``) is compiled by mypyc, and a
-Struct declared in a compiled module loses its annotations' runtime meaning (msgspec then
-refuses every ``Literal``); this module is not compiled, and each of those modules re-exports
-its class. A constructor call in code (``SafetyConfig(resume_ramp_s=1.0)``) is not validated:
-only :func:`~teleopnet.config.decode` checks the bounds, as for every Struct.
+``teleopnet.site``, ``teleopnet.delay_rate``, ``teleopnet.safety``, ``teleopnet.environment``)
+is compiled by mypyc, and a Struct declared in a compiled module loses its annotations' runtime
+meaning (msgspec then refuses every ``Literal``); this module is not compiled, and each of those
+modules re-exports its class. A constructor call in code (``SafetyConfig(resume_ramp_s=1.0)``)
+checks no bound, only the ``__post_init__`` (as a bare ``ValueError``): the bounds are checked
+by :func:`~teleopnet.config.decode`, as for every Struct.
 """
 
 from __future__ import annotations
@@ -23,11 +25,12 @@ from typing import Annotated, Literal
 import msgspec
 from msgspec import Meta
 
-from teleopnet.config import invalid
+from teleopnet.config import Finite, invalid
 
 __all__ = [
-    "DEFAULT_WAVE_LOSS", "PROFILES", "REALTIME_WAVE_LOSS", "WAVE_LOSSES", "DelayRateConfig",
-    "HumanSpec", "Profile", "ReceivePolicy", "SafetyConfig", "WaveLoss",
+    "DEFAULT_WAVE_LOSS", "KINDS", "PROFILES", "REALTIME_WAVE_LOSS", "WAVE_LOSSES", "BoxSpec",
+    "DelayRateConfig", "EnvironmentSpec", "HumanSpec", "Kind", "Profile", "ReceivePolicy",
+    "SafetyConfig", "Side", "WaveLoss",
 ]
 
 #: the largest float: as an upper bound it means "finite" (NaN and ±Inf fail it) and the
@@ -167,3 +170,59 @@ class SafetyConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     hold_damping: Damping = 2.0
     hold_stiffness: Stiffness = 5.0
     local_damping: Damping = 0.5
+
+
+# ---------------------------------------------------------------------------- [environment]
+
+#: ``free``: no contact; ``joint-wall``: a stop on one joint; ``plane``: a Cartesian plane
+Kind = Literal["free", "joint-wall", "plane"]
+KINDS: tuple[str, ...] = ("free", "joint-wall", "plane")
+#: which side of ``position_rad`` the joint-wall stops: ``upper`` (q > position_rad) or ``lower``
+Side = Literal["upper", "lower"]
+
+Metre = Annotated[float, Meta(ge=-_MAX, le=_MAX, description="m")]
+Edge = Annotated[float, Meta(gt=0.0, le=_MAX, description="m")]
+#: a point of the world frame (m)
+Point = Annotated[tuple[Metre, Metre, Metre], Meta(description="x, y, z in m")]
+#: a box's full edge lengths (m)
+Size = Annotated[tuple[Edge, Edge, Edge], Meta(description="x, y, z in m")]
+#: a direction of the world frame: any non-zero length (it is normalized)
+Direction = Annotated[tuple[Finite, Finite, Finite], Meta(description="x, y, z; any length > 0")]
+
+
+class BoxSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """One rigid box of the scene (``[[environment.boxes]]``): its centre in the world frame and
+    its full edge lengths along x, y, z."""
+
+    position_m: Point
+    size_m: Size
+
+
+class EnvironmentSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """What the remote arm touches (``teleopnet.environment``; the scenario's ``[environment]``).
+
+    ``stiffness`` / ``damping`` are the wall's: per radian on the ``joint-wall`` (on ``joint``,
+    at ``position_rad``, stopping motion past it on ``side``), per metre on the ``plane``
+    (through ``point_m``, ``normal`` pointing to free space). ``boxes``: rigid obstacles, built
+    as geometry by the MuJoCo plant only.
+    """
+
+    kind: Kind = "free"
+    stiffness: Annotated[float, Meta(ge=0.0, le=_MAX, description=(
+        "N·m/rad on a joint-wall, N/m on a plane"))] = 2000.0
+    damping: Annotated[float, Meta(ge=0.0, le=_MAX, description=(
+        "N·m·s/rad on a joint-wall, N·s/m on a plane"))] = 20.0
+    #: the joint-wall's joint, counted from 0 (its upper bound is the arm's: ``Environment``)
+    joint: Annotated[int, Meta(ge=0, description="joint index, from 0")] = 0
+    position_rad: Radians = 0.3
+    side: Side = "upper"
+    point_m: Point = (0.5, 0.0, 0.0)
+    normal: Direction = (-1.0, 0.0, 0.0)
+    boxes: tuple[BoxSpec, ...] = ()
+
+    def __post_init__(self) -> None:
+        norm = math.sqrt(sum(c * c for c in self.normal))
+        if norm == 0.0:  # no direction to normalize
+            raise invalid("normal", "must be non-zero (x, y, z; any length > 0)")
+        if norm == math.inf:  # its squares overflow: no direction either
+            raise invalid("normal", "must have a length below 1e154 (x, y, z; any length > 0)")

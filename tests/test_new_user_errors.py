@@ -224,6 +224,20 @@ def test_initial_q_far_out_is_rejected(tmp_path: Path) -> None:
     assert "RuntimeWarning" not in out.stderr and out.stdout == ""
 
 
+@pytest.mark.parametrize(("table", "needle"), [
+    ("stiffness = -1",
+     "environment.stiffness = -1: must be >= 0 (N·m/rad on a joint-wall, N/m on a plane)"),
+    ("kind = 'joint-wall'\njoint = 5", "environment.joint = 5: the arm has joints 0..1"),
+])
+def test_a_bad_environment_is_one_line(tmp_path: Path, table: str, needle: str) -> None:
+    """The schema's bound (at parse time) and the arm's (the joint, when the run builds the
+    wall) alike."""
+    (tmp_path / "wall.toml").write_text(f"[environment]\n{table}\n")
+    out = run("sim", "--scenario", "wall.toml", "--duration", "0.1", "--json", tmp=tmp_path)
+    one_line_error(out, needle, tmp_path)
+    assert out.stdout == ""
+
+
 def test_urdf_with_a_negative_mass_is_rejected(tmp_path: Path) -> None:
     xml = (ROOT / "teleopnet" / "data" / "planar2.urdf").read_text()
     bad, n = re.subn(r'<mass value="([0-9.]+)"', r'<mass value="-\1"', xml, count=1)
@@ -399,7 +413,7 @@ def test_report_counts_packets_as_the_demo_does(tmp_path: Path) -> None:
                    {"teleop-local": local, "teleop-remote": remote, "teleop-netem": proxy},
                    None, False)["channel"]
     run = Run(name="r", sides={"local": SimpleNamespace(summary=local),  # type: ignore[dict-item]
-                               "remote": SimpleNamespace(summary=remote)},
+                               "remote": SimpleNamespace(summary=remote)},  # type: ignore[dict-item]
               proxy_summary=proxy)
     rep = packet_counts(run)
     for direction, ch in demo.items():

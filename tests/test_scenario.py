@@ -80,7 +80,31 @@ BAD = [
     ("[human]\nrelease_s = nan", "t.toml: human.release_s = nan: must be later than start_s = 0"),
     ("[human]\noffset_rad = [0.1, inf]",
      "t.toml: human.offset_rad[1] = inf: must be a finite number"),
-    ("[environment]\nkind = 'lava'", "environment.kind = 'lava'"),
+    ("[environment]\nkind = 'lava'",
+     't.toml: environment.kind = "lava": must be one of: free, joint-wall, plane'),
+    ("[environment]\nstiffness = -1",
+     "t.toml: environment.stiffness = -1: must be >= 0 (N·m/rad on a joint-wall, N/m on a plane)"),
+    ("[environment]\ndamping = nan", "t.toml: environment.damping = nan: must be a finite number "
+     ">= 0 (N·m·s/rad on a joint-wall, N·s/m on a plane)"),
+    ("[environment]\njoint = -1", "t.toml: environment.joint = -1: must be >= 0 (joint index, "
+     "from 0)"),
+    ("[environment]\njoint = 1.5",
+     "t.toml: environment.joint = 1.5: must be an integer, got float"),
+    ("[environment]\nposition_rad = 'up'",
+     't.toml: environment.position_rad = "up": must be a number, got str (rad)'),
+    ("[environment]\nside = 'left'",
+     't.toml: environment.side = "left": must be one of: lower, upper'),
+    ("[environment]\nnormal = [0, 0, 0]",
+     "t.toml: environment.normal = [0, 0, 0]: must be non-zero (x, y, z; any length > 0)"),
+    ("[environment]\nnormal = [1e200, 0, 0]",
+     "t.toml: environment.normal = [1e+200, 0, 0]: must have a length below 1e154"),
+    ("[environment]\nnormal = [1, 0]",
+     "t.toml: environment.normal = [1, 0]: must have 3 entries (x, y, z; any length > 0)"),
+    ("[environment]\npoint_m = [0, 0, inf]",
+     "t.toml: environment.point_m[2] = inf: must be a finite number (m)"),
+    ("[environment]\nwall = 1", "t.toml: environment.wall = 1: unknown key; allowed: boxes, "
+     "damping, joint, kind, normal, point_m, position_rad, side, stiffness"),
+    ("[environment]\nboxes = 3", "t.toml: environment.boxes = 3: must be a list, got int"),
     ("[channel.local_to_remote]\ndelay = { model = 'constant', delay_s = -0.1 }",
      "channel.local_to_remote.delay.delay_s"),
     ("[channel.sideways]\ndelay = {}",
@@ -162,6 +186,7 @@ def test_garbage_only_raises_scenario_errors(doc: dict[str, Any]) -> None:
 
 def test_an_empty_file_gets_every_default() -> None:
     """The schemas' defaults are the documented ones (a changed default changes every run)."""
+    from teleopnet.environment import EnvironmentSpec
     from teleopnet.human import HumanSpec
     from teleopnet.operator.hand import OperatorSpec
     from teleopnet.site import ReceivePolicy
@@ -174,6 +199,11 @@ def test_an_empty_file_gets_every_default() -> None:
     assert sc.human == HumanSpec() and sc.human.release_s == float("inf")
     assert sc.policy == ReceivePolicy() and sc.policy.delay_rate.window_s == 0.2
     assert sc.safety is None and sc.operator == OperatorSpec()
+    assert sc.environment == EnvironmentSpec() and sc.environment.boxes == ()
+    assert (sc.environment.kind, sc.environment.stiffness, sc.environment.damping,
+            sc.environment.joint, sc.environment.position_rad, sc.environment.side,
+            sc.environment.point_m, sc.environment.normal) == \
+        ("free", 2000.0, 20.0, 0, 0.3, "upper", (0.5, 0.0, 0.0), (-1.0, 0.0, 0.0))
     assert sc.wave_loss_source == "default"
     sc = parse_scenario('[arms]\nlocal = "sample6"\n[initial]\nq_local = []\n[safety]\n'
                         '[site]\nwave_loss = "zero"\n')
@@ -195,3 +225,19 @@ def test_overrides_and_flags_are_checked_against_the_schema() -> None:
     assert rt.policy.wave_loss == "energy-bounded" and rt.policy.tdpa
     assert rt.wave_loss_source == "real-time default"
     assert sc.with_overrides(duration_s=2).duration_s == 2
+
+
+def test_the_environment_table_decodes_to_its_spec() -> None:
+    """``[environment]`` and ``[[environment.boxes]]`` as typed values (ints become floats, lists
+    tuples), equal to the spec built in code (``EnvironmentSpec(...)``, as the scene tests do)."""
+    from teleopnet.environment import BoxSpec, EnvironmentSpec
+
+    env = parse_scenario('[environment]\nkind = "plane"\nstiffness = 100\npoint_m = [1, 0, 0]\n'
+                         "normal = [0, 0, 2]\n[[environment.boxes]]\nposition_m = [1, 2, 3]\n"
+                         "size_m = [0.5, 0.5, 1]\n").environment
+    assert env == EnvironmentSpec(kind="plane", stiffness=100.0, point_m=(1.0, 0.0, 0.0),
+                                  normal=(0.0, 0.0, 2.0),
+                                  boxes=(BoxSpec((1.0, 2.0, 3.0), (0.5, 0.5, 1.0)),))
+    assert isinstance(env.stiffness, float) and isinstance(env.boxes[0].size_m[2], float)
+    assert load_scenario("contact").environment == EnvironmentSpec(
+        kind="joint-wall", joint=0, position_rad=0.5, side="upper")

@@ -117,17 +117,22 @@ def test_a_declared_box_stops_the_arm_and_its_force_is_the_push() -> None:
 
 
 @pytest.mark.parametrize(("box", "words"), [
-    ("position_m = [0.6, 0.0]\nsize_m = [0.1, 0.1, 0.1]", "position_m"),
-    ("position_m = [0.6, 0.0, 0.0]\nsize_m = [0.1, -0.1, 0.1]", "size_m"),
-    ("position_m = [0.6, 0.0, 0.0]", "missing key 'size_m'"),
-    ("position_m = [0.6, 0.0, 0.0]\nsize_m = [0.1, 0.1, 0.1]\ncolour = 1", "unknown key"),
+    ("position_m = [0.6, 0.0]\nsize_m = [0.1, 0.1, 0.1]",
+     "environment.boxes[0].position_m = [0.6, 0.0]: must have 3 entries (x, y, z in m)"),
+    ("position_m = [0.6, 0.0, 0.0]\nsize_m = [0.1, -0.1, 0.1]",
+     "environment.boxes[0].size_m[1] = -0.1: must be > 0 (m)"),
+    ("position_m = [0.6, 0.0, 0.0]",
+     "environment.boxes[0].size_m: missing; it is required (x, y, z in m)"),
+    ("position_m = [0.6, 0.0, 0.0]\nsize_m = [0.1, 0.1, 0.1]\ncolour = 1",
+     "environment.boxes[0].colour = 1: unknown key; allowed: position_m, size_m"),
+    ("position_m = [0.6, 0.0, nan]\nsize_m = [0.1, 0.1, 0.1]",
+     "environment.boxes[0].position_m[2] = nan: must be a finite number (m)"),
 ])
 def test_a_bad_box_is_a_one_line_error(box: str, words: str) -> None:
     text = f'name = "b"\n[environment]\nkind = "free"\n[[environment.boxes]]\n{box}\n'
     with pytest.raises(ConfigError) as e:
         parse_scenario(text)
-    assert words in str(e.value) and "\n" not in str(e.value)
-    assert "environment.boxes[0]" in str(e.value)
+    assert str(e.value) == f"<string>: {words}"
 
 
 def test_on_contact_the_remote_site_presses_on_the_mujoco_wall() -> None:

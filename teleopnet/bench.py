@@ -370,7 +370,7 @@ def _wire_fields() -> dict[str, tuple[tuple[str, ...], tuple[str, ...], int]]:
             "remote": (site.receives, site.sends, site.n)}
 
 
-class _BarePair:
+class BarePair:
     """The processes of one bare or wire exchange (``teleop demo``'s topology: "remote"
     listens, the ``forwarder`` connects to it and listens, "local" connects to both;
     ``direct``: no forwarder) and the probe subscribers here on the keys the ends receive, which
@@ -478,11 +478,11 @@ def _added_latency(rows: list[tuple[int, float, int]], t0_ns: float, delay_ms: f
 
 def _bare_case(duration_s: float, sched_fifo: bool, delay_ms: float = 0.0,
                direct: bool = False, wire: bool = False) -> dict[str, Any]:
-    """Two bare ``exchange`` processes (:class:`_BarePair`), a sleep loop beside them, and the
+    """Two bare ``exchange`` processes (:class:`BarePair`), a sleep loop beside them, and the
     probe subscribers on the keys the ends receive, for ``duration_s`` once all are ready: CPU,
     jitter and one-way latency measured as :func:`_rt_case` measures the sites'. ``wire``: the
     ends speak teleopnet's wire format (the wire exchange)."""
-    pair = _BarePair(sched_fifo, delay_ms, direct, wire)
+    pair = BarePair(sched_fifo, delay_ms, direct, wire)
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="teleop-bench-bare-") as tmp:
         beside = _SleepBeside(Path(tmp))
@@ -689,18 +689,90 @@ def _print_pairs(out: dict[str, Any]) -> None:
               f" (worst {f(out['worst_late_percent'], 2)} %)")
 
 
-def bench_rt(duration_s: float = 30.0, modes: Sequence[bool] = (False, True),
-             bare_s: float = 5.0, release_delay_ms: float = 20.0, json_out: bool = False,
-             short_s: float | None = None) -> dict[str, Any]:
-    """``teleop bench rt``: bare zenoh-python latency, then remote + proxy + local for
-    ``duration_s`` with zero impairment under each scheduler of ``modes`` (False: normal,
-    True: SCHED_FIFO), then a third as long with a constant ``release_delay_ms`` (the proxy's
-    timed release path: its release error) under each, and once ``--direct`` (no proxy: one
-    Zenoh hop) under the last (those two: ``short_s``, default a third, ≥ 5 s); prints tables
-    (or one JSON object)."""
-    out: dict[str, Any] = {
-        "date": time.strftime("%Y-%m-%d %H:%M"), "machine": _machine(),
-        "scenario": RT_SCENARIO, "bare_zenoh": bare_zenoh_latency(bare_s), "cases": []}
+#: the cases of ``teleop bench rt`` (``--cases``): the sites' real-time runs, the external
+#: plant (issue 23), the ROS 2 bridge (issue 24)
+CASES = ("rt", "plant", "ros2")
+#: what each optional case needs: (modules, the extra that installs them)
+_CASE_NEEDS: dict[str, tuple[tuple[str, ...], str]] = {
+    "plant": (("mujoco",), "plant"), "ros2": (("rosbags", "xxhash"), "ros2")}
+
+
+def parse_cases(text: str) -> tuple[str, ...]:
+    """``--cases rt,plant,ros2``: the cases named, in :data:`CASES`' order; a one-line
+    :class:`~teleopnet.errors.ConfigError` naming a bad one and the choices."""
+    from teleopnet.errors import ConfigError
+
+    names = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in names if x not in CASES]
+    if bad or not names:
+        what = f"unknown case {bad[0]!r}" if bad else "no case named"
+        raise ConfigError(f"--cases {text!r}: {what}; choose from {', '.join(CASES)} "
+                          "(comma-separated, e.g. --cases rt,ros2)")
+    return tuple(c for c in CASES if c in names)
+
+
+def case_seconds(duration_s: float) -> float:
+    """The seconds of each run of the plant and ROS 2 cases for ``--duration`` ``duration_s``:
+    a third, within 2–10 s (the plant case makes three runs, the ROS 2 case two)."""
+    return min(max(duration_s / 3.0, 2.0), 10.0)
+
+
+def _missing_extra(case: str) -> str | None:
+    """What to install for ``case`` when a module it needs is missing, else None."""
+    import importlib.util
+
+    mods, extra = _CASE_NEEDS.get(case, ((), ""))
+    gone = [m for m in mods if importlib.util.find_spec(m) is None]
+    if not gone:
+        return None
+    return f"{', '.join(gone)} not installed: pip install 'teleopnet[{extra}]'"
+
+
+def _case_module(case: str) -> Any:
+    import importlib
+
+    return importlib.import_module(f"teleopnet.{case}.bench_case")
+
+
+def extra_case(case: str, seconds: float,
+               run: Callable[[float], list[tuple[str, float, float]]] | None = None
+               ) -> dict[str, Any]:
+    """One optional case (``plant``, ``ros2``): its ``run_case(seconds)`` rows, each with its
+    same-run baseline, the ratio and the issue's target (the module's ``TARGETS``: figure →
+    (most ratio, as the issue says it)); ``missing``: the extra to install instead, ``error``:
+    why it did not run (one line)."""
+    out: dict[str, Any] = {"case": case, "seconds": seconds, "rows": [], "missing": None,
+                           "error": None}
+    out["missing"] = None if run is not None else _missing_extra(case)
+    if out["missing"] is not None:
+        return out
+    mod = _case_module(case)
+    targets: dict[str, tuple[float, str]] = getattr(mod, "TARGETS", {})
+    load0 = os.getloadavg()[0]
+    try:
+        rows = (run or mod.run_case)(seconds)
+    except Exception as e:  # the section says why; the other cases and sections stand
+        out["error"] = " ".join(f"{type(e).__name__}: {e}".split())[:200]
+        return out
+    for name, value, baseline in rows:
+        ratio = _finite(_ratio(_finite(value), _finite(baseline)))
+        most, text = targets.get(name, (None, None))
+        out["rows"].append({"figure": name, "value": _finite(value),
+                            "baseline": _finite(baseline), "ratio": ratio, "target": text,
+                            "met": None if most is None or ratio is None else ratio <= most})
+    out.update(loadavg_1min_before=load0, loadavg_1min_after=os.getloadavg()[0])
+    return out
+
+
+def _finite(x: Any) -> float | None:
+    """``x`` as a float, None when it is not a finite number (JSON has no NaN)."""
+    return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
+
+
+def _rt_runs(out: dict[str, Any], duration_s: float, modes: Sequence[bool], bare_s: float,
+             release_delay_ms: float, short_s: float | None) -> None:
+    """The ``rt`` case: bare zenoh, then the sites' runs with their baselines (into ``out``)."""
+    out["bare_zenoh"] = bare_zenoh_latency(bare_s)
     short = short_s if short_s is not None else max(duration_s / 3, 5.0)
 
     def case(d: float, fifo: bool, delay_ms: float = 0.0, direct: bool = False) -> None:
@@ -726,6 +798,29 @@ def bench_rt(duration_s: float = 30.0, modes: Sequence[bool] = (False, True),
             v["ratio_to_bare_p50"] = (v["p50_us"] / bare) if bare and v["p50_us"] else None
     out["verdicts"] = rt_verdicts(out)
     out["wire_floor"] = wire_floor(out)
+
+
+def bench_rt(duration_s: float = 30.0, modes: Sequence[bool] = (False, True),
+             bare_s: float = 5.0, release_delay_ms: float = 20.0, json_out: bool = False,
+             short_s: float | None = None, cases: Sequence[str] = CASES,
+             case_s: float | None = None) -> dict[str, Any]:
+    """``teleop bench rt``: the ``cases`` chosen (:data:`CASES`), in that order. ``rt``: bare
+    zenoh-python latency, then remote + proxy + local for ``duration_s`` with zero impairment
+    under each scheduler of ``modes`` (False: normal, True: SCHED_FIFO), then a third as long
+    with a constant ``release_delay_ms`` (the proxy's timed release path: its release error)
+    under each, and once ``--direct`` (no proxy: one Zenoh hop) under the last (those two:
+    ``short_s``, default a third, ≥ 5 s). ``plant``, ``ros2``: :func:`extra_case` with
+    ``case_s`` seconds per run (default :func:`case_seconds`). Prints tables (or one JSON
+    object: the rt runs under ``cases``, the others under their names)."""
+    out: dict[str, Any] = {
+        "date": time.strftime("%Y-%m-%d %H:%M"), "machine": _machine(),
+        "scenario": RT_SCENARIO, "selected_cases": list(cases), "cases": []}
+    if "rt" in cases:
+        _rt_runs(out, duration_s, modes, bare_s, release_delay_ms, short_s)
+    for name in cases:
+        if name != "rt":
+            out[name] = extra_case(name, case_s if case_s is not None
+                                   else case_seconds(duration_s))
     if json_out:
         print(json.dumps(out))
     else:
@@ -888,20 +983,61 @@ def _rt_verdicts_table(out: dict[str, Any]) -> Table:
     return t
 
 
+#: the sections of the optional cases: title, the baseline's meaning
+_CASE_TITLES = {
+    "plant": ("plant case (issue 23): teleop-plant (MuJoCo) as the remote's arm, same run",
+              "baseline: the age target (the in-process arm's command has age 0), the "
+              "in-process remote's jitter and CPU, a bare MuJoCo 1 kHz loop's CPU"),
+    "ros2": ("ROS 2 case (issue 24): teleop-ros2's path against a bare zenoh exchange of the "
+             "same CDR bytes, same run",
+             "baseline: the bare exchange (latency, CPU per message), one end of a bare 1 kHz "
+             "exchange pair run beside the bridge (the bridge's CPU)")}
+
+
+def _print_case(con: Any, sec: dict[str, Any]) -> None:
+    """One optional case's section: its rows with baseline, ratio, target; or why it did not
+    run."""
+    from rich.markup import escape
+
+    f = _fmt
+    title, note = _CASE_TITLES.get(sec["case"], (f"{sec['case']} case", ""))
+    if sec.get("missing") or sec.get("error"):
+        why = sec.get("missing") or sec.get("error")
+        con.print(f"{title}: not run — {why}", overflow="fold", markup=False)  # [plant]
+        return
+    t = Table(title=f"{title} ({sec['seconds']:g} s per run; load "
+                    f"{sec.get('loadavg_1min_before', 0):.2f}→"
+                    f"{sec.get('loadavg_1min_after', 0):.2f})")
+    for col in ("figure", "value", "baseline", "ratio", "target", "met"):
+        t.add_column(col, justify="left" if col == "figure" else "right")
+    for r in sec["rows"]:
+        ratio = r["ratio"]  # 3 decimals below 1: a 10 % target's 0.104 is not "0.10"
+        t.add_row(escape(r["figure"]), f(r["value"], 2), f(r["baseline"], 2),
+                  f(ratio, 3 if ratio is not None and abs(ratio) < 1 else 2),
+                  r["target"] or "", "" if r["met"] is None else ("yes" if r["met"] else "no"))
+    con.print(t)
+    con.print(note, overflow="fold", markup=False)
+
+
 def _print_rt(out: dict[str, Any]) -> None:
     """``teleop bench rt``'s report: the bare zenoh latency, then one table per view of the
-    cases (sites, latency, baselines, where a site's CPU goes, the targets)."""
+    rt cases (sites, latency, baselines, where a site's CPU goes, the targets), then a section
+    per optional case (plant, ROS 2)."""
     f = _fmt
     con = _wide_console()
-    b = out["bare_zenoh"]
     con.print(f"teleop bench rt — {out['date']}, {out['machine']}; zero impairment, "
               f"{out['scenario']}")
-    con.print(f"bare zenoh-python one-way latency (process → process, callback): p50 "
-              f"{f(b['one_way_p50_us'])} µs, p99 {f(b['one_way_p99_us'])} µs, max "
-              f"{f(b['one_way_max_us'])} µs ({b['samples']} samples)")
-    for table in (_rt_sites_table(out), _rt_latency_table(out), _rt_baselines_table(out),
-                  _rt_floor_table(out), _rt_verdicts_table(out)):
-        con.print(table)
+    b = out.get("bare_zenoh")
+    if b is not None:
+        con.print(f"bare zenoh-python one-way latency (process → process, callback): p50 "
+                  f"{f(b['one_way_p50_us'])} µs, p99 {f(b['one_way_p99_us'])} µs, max "
+                  f"{f(b['one_way_max_us'])} µs ({b['samples']} samples)")
+        for table in (_rt_sites_table(out), _rt_latency_table(out), _rt_baselines_table(out),
+                      _rt_floor_table(out), _rt_verdicts_table(out)):
+            con.print(table)
+    for name in CASES:
+        if name != "rt" and name in out:
+            _print_case(con, out[name])
 
 
 if __name__ == "__main__":

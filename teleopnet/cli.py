@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rt: which scheduler(s) to run the sites' loops under (default: both)")
     b.add_argument("--json", action="store_true", help="sim, rt, soak: print the figures as "
                                                        "one JSON object")
+    b.add_argument("--cases", metavar="LIST",
+                   help="rt: the cases to run, comma-separated from rt, plant, ros2 (default: "
+                        "all)")
     b.add_argument("--pairs", type=int, metavar="N",
                    help="rt: run N teleoperator pairs at once (N sessions, a proxy each, one "
                         "Zenoh network) instead of the scheduler cases")
@@ -237,7 +240,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
                       file=sys.stderr)
                 return 1
             return 0
-        out = bench_rt(args.duration or 30.0, modes, json_out=args.json)
+        from teleopnet.bench import CASES, parse_cases
+
+        cases = parse_cases(args.cases) if args.cases is not None else CASES
+        out = bench_rt(args.duration or 30.0, modes, json_out=args.json, cases=cases)
         bad = [c["exit_codes"] for c in out["cases"] if set(c["exit_codes"].values()) != {0}]
         if bad:
             print(f"teleop bench rt: warning: not every process exited cleanly: {bad}",

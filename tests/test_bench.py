@@ -151,3 +151,99 @@ def test_print_rt_prints_every_table_in_order(capsys: pytest.CaptureFixture[str]
               "where a site's CPU goes", "issue 10's targets"]
     at = [text.find(t) for t in titles]
     assert -1 not in at and at == sorted(at), dict(zip(titles, at, strict=True))
+
+
+def test_cases_parse_in_order_and_a_bad_name_is_one_line() -> None:
+    """``--cases``: the names given, in the report's order; a bad one (or none) is one line
+    naming it and the choices."""
+    from teleopnet.bench import CASES, parse_cases
+    from teleopnet.errors import ConfigError
+
+    assert parse_cases("ros2, rt") == ("rt", "ros2")
+    assert parse_cases("plant") == ("plant",)
+    assert parse_cases(",".join(reversed(CASES))) == CASES
+    for bad, what in (("rt,bogus", "'bogus'"), (" , ", "no case")):
+        with pytest.raises(ConfigError) as e:
+            parse_cases(bad)
+        msg = str(e.value)
+        assert "\n" not in msg and what in msg and "rt, plant, ros2" in msg, msg
+
+
+def test_case_seconds_are_a_third_within_2_to_10() -> None:
+    from teleopnet.bench import case_seconds
+
+    assert case_seconds(30.0) == 10.0 and case_seconds(60.0) == 10.0
+    assert case_seconds(9.0) == 3.0 and case_seconds(1.0) == 2.0
+
+
+def test_an_extra_case_gets_its_ratio_and_target_per_row() -> None:
+    """Each row: value, its same-run baseline, the ratio and the module's target; a NaN (not
+    measured) is None, never a ratio; an exception is the section's one-line error."""
+    from teleopnet.bench import extra_case
+    from teleopnet.ros2.bench_case import BRIDGE_PER_SITE, LATENCY_P50
+
+    rows = [(LATENCY_P50, 150.0, 100.0), (BRIDGE_PER_SITE, 0.5, 8.0),
+            ("ros2 sender CPU per message (us)", math.nan, 10.0)]
+    sec = extra_case("ros2", 1.0, run=lambda s: rows)
+    got = {r["figure"]: r for r in sec["rows"]}
+    assert sec["missing"] is None and sec["error"] is None and sec["seconds"] == 1.0
+    assert got[LATENCY_P50]["ratio"] == pytest.approx(1.5)
+    assert got[LATENCY_P50]["target"] == "≤ 1.5×" and got[LATENCY_P50]["met"] is True
+    assert got[BRIDGE_PER_SITE]["ratio"] == pytest.approx(0.0625)
+    assert got[BRIDGE_PER_SITE]["met"] is True
+    sender = got["ros2 sender CPU per message (us)"]
+    assert sender["value"] is None and sender["ratio"] is None and sender["met"] is None
+    json.dumps(sec, allow_nan=False)  # JSON without NaN
+
+    def boom(s: float) -> list[tuple[str, float, float]]:
+        raise RuntimeError("the plant\nfell over")
+
+    sec = extra_case("plant", 1.0, run=boom)
+    assert sec["rows"] == [] and sec["error"] == "RuntimeError: the plant fell over"
+
+
+def test_a_case_whose_extra_is_missing_says_what_to_install(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """Without MuJoCo (or rosbags/xxhash) the case is not run: its section names the extra,
+    and ``bench_rt`` runs only the cases chosen (here no rt run at all)."""
+    import importlib.util
+
+    from teleopnet import bench
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name in ("mujoco", "xxhash") else real(name, *a))
+    out = bench.bench_rt(cases=("plant", "ros2"), json_out=True, case_s=0.1)  # short if run
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["selected_cases"] == ["plant", "ros2"] and printed["cases"] == []
+    assert "bare_zenoh" not in printed
+    assert out["plant"]["missing"] == "mujoco not installed: pip install 'teleopnet[plant]'"
+    assert out["ros2"]["missing"] == "xxhash not installed: pip install 'teleopnet[ros2]'"
+    bench._print_rt(out)
+    text = " ".join(capsys.readouterr().out.split())
+    assert "plant case (issue 23)" in text and "not run — mujoco not installed: pip install " \
+                                                "'teleopnet[plant]'" in text
+    assert "ROS 2 case (issue 24)" in text and "'teleopnet[ros2]'" in text
+
+
+def test_print_rt_prints_the_extra_cases_after_the_rt_tables(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The plant and ROS 2 sections come after issue 10's targets, each row with its
+    baseline, ratio, target and verdict."""
+    from teleopnet.bench import _print_rt
+
+    def sec(case: str, figure: str) -> dict[str, object]:
+        return {"case": case, "seconds": 2.0, "missing": None, "error": None,
+                "loadavg_1min_before": 1.0, "loadavg_1min_after": 1.5,
+                "rows": [{"figure": figure, "value": 3.0, "baseline": 2.0, "ratio": 1.5,
+                          "target": "≤ 2 ticks", "met": False}]}
+
+    _print_rt({"date": "today", "machine": "this one", "scenario": "push-release", "cases": [],
+               "bare_zenoh": {"one_way_p50_us": 101.0, "one_way_p99_us": None,
+                              "one_way_max_us": 300.0, "samples": 5},
+               "ros2": sec("ros2", "ros2 figure"), "plant": sec("plant", "plant figure")})
+    text = " ".join(capsys.readouterr().out.split())
+    at = [text.find(t) for t in ("issue 10's targets", "plant case (issue 23)", "plant figure",
+                                 "ROS 2 case (issue 24)", "ros2 figure")]
+    assert -1 not in at and at == sorted(at), at
+    assert "plant figure 3.00 2.00 1.50 ≤ 2 ticks no" in text.replace("│", "").replace("  ", " ")

@@ -37,10 +37,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["AGE_TARGET_TICKS", "bare_loop", "run_case"]
+__all__ = ["AGE_TARGET_TICKS", "TARGETS", "bare_loop", "run_case"]
 
 #: the issue's target for the command age p99 on loopback at 1 kHz, plant ticks
 AGE_TARGET_TICKS = 2.0
+AGE_P99 = "plant command age p99 (plant ticks)"
+PLANT_CPU = "plant CPU vs bare MuJoCo 1 kHz loop publishing its state (%)"
+#: the issue's targets: the most each figure may be as a multiple of its baseline (the age's
+#: baseline is its target), and the target as the issue says it
+TARGETS: dict[str, tuple[float, str]] = {AGE_P99: (1.0, "≤ 2 ticks"), PLANT_CPU: (1.5, "≤ 1.5×")}
 
 
 def _num(v: Any) -> float:
@@ -104,14 +109,13 @@ def run_case(seconds: float) -> list[tuple[str, float, float]]:
     return [
         ("plant command age p50 (plant ticks)", _num(plant.get("age_p50_ticks")),
          AGE_TARGET_TICKS),
-        ("plant command age p99 (plant ticks)", _num(plant.get("age_p99_ticks")),
+        (AGE_P99, _num(plant.get("age_p99_ticks")),
          AGE_TARGET_TICKS),
         ("remote period jitter p99, plant keeps time vs own timer (µs)",
          _num(site_ext.get("period_jitter_p99_us")), _num(site_in.get("period_jitter_p99_us"))),
         ("remote CPU, external plant vs in-process arm (%)", _num(site_ext.get("cpu_percent")),
          _num(site_in.get("cpu_percent"))),
-        ("plant CPU vs bare MuJoCo 1 kHz loop publishing its state (%)",
-         _num(plant.get("cpu_percent")), _num(bare.get("cpu_percent"))),
+        (PLANT_CPU, _num(plant.get("cpu_percent")), _num(bare.get("cpu_percent"))),
     ]
 
 

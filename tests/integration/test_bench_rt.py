@@ -14,7 +14,7 @@ pytestmark = pytest.mark.integration
 
 
 def test_bench_rt_reports_every_figure(capsys: pytest.CaptureFixture[str]) -> None:
-    out = bench_rt(duration_s=2.0, modes=(False,), bare_s=1.0, short_s=2.0)
+    out = bench_rt(duration_s=2.0, modes=(False,), bare_s=1.0, short_s=2.0, cases=("rt",))
     printed = capsys.readouterr().out
     assert "bare zenoh-python one-way latency" in printed and "added one-way latency" in printed
     bare = out["bare_zenoh"]

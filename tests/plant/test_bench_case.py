@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from teleopnet.plant.bench_case import AGE_TARGET_TICKS, run_case
+from teleopnet.plant.bench_case import AGE_P99, AGE_TARGET_TICKS, PLANT_CPU, TARGETS, run_case
 
 pytestmark = pytest.mark.integration
 
@@ -22,3 +22,5 @@ def test_the_plant_case_runs_and_measures_every_figure() -> None:
     assert rows[0][2] == rows[1][2] == AGE_TARGET_TICKS
     assert 0 <= rows[0][1] <= rows[1][1]  # p50 <= p99
     assert rows[4][1] > 0 and rows[4][2] > 0  # both loops took CPU
+    # the targets `teleop bench rt` prints are on these rows
+    assert (rows[1][0], rows[4][0]) == (AGE_P99, PLANT_CPU) and set(TARGETS) == {AGE_P99, PLANT_CPU}

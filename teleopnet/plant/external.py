@@ -21,7 +21,8 @@ Three pieces, chosen once when the site is built (the in-process path runs none 
 the tick, and its measured external torque (``tau_ext``, when the plant has one and it is not
 zero) is added to the tick's ``tau_ext`` after it (what the telemetry and the station's contact
 arrow show); with no state (the plant is gone or not yet there) the site is put in the existing
-safe hold, re-entered each tick so the peer's packets alone cannot resume it; when states
+safe hold, re-entered each tick so the peer's packets alone cannot resume it, and sends no
+command (it would answer no state: the plant, its commands stopped, holds); when states
 return the hold ends as every hold does — through the resume ramp on the peer's next packet.
 Each fresh state and each command also go through the site's
 :class:`~teleopnet.plant.port.PlantPort` (the port's energy; the TDPA with ``--plant-tdpa``).
@@ -249,6 +250,7 @@ class ExternalArm(Arm):
     nonce: bytes  # the plant's receiver nonce (its newest state's): commands are signed over it
     port: PlantPort | None
     adds_gravity: bool
+    stale: bool  # this tick has no fresh state: no command (the plant's own hold takes over)
     _g: Vec
     _zero_g: Vec
 
@@ -272,6 +274,7 @@ class ExternalArm(Arm):
         ext.cmd_seq = 0
         ext.nonce = NO_NONCE
         ext.port, ext.adds_gravity = port, adds_gravity
+        ext.stale = False
         ext._g, ext._zero_g = np.zeros(arm.nq), np.zeros(arm.nq)
         return ext
 
@@ -285,7 +288,12 @@ class ExternalArm(Arm):
     def step(self, q: Vec, v: Vec, tau: Vec, dt_s: float) -> tuple[Vec, Vec]:
         """Publish the command for the state ``(q, v)`` (module doc); returns it unchanged.
         With a :class:`~teleopnet.plant.port.PlantPort` the port's energy is counted and, in
-        effort mode with its TDPA, the torque is the passivity controller's."""
+        effort mode with its TDPA, the torque is the passivity controller's. On a tick
+        without a fresh state (:attr:`stale`: the watchdog's) nothing is sent: a command
+        would answer no state (the site's hold torque on a frozen ``q``, ``q̇`` is a constant
+        torque), and the plant, its commands stopped, applies its own hold."""
+        if self.stale:
+            return q, v
         port, imp = self.port, self.impedance
         if port is not None:
             g = self._g
@@ -346,6 +354,7 @@ def plant_tick(site: Any, clock: PlantClock, arm: ExternalArm,
                 sm.enter_hold(since, why, site.q, math.inf)
                 lost = True
         arm.t_s = t
+        arm.stale = st is None
         out = tick(t, arrived, send)
         if st is not None and len(st.tau_ext) == site.n and any(st.tau_ext):
             # the plant measures the external torque (a contact): the tick's τ_h or τ_e as

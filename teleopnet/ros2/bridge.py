@@ -43,13 +43,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import resource
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
+import msgspec
 import zenoh
 
 from teleopnet import transport
@@ -58,11 +60,12 @@ from teleopnet.auth import NO_NONCE
 from teleopnet.errors import TeleopError
 from teleopnet.operator.messages import Setpoint, decode_feedback, encode_setpoint
 from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary, run_main
-from teleopnet.ros2 import messages, names, status
+from teleopnet.ros2 import cdr, messages, names, status
 from teleopnet.ros2.inbound import Inbound
 from teleopnet.ros2.node import Node, Publisher
 
-__all__ = ["DEFAULT_ROUTER", "build_parser", "config_of", "joint_state_of_telemetry", "main"]
+__all__ = ["DEFAULT_ROUTER", "ArmTelemetry", "build_parser", "config_of",
+           "joint_state_of_telemetry", "main"]
 
 PROG = "teleop-ros2"
 DEFAULT_ROUTER = "tcp/localhost:7447"
@@ -123,19 +126,48 @@ class Counts:
     put_errors: int = 0
 
 
-def joint_state_of_telemetry(data: bytes, joints: Sequence[str]) -> tuple[dict[str, Any],
-                                                                       bytes]:
-    """(the telemetry, the JointState CDR) of one site telemetry sample: ``q``, ``dq``,
-    ``tau`` by the arm's ``joints``, stamped with its ``wall_unix_s``; ValueError, KeyError or
-    TypeError when it is not one."""
-    tel = json.loads(data)
-    if not isinstance(tel, dict):
-        raise TypeError("telemetry is not a JSON object")
-    q, dq, tau = tel["q"], tel["dq"], tel["tau"]
-    stamp = round(float(tel["wall_unix_s"]) * 1e9)
-    if not all(len(v) == len(joints) for v in (q, dq, tau)):
+class ArmTelemetry(msgspec.Struct):
+    """The fields of a site telemetry sample a JointState needs (``docs/protocol.md``, Site
+    telemetry; the others are skipped unread). A joint value the site could not give is
+    ``null`` (its JSON rule for a float that is not finite): NaN in the JointState."""
+
+    q: list[float | None]
+    dq: list[float | None]
+    tau: list[float | None]
+    wall_unix_s: float
+
+
+_ARM_TELEMETRY = msgspec.json.Decoder(ArmTelemetry)
+
+
+def _joint_values(v: list[float | None]) -> list[float]:
+    """``v`` with NaN for each ``null``."""
+    return [math.nan if x is None else x for x in v] if None in v else cast("list[float]", v)
+
+
+def joint_state_of_telemetry(data: bytes, joints: Sequence[str]) -> tuple[ArmTelemetry, bytes]:
+    """(the arm's fields, the JointState CDR) of one site telemetry sample: ``q``, ``dq``,
+    ``tau`` by the arm's ``joints``, stamped with its ``wall_unix_s``; ValueError when it is
+    not one. Only these four fields are decoded (``msgspec``) and the CDR is the hand path's
+    (``teleopnet.ros2.cdr``): this runs at the telemetry's rate per side."""
+    tel = _ARM_TELEMETRY.decode(data)  # msgspec's DecodeError is a ValueError
+    n = len(joints)
+    if len(tel.q) != n or len(tel.dq) != n or len(tel.tau) != n:
         raise ValueError("dimension")
-    return tel, messages.joint_state(stamp, joints, q, dq, tau)
+    stamp_ns = tel.wall_unix_s * 1e9
+    if not math.isfinite(stamp_ns):  # msgspec refuses JSON numbers past a double, not 1e300
+        raise ValueError(f"wall_unix_s {tel.wall_unix_s} is out of range")
+    return tel, cdr.joint_state(round(stamp_ns), joints, _joint_values(tel.q),
+                                _joint_values(tel.dq), _joint_values(tel.tau))
+
+
+def _telemetry_object(data: bytes) -> dict[str, Any] | None:
+    """A telemetry sample as the JSON object the status reads (None if it is not one)."""
+    try:
+        tel = json.loads(data)
+    except ValueError:
+        return None
+    return tel if isinstance(tel, dict) else None
 
 
 class Bridge:
@@ -163,8 +195,9 @@ class Bridge:
         self.status = self.node.publisher("status", messages.DIAGNOSTIC_ARRAY)
         self.status_period_ns = round(1e9 / args.status_hz) if args.status_hz > 0 else 0
         self.next_status_ns = 0
-        #: each side's newest telemetry and when it arrived (monotonic ns)
-        self.tel_newest: dict[str, tuple[dict[str, Any], int]] = {}
+        #: each side's newest telemetry (its bytes: the status parses them at its own rate)
+        #: and when it arrived (monotonic ns)
+        self.tel_newest: dict[str, tuple[bytes, int]] = {}
         self.ros_in = [self.node.subscription("operator/joint_setpoint", messages.JOINT_STATE),
                        self.node.subscription("operator/pose_setpoint", messages.POSE_STAMPED)]
         ring = zenoh.handlers.RingChannel
@@ -199,19 +232,20 @@ class Bridge:
         """The session's status (``teleopnet.ros2.status``) as of ``now_ns`` (monotonic)."""
         out = []
         for side in SIDES:
-            tel, at = self.tel_newest.get(side, (None, 0))
+            data, at = self.tel_newest.get(side, (None, 0))
+            tel = None if data is None else _telemetry_object(data)
             age = None if tel is None else (now_ns - at) / 1e9
             out.append(status.site_status(self.session, side, tel, age))
         return messages.diagnostic_array(wall_ns, out)
 
     def _joint_state(self, side: str, data: bytes) -> None:
         try:
-            tel, cdr = joint_state_of_telemetry(data, self.joints[side])
-        except (ValueError, KeyError, TypeError):
+            _, js = joint_state_of_telemetry(data, self.joints[side])
+        except ValueError:
             self.counts.telemetry_rejected += 1
             return
-        self.tel_newest[side] = (tel, time.monotonic_ns())
-        self._put(self.js[side], cdr, f"{side}/joint_states")
+        self.tel_newest[side] = (data, time.monotonic_ns())
+        self._put(self.js[side], js, f"{side}/joint_states")
 
     def _wrench(self, data: bytes) -> None:
         try:
@@ -219,12 +253,12 @@ class Bridge:
         except TeleopError:
             self.counts.feedback_rejected += 1
             return
-        self._put(self.wrench, messages.wrench_stamped(time.time_ns(), self.frame_id, fb.force),
+        self._put(self.wrench, cdr.wrench_stamped(time.time_ns(), self.frame_id, fb.force),
                   "operator/wrench")
 
-    def _put(self, pub: Publisher, cdr: bytes, name: str) -> None:
+    def _put(self, pub: Publisher, payload: bytes, name: str) -> None:
         try:
-            pub.put(cdr)
+            pub.put(payload)
         except zenoh.ZError:
             self.counts.put_errors += 1
             return

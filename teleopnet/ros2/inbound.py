@@ -11,7 +11,7 @@ reason              refused when
 ``no_attachment``   the sample has no attachment (rmw_zenoh drops those too)
 ``bad_attachment``  the attachment is not the 33 bytes of rmw_zenoh's
 ``too_large``       more than ``MAX_CDR_BYTES`` bytes
-``cdr``             rosbags cannot read the payload as the topic's type
+``cdr``             the payload is not the CDR of the topic's type (rosbags' rules)
 ``dimension``       a JointState whose ``position`` has not one entry per ``name``
 ``missing_joint``   a JointState without one of the arm's joints
 ``unknown_joint``   a JointState naming a joint the arm does not have (or one twice)
@@ -33,6 +33,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from teleopnet.errors import WireError
+from teleopnet.ros2.cdr import decode_joint_state
 from teleopnet.ros2.messages import JOINT_STATE, POSE_STAMPED, Ros2InputError, decode
 
 __all__ = ["REASONS", "Inbound", "joint_target", "pose_target"]
@@ -94,11 +95,10 @@ class Inbound:
         as a set-point, or None (counted)."""
         try:
             cdr = sub.check(sample)
-            msg = decode(cdr, sub.ros_type)
-            if sub.ros_type == JOINT_STATE:
-                out = ("joint", joint_target(msg, self.joints))
+            if sub.ros_type == JOINT_STATE:  # the hand path (a driver may send at 1 kHz)
+                out = ("joint", joint_target(decode_joint_state(cdr), self.joints))
             elif sub.ros_type == POSE_STAMPED:
-                out = ("cartesian", pose_target(msg, self.frame_id))
+                out = ("cartesian", pose_target(decode(cdr, POSE_STAMPED), self.frame_id))
             else:  # pragma: no cover - the bridge subscribes to these two only
                 raise Ros2InputError("type", f"no set-point from a {sub.ros_type}")
         except WireError as e:

@@ -8,7 +8,9 @@ their hashes, are the same (tests/ros2/test_golden.py holds both).
 
 Nothing here is hand-written CDR: :func:`encode` and :func:`decode` are rosbags'. A received
 payload is capped at :data:`MAX_CDR_BYTES` before rosbags reads it; anything rosbags refuses is a
-:class:`Ros2InputError` of reason ``cdr``.
+:class:`Ros2InputError` of reason ``cdr``. These are the reference: the hot paths (JointState both
+ways, Float64MultiArray, WrenchStamped) use ``teleopnet.ros2.cdr``, whose bytes and refusals
+tests/ros2/test_cdr.py checks against these.
 """
 
 from __future__ import annotations

@@ -34,6 +34,9 @@ message (``joint_states_rejected_by_reason``: ``missing_joint``, ``unknown_joint
 ``no_attachment``, ``bad_attachment``, ``too_large``, ``cdr``), never used. Commands are
 checked by ``teleopnet.plant.messages.PlantDecoder`` and counted by reason.
 
+At the robot's rate the JointStates are read and the efforts written by the hand CDR path
+(``teleopnet.ros2.cdr``: rosbags' bytes and refusals, without its message objects).
+
 Signed (``--key-file``): commands must be signed over this bridge's nonce (each state carries
 it) and states are signed over the site's nonce (its liveliness token, followed with
 ``teleopnet.transport.NonceWatch``); until that is known no state is published
@@ -43,6 +46,7 @@ it) and states are signed over the site's nonce (its liveliness token, followed 
 from __future__ import annotations
 
 import argparse
+import math
 import resource
 import sys
 import threading
@@ -65,7 +69,9 @@ from teleopnet.plant.messages import (
     encode_state,
 )
 from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary, run_main
+from teleopnet.ros2 import cdr as cdr_hand
 from teleopnet.ros2 import messages, names
+from teleopnet.ros2.cdr import JointStateValues
 from teleopnet.ros2.messages import Ros2InputError
 
 if TYPE_CHECKING:
@@ -153,7 +159,7 @@ class JointMap:
         self._names, self._index = key, [pos[j] for j in self.joints]
         return self._index
 
-    def take(self, msg: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def take(self, msg: JointStateValues) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(q, q̇, τ or None) of JointState ``msg`` in the URDF's order."""
         idx = self.index(msg.name)
         n = len(msg.name)
@@ -163,12 +169,16 @@ class JointMap:
                                               f"positions, {len(vel)} velocities and "
                                               f"{len(eff)} efforts (a plant state needs q and "
                                               "q̇ per joint)")
-        q = np.asarray(pos, dtype=np.float64)[idx]
-        dq = np.asarray(vel, dtype=np.float64)[idx]
-        tau = np.asarray(eff, dtype=np.float64)[idx] if len(eff) else None
-        if not (np.isfinite(q).all() and np.isfinite(dq).all()
-                and (tau is None or np.isfinite(tau).all())):
+        # idx takes each entry once (index() checked the names map one-to-one), so checking
+        # the message's values is checking the state's; in Python: cheaper than numpy's calls
+        # for an arm's few joints
+        isfinite = math.isfinite
+        if not (all(map(isfinite, pos)) and all(map(isfinite, vel))
+                and all(map(isfinite, eff))):
             raise Ros2InputError("non_finite", "JointState with a NaN or infinite value")
+        q = np.array([pos[i] for i in idx], dtype=np.float64)
+        dq = np.array([vel[i] for i in idx], dtype=np.float64)
+        tau = np.array([eff[i] for i in idx], dtype=np.float64) if len(eff) else None
         return q, dq, tau
 
 
@@ -259,10 +269,10 @@ class PlantBridgeCore:
         """An accepted JointState's CDR: (the plant state to publish or None before the site's
         nonce is known, the torque to publish now or None); :class:`Ros2InputError` if the
         message cannot be used (the caller counts it)."""
-        msg = messages.decode(cdr, messages.JOINT_STATE)
+        msg = cdr_hand.decode_joint_state(cdr)
         q, dq, tau_meas = self.map.take(msg)
         self.q, self.dq = q, dq
-        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        stamp = msg.stamp_ns
         if self.stamp0_ns is None:
             self.stamp0_ns = stamp
         self.accepted += 1
@@ -397,7 +407,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
 
         def put_effort(tau: np.ndarray) -> None:
             try:
-                effort_pub.put(messages.float64_multi_array(tau))
+                effort_pub.put(cdr_hand.float64_multi_array(tau))
                 counts["efforts_published"] += 1
             except zenoh.ZError:
                 counts["put_errors"] += 1

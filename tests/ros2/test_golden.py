@@ -1,8 +1,8 @@
 """Golden vectors of the rmw_zenoh conventions (teleopnet.ros2): the examples of rmw_zenoh's
 docs/design.md (keys, tokens, QoS fields), the RIHS01 type hashes of the types used, the 33-byte
-attachment, and the CDR bytes of each message, against an encoder written here from the CDR rules
-(XCDR1 little-endian, alignment counted from the end of the 4-byte encapsulation header), not
-rosbags'."""
+attachment, and the CDR bytes of each message (rosbags' and, for the hot types, the hand path's
+of teleopnet.ros2.cdr), against an encoder written here from the CDR rules (XCDR1
+little-endian, alignment counted from the end of the 4-byte encapsulation header)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("rosbags")
 
 from teleopnet.errors import ConfigError
-from teleopnet.ros2 import messages, names
+from teleopnet.ros2 import cdr, messages, names
 from teleopnet.ros2.attachment import (
     ATTACHMENT_BYTES,
     AttachmentError,
@@ -160,6 +160,8 @@ def test_cdr_joint_state() -> None:
     want = (Cdr().header(1_700_000_001, 250_000_000, "w").u32(2).string("joint1")
             .string("joint2").u32(2).f64(0.3, -0.4).u32(0).u32(2).f64(1.5, 2.0).bytes())
     assert got == want
+    assert cdr.joint_state(1_700_000_001_250_000_000, ["joint1", "joint2"], [0.3, -0.4], [],
+                           [1.5, 2.0], frame_id="w") == want  # the hand path's too
     m = messages.decode(got, messages.JOINT_STATE)
     assert list(m.name) == ["joint1", "joint2"] and list(m.effort) == [1.5, 2.0]
 
@@ -168,10 +170,12 @@ def test_cdr_pose_wrench_array() -> None:
     assert messages.pose_stamped(2_000_000_003, "world", (0.5, -0.25, 1.0),
                                  (0.0, 0.0, 0.0, 1.0)) == \
         Cdr().header(2, 3, "world").f64(0.5, -0.25, 1.0, 0.0, 0.0, 0.0, 1.0).bytes()
-    assert messages.wrench_stamped(7, "world", (1.0, 2.0, 3.0)) == \
-        Cdr().header(0, 7, "world").f64(1.0, 2.0, 3.0, 0.0, 0.0, 0.0).bytes()
-    assert messages.float64_multi_array([1.0, -2.0]) == \
-        Cdr().u32(0).u32(0).u32(2).f64(1.0, -2.0).bytes()
+    wrench = Cdr().header(0, 7, "world").f64(1.0, 2.0, 3.0, 0.0, 0.0, 0.0).bytes()
+    assert messages.wrench_stamped(7, "world", (1.0, 2.0, 3.0)) == wrench
+    assert cdr.wrench_stamped(7, "world", (1.0, 2.0, 3.0)) == wrench
+    array = Cdr().u32(0).u32(0).u32(2).f64(1.0, -2.0).bytes()
+    assert messages.float64_multi_array([1.0, -2.0]) == array
+    assert cdr.float64_multi_array([1.0, -2.0]) == array
 
 
 def test_malformed_cdr_is_refused() -> None:

@@ -62,12 +62,25 @@ def test_bad_joint_states_are_refused_by_reason() -> None:
              "unknown_joint": _js(["joint1", "joint2", "elbow"], [0.0] * 3, [0.0] * 3),
              "dimension": _js(["joint1", "joint2"], [0.0, 0.0], [0.0]),
              "non_finite": _js(["joint1", "joint2"], [np.nan, 0.0], [0.0, 0.0]),
+             "non_finite velocity": _js(["joint1", "joint2"], [0.0, 0.0], [0.0, np.inf]),
+             "non_finite effort": _js(["joint1", "joint2"], [0.0, 0.0], [0.0, 0.0],
+                                      [np.nan, 0.0]),
              "cdr": _js(["joint1", "joint2"], [0.0, 0.0], [0.0, 0.0])[:-9]}
     for reason, cdr in cases.items():
         with pytest.raises(Ros2InputError) as e:
             core.on_joint_state(cdr, 0)
-        assert e.value.reason == reason, (reason, e.value)
+        assert e.value.reason == reason.split()[0], (reason, e.value)
     assert core.seq == -1 and core.accepted == 0  # nothing was published
+
+
+def test_the_state_time_is_the_stamps_to_the_nanosecond() -> None:
+    core = _core()
+    site = PlantDecoder(PlantStateMessage, S, SIDE, 2, dt_s=DT)
+    for k, stamp in enumerate((5 * 10**9, 5 * 10**9 + 4 * MS + 7)):
+        state, _ = core.on_joint_state(_js(["joint1", "joint2"], [0.0, 0.0], [0.0, 0.0],
+                                           stamp_ns=stamp), k * 4 * MS)
+        m = site.decode(state)
+    assert m.t == pytest.approx(0.004000007, abs=1e-13)
 
 
 def test_effort_forwarded_in_controller_order_then_hold_when_commands_stop() -> None:

@@ -96,12 +96,15 @@ def test_diagnostic_array_golden_cdr_and_hash() -> None:
 
 
 def test_bridge_status_of_both_sites() -> None:
-    """The bridge's ``status_cdr`` (the published bytes) from its newest telemetry."""
+    """The bridge's ``status_cdr`` (the published bytes) from its newest telemetry (kept as
+    the bytes that arrived, parsed at the status's rate)."""
+    import json
+
     from teleopnet.ros2.bridge import Bridge
 
     b = Bridge.__new__(Bridge)  # only what status_cdr reads
     b.session = "s1"
-    b.tel_newest = {"remote": (TEL, 1_000_000_000)}
+    b.tel_newest = {"remote": (json.dumps(TEL).encode(), 1_000_000_000)}
     m = messages.decode(b.status_cdr(5, 1_500_000_000), messages.DIAGNOSTIC_ARRAY)
     assert [(s.name, s.level) for s in m.status] == [("teleop/s1/local", status.STALE),
                                                       ("teleop/s1/remote", status.ERROR)]

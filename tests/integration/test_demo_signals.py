@@ -149,7 +149,16 @@ def test_sigkill_leaves_no_child_and_the_next_demo_removes_the_folder(tmp_path: 
     assert wait_gone(session) == []  # PR_SET_PDEATHSIG: SIGTERM to each child
     stale = folders(d.tmpdir)
     assert len(stale) == 1  # a SIGKILLed process cannot clean up ...
-    assert clean_stale_tmp(d.tmpdir) == stale  # ... the next demo does (run_demo calls this)
+    # ... the next demo does (run_demo calls this). A child whose command line is already gone
+    # from /proc (the kernel drops its memory before its files) may still hold the lock for a
+    # few ms: the folder is taken once the last child has closed it.
+    removed: list[Path] = []
+    t_end = time.monotonic() + 5.0
+    while not removed and time.monotonic() < t_end:
+        removed = clean_stale_tmp(d.tmpdir)
+        if not removed:
+            time.sleep(0.05)
+    assert removed == stale
     assert folders(d.tmpdir) == []
 
 

@@ -9,13 +9,11 @@ axis, the scenario and the run length.
 
 from __future__ import annotations
 
-import inspect
 import math
-import re
 from collections.abc import Iterable
 from dataclasses import fields
 
-from teleopnet.laws import get_law
+from teleopnet.laws import base, get_law
 from teleopnet.laws.base import Law
 from teleopnet.scenario import Scenario
 from teleopnet.sweep.apply import gain_targets
@@ -48,9 +46,6 @@ METRIC_LABELS = {
     "growth.speed_rate_per_s": "speed envelope growth rate (1/s)",
     "growth.error_rate_per_s": "error envelope growth rate (1/s)",
 }
-_UNIT = re.compile(r"(?:1|N|m|s|rad|kg|J|Hz|W)(?:[·/](?:N|m|s|rad|kg|J|Hz|W)²?)*")
-
-
 _UNITS: dict[type, dict[str, str]] = {}
 
 
@@ -58,23 +53,8 @@ def gain_units(law: type[Law]) -> dict[str, str]:
     """Field → unit, read from the ``#:`` comments of ``law.GainsT`` (see module); a field
     whose comment names no unit is left out."""
     if law.GainsT not in _UNITS:
-        _UNITS[law.GainsT] = _read_units(law.GainsT)
+        _UNITS[law.GainsT] = base.gain_units(law.GainsT)
     return _UNITS[law.GainsT]
-
-
-def _read_units(gains: type) -> dict[str, str]:
-    try:
-        src = inspect.getsource(gains)
-    except (OSError, TypeError):
-        return {}
-    out: dict[str, str] = {}
-    for m in re.finditer(r"^\s*(\w+)\s*:\s*[\w.]+\s*=.*?#:\s*(.*)$", src, re.M):
-        for chunk in reversed(m.group(2).split(",")[1:]):
-            word = chunk.strip().split(" ")[0]
-            if _UNIT.fullmatch(word):
-                out[m.group(1)] = word
-                break
-    return out
 
 
 def _laws(controllers: Iterable[str]) -> list[type[Law]]:

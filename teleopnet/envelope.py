@@ -22,8 +22,8 @@ What this module does, the same way for every message:
    :data:`REPLAY_WINDOW` sequence numbers accepts each number at most once (a repeat is
    ``replay``, one older than the window ``old_seq``); a message of an older epoch is
    ``old_epoch`` (a replayed recording, a leftover of the sender's previous run); a newer epoch
-   is a restarted sender and starts the window over; an epoch more than a day ahead of this
-   clock is ``range``;
+   is a restarted sender and starts the window over; a new epoch more than a day ahead of this
+   clock is ``range`` (the clock is read for a new epoch only: the current one passed it);
 4. *sender time* (:class:`SenderClock`, site packets): a message newer than all so far must not
    go back in sender time (``time_backwards``), must come at least ``min_interval_s`` of sender
    time after the newest (``too_fast``: a peer sending faster than the control rate), and must
@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Final
 
 from teleopnet.auth import NO_NONCE, TRAILER_BYTES
 from teleopnet.errors import WireError
@@ -67,22 +67,22 @@ __all__ = [
 #: this process's epoch: its wall clock (ns since 1970) at start, the ``ep`` of what it sends
 PROCESS_EPOCH = time.time_ns()
 #: sequence numbers remembered per epoch (a late message up to this many behind is accepted once)
-REPLAY_WINDOW = 256
+REPLAY_WINDOW: Final = 256
 #: a sender's epoch may be at most this far ahead of the receiver's wall clock (ns)
-EPOCH_AHEAD_NS = 86_400 * 10**9
+EPOCH_AHEAD_NS: Final = 86_400 * 10**9
 #: after this many consecutive ``time_future`` messages of one epoch the jump is taken as real
 #: (a delay that dropped by more than ``max_ahead_s`` at once) instead of locking out
-FUTURE_RESYNC = 200
+FUTURE_RESYNC: Final = 200
 #: the reasons of a rejection that say something about the sender's authenticity or freshness:
 #: each is a counter of its own in every decoder's stats, never coarsened
 SECURITY_REASONS = ("unsigned", "bad_tag", "stale_nonce", "signed", "auth_mismatch", "replay",
                     "late", "old_seq", "old_epoch", "time_backwards", "time_future", "too_fast")
 
-#: :meth:`ReplayWindow.status` of a sequence number
-NEWER = 0  # newer than every number seen (or the first)
-LATE = 1  # inside the window, not seen yet
-REPEAT = 2  # seen already
-OUTSIDE = 3  # older than the window: too late to tell
+#: :meth:`ReplayWindow.status` of a sequence number (Final: compiled, constants, not lookups)
+NEWER: Final = 0  # newer than every number seen (or the first)
+LATE: Final = 1  # inside the window, not seen yet
+REPEAT: Final = 2  # seen already
+OUTSIDE: Final = 3  # older than the window: too late to tell
 
 
 class WireStats:
@@ -206,7 +206,8 @@ class ReplayWindow:
         d = self.newest - seq
         if d < 0:
             s = -d
-            self._seen = ((self._seen << s) | 1) & self._mask if s < self.size else 1
+            if s != 1 or self._seen != self._mask:  # a full window stays full sliding by one
+                self._seen = ((self._seen << s) | 1) & self._mask if s < self.size else 1
             self.newest = seq
         elif d < self.size:
             self._seen |= 1 << d
@@ -217,7 +218,8 @@ class ReplayWindow:
         d = self.newest - seq  # status and mark in one (the site's per-packet call)
         if d < 0:
             s = -d
-            self._seen = ((self._seen << s) | 1) & self._mask if s < self.size else 1
+            if s != 1 or self._seen != self._mask:  # as :meth:`mark`
+                self._seen = ((self._seen << s) | 1) & self._mask if s < self.size else 1
             self.newest = seq
             return True
         if d >= self.size or (self._seen >> d) & 1:
@@ -246,10 +248,11 @@ class Stream:
         :meth:`ReplayWindow.status` (:data:`NEWER` for a new epoch). Changes nothing."""
         if ep < self.epoch:
             raise self.error("old_epoch", self.old_epoch_message.format(ep=ep, cur=self.epoch))
-        if ep > time.time_ns() + EPOCH_AHEAD_NS:
-            raise self.error("range", f"epoch {ep} is more than a day ahead of this clock")
-        if ep > self.epoch:
-            return NEWER  # a new (or the first) epoch: the window starts over
+        if ep > self.epoch:  # a new (or the first) epoch: the window starts over
+            # the clock is read only here: the current epoch passed this bound when it was new
+            if ep > time.time_ns() + EPOCH_AHEAD_NS:
+                raise self.error("range", f"epoch {ep} is more than a day ahead of this clock")
+            return NEWER
         st = self.window.status(seq)
         if st == OUTSIDE:
             w = self.window

@@ -69,7 +69,7 @@ bytes untouched).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Final
 
 import msgspec
 import numpy as np
@@ -108,9 +108,9 @@ __all__ = [
 ]
 
 #: bump on any incompatible change of the layout above
-WIRE_VERSION = 2
+WIRE_VERSION: Final = 2
 #: a packet larger than this is refused before msgpack sees it
-MAX_PACKET_BYTES = 16384
+MAX_PACKET_BYTES: Final = 16384
 SIDES = ("local", "remote")
 #: a packet may claim at most this much more sender time than receiver time passed (s)
 MAX_AHEAD_S = 1.0
@@ -126,17 +126,23 @@ REASONS = (
     # made before it restarted, or a sender that has not yet seen its new nonce)
     "unsigned", "bad_tag", "auth_mismatch", "signed", "stale_nonce",
 )
-_DECODE = schemas.decoder(SitePacket).decode
-_ENCODE = schemas.ENCODER.encode
+# Final: compiled, these are C statics, not a module-dict lookup per packet
+_DECODE: Final = schemas.decoder(SitePacket).decode
+_ENCODE: Final = schemas.ENCODER.encode
+_FROMITER: Final = np.fromiter
+_FLOAT64: Final = np.float64
 
 
 # -- encode ---------------------------------------------------------------------------------
 
 def encode(packet: Packet, session: str, side: str, epoch: int = PROCESS_EPOCH) -> bytes:
-    """The msgpack bytes of ``packet`` (floats as float64, keys in the table's order)."""
+    """The msgpack bytes of ``packet`` (floats as float64, keys in the table's order: a
+    :class:`~teleopnet.schemas.SitePacket` encodes its fields in declaration order, the same
+    bytes as the map, with fewer objects built)."""
     p = {k: v.tolist() for k, v in packet.payload.items()}
-    return _ENCODE({"v": WIRE_VERSION, "ses": session, "side": side, "ep": epoch,
-                    "seq": packet.seq, "t": float(packet.t_send_s), "p": p})
+    # the Struct's constructor checks nothing: ``side`` is written as given, as the map did
+    return _ENCODE(SitePacket(WIRE_VERSION, session, side,  # type: ignore[arg-type]
+                              epoch, packet.seq, float(packet.t_send_s), p))
 
 
 # -- decode ---------------------------------------------------------------------------------
@@ -229,22 +235,41 @@ def decode_full(data: Any, *, session: str, expect_side: str, fields: Sequence[s
     if side != expect_side:
         raise WireError("side", f"packet from side {side!r}, expected {expect_side!r}")
     p = obj.p
-    if len(p) != len(fields) or any(f not in p for f in fields):
-        got = ", ".join(sorted(schemas.short(k) for k in p)) or "nothing"
-        raise WireError("fields", f"payload has {got}; a {side} half of this controller sends "
-                                  f"{', '.join(fields)}: run the same --controller on both sides")
+    if len(p) != len(fields):
+        raise _fields_error(p, side, fields)
+    # one pass over the names: a missing one is the ``fields`` error; a wrong vector is
+    # reported only once every name is known present (the key set is checked first)
     payload: dict[str, Vec] = {}
     for name in fields:
-        vals = p[name]
+        vals = p.get(name)
+        if vals is None:
+            raise _fields_error(p, side, fields)
         if len(vals) != n:
+            _check_names(p, side, fields)
             raise WireError("dimension", f"payload {name!r} has {len(vals)} entries: this arm has "
                                          f"{n} joints (both sides need the same DOF)")
         for x in vals:
             if type(x) is not float:
+                _check_names(p, side, fields)
                 raise WireError("type", f"payload {name!r} holds a {type(x).__name__}, not a "
                                         "float")
-        payload[name] = np.array(vals, dtype=np.float64)
-    return obj.ep, Packet(obj.seq, obj.t, payload)
+        payload[name] = _FROMITER(vals, _FLOAT64, n)  # a new array (fewer steps than np.array)
+    # the named tuple's own ``__new__`` is a Python function: ``tuple.__new__`` builds the same
+    # tuple without its frame
+    return obj.ep, tuple.__new__(Packet, (obj.seq, obj.t, payload))
+
+
+def _fields_error(p: dict[str, Any], side: str, fields: Sequence[str]) -> WireError:
+    got = ", ".join(sorted(schemas.short(k) for k in p)) or "nothing"
+    return WireError("fields", f"payload has {got}; a {side} half of this controller sends "
+                               f"{', '.join(fields)}: run the same --controller on both sides")
+
+
+def _check_names(p: dict[str, Any], side: str, fields: Sequence[str]) -> None:
+    """The ``fields`` error if a name of ``fields`` is missing (``p`` has as many names)."""
+    for f in fields:
+        if f not in p:
+            raise _fields_error(p, side, fields)
 
 
 class Decoder:
@@ -430,9 +455,10 @@ class Decoder:
         elif seq > window.newest:
             window.mark(seq)
             if seq == self._a_newest + 1:  # the accounting's common case, inline: the bit
-                got = self._a_got  # leaving is the top one
-                self._a_missing += 1 - (got >> (self.window - 1))
-                self._a_got = ((got << 1) | 1) & self._mask
+                got = self._a_got  # leaving is the top one (a full mask stays as it is)
+                if got != self._mask:
+                    self._a_missing += 1 - (got >> (self.window - 1))
+                    self._a_got = ((got << 1) | 1) & self._mask
                 self._a_newest = seq
                 self._a_recorded += 1
                 self._counted = True

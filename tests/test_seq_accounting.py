@@ -6,6 +6,8 @@ older than the window, duplicates, rejections after the stream checks and a new 
 
 from __future__ import annotations
 
+import hashlib
+import json
 import random
 from typing import Any
 
@@ -15,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from teleopnet.auth import Authenticator
-from teleopnet.wire import REPLAY_WINDOW, WIRE_VERSION, Decoder, WireError
+from teleopnet.wire import REPLAY_WINDOW, TRAILER_BYTES, WIRE_VERSION, Decoder, WireError
 
 KW: dict[str, Any] = {"session": "acc", "expect_side": "local", "fields": ("q",), "n": 2}
 
@@ -183,3 +185,136 @@ def test_every_arrival_order_of_a_small_stream(window: int) -> None:
         dec = Decoder(**KW, window=window)
         feed(dec, list(order))
         assert identity_holds(dec, sent=14), order
+
+
+# -- the decoder's verdicts and counters over a mixed stream, pinned --------------------------
+
+_AUTH = Authenticator(b"k" * 32)
+_NONCE = b"n" * 16
+
+
+def _raw(seq: int, ep: int = 1, t: float | None = None, **changes: Any) -> bytes:
+    """A packet of two 2-vectors (``s``, ``q``), with any header or payload field replaced."""
+    m: dict[str, Any] = {"v": WIRE_VERSION, "ses": "acc", "side": "local", "ep": ep, "seq": seq,
+                         "t": seq * 1e-3 if t is None else t,
+                         "p": {"s": [0.25, -0.5], "q": [float(seq), 1e-300]}}
+    m.update(changes)
+    return msgpack.packb(m, use_bin_type=True)
+
+
+def _events(rng: random.Random, signed: bool, count: int) -> list[tuple[bytes, float]]:
+    """``count`` arrivals: mostly in order, with duplicates, reordering, gaps, packets older
+    than the window, an older and a newer (restarted) epoch, sender-time faults, malformed
+    packets (each check of ``decode_full``, two faults at once too) and, signed, forgeries."""
+    out: list[tuple[bytes, float]] = []
+    ep, seq, sent = 1, 0, list[tuple[int, float]]()
+    bad = [
+        b"\xc1", b"\x93\x01\x02\x03", msgpack.packb({"v": 1}), msgpack.packb({"v": 2}),
+        _raw(0, v=3), _raw(0, ses="other"),
+        _raw(0, side="remote"), _raw(0, p={"s": [0.0, 0.0]}), _raw(0, p={"s": [0.0], "r": [1.0]}),
+        _raw(0, p={"s": [0.0, 0.0], "q": [0.0]}), _raw(0, p={"s": [0.0, 1], "q": [0.0, 0.0]}),
+        _raw(0, p={"s": [0.0, 1], "x": [0.0, 0.0]}), _raw(0, p={"s": [0.0, 0.0, 0.0], "x": []}),
+        _raw(0, p={"s": [0.0, 0.0], "q": [0.0, 0.0], "r": [0.0, 0.0]}), _raw(0, t=1),
+        _raw(0, ep=2**62), _raw(0, p={"s": [float("nan"), 0.0], "q": [0.0, 0.0]}),
+    ]
+    for _ in range(count):
+        r, ahead, e = rng.random(), False, ep
+        if r < 0.55 or not sent:
+            if rng.random() < 0.01:  # a clean run longer than the window (it fills it)
+                for s in range(seq, seq + 300):
+                    out.append((_AUTH.sign(_raw(s, ep), ep, s, _NONCE) if signed
+                                else _raw(s, ep), s * 1e-3 + 1e-4))
+                sent += [(s, s * 1e-3) for s in range(seq, seq + 300)]
+                seq += 300
+            body, s, t = _raw(seq, ep), seq, seq * 1e-3
+            seq += 1
+        elif r < 0.62:  # a duplicate
+            s, t = rng.choice(sent[-300:])
+            body = _raw(s, ep, t)
+        elif r < 0.68:  # a gap: numbers never sent
+            seq += rng.randint(1, 40)
+            continue
+        elif r < 0.74:  # reordered: a recent number again or one older than the window
+            s = max(0, seq - rng.choice((1, 2, 3, 5, 30, 200, 255, 256, 257, 400)))
+            t = s * 1e-3
+            body = _raw(s, ep, t)
+        elif r < 0.78:  # an older epoch, or the peer restarts (a newer one)
+            if rng.random() < 0.95:
+                e = ep - 1
+                body, s, t = _raw(seq, e), seq, seq * 1e-3
+            else:
+                ep, seq, sent = ep + 1, rng.randint(0, 5), []
+                continue
+        elif r < 0.86:  # sender-time faults: too soon, backwards, far ahead
+            s = seq
+            seq += 1
+            t = rng.choice(((s - 0.5) * 1e-3, (s - 3) * 1e-3, s * 1e-3 + 5.0, s * 1e-3))
+            body = _raw(s, ep, t)
+            ahead = t > s * 1e-3 + 1.0  # received when sent: time_future
+        else:
+            body, s, t = rng.choice(bad), -1, 0.0
+        if s >= 0:
+            sent.append((s, t))
+        if signed:
+            fault = rng.random()
+            s_ = seq if s < 0 else s  # a malformed body: signed as the next number
+            s_ = s_ if fault > 0.06 else s_ + 1  # auth_mismatch
+            over = _NONCE if fault > 0.1 or fault < 0.06 else b"x" * 16  # stale_nonce
+            body = _AUTH.sign(body, e, s_, over)
+            if 0.9 < fault < 0.95:  # a flipped bit: bad_tag
+                body = body[:-1] + bytes([body[-1] ^ 1])
+            elif fault >= 0.95:
+                body = body[:-TRAILER_BYTES] if rng.random() < 0.5 else b"\x80"  # unsigned
+        late = max(s, 0) * 1e-3 + 0.05 * rng.random()  # received up to 50 ms after sent
+        out.append((body, max(s, 0) * 1e-3 if ahead else late))
+    return out
+
+
+def _trace(signed: bool, seed: int, count: int) -> list[Any]:
+    """Every arrival's verdict (the packet, or the reason and message), then the counters."""
+    dec = Decoder(session="acc", expect_side="local", fields=("s", "q"), n=2,
+                  min_interval_s=0.95e-3, auth=_AUTH if signed else None,
+                  nonce=_NONCE if signed else None)
+    trace: list[Any] = []
+    for data, t_recv in _events(random.Random(seed), signed, count):
+        try:
+            p = dec.decode(data, t_recv)
+        except WireError as e:
+            trace.append([e.reason, str(e), dec.new_epoch])
+        else:
+            trace.append([p.seq, p.t_send_s, {k: v.tolist() for k, v in p.payload.items()},
+                          [str(v.dtype) for v in p.payload.values()], dec.new_epoch])
+    trace.append([dec.stats.as_dict(), dec.stats.uncounted, dict(dec.stats.last_message),
+                  dec.seq_summary()])
+    return trace
+
+
+def _digest(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
+
+
+#: the traces' digests as the decoder gave them before the receive path was made leaner (its
+#: verdicts are the protocol: a change that is meant to alter one re-pins them, and says so)
+MIXED_TRACES = {
+    (False, 1): "33aaac479dbcefcf50c990cba5a8b4a940d24ac02d44616f6742ec1502897ebc",
+    (False, 2): "c27270112658c24580132f71f4daa8b3701681ff949904ccb192c3e87c3082c3",
+    (True, 2): "7d8b4155ef7dfbdc91adfeb1aca6dd180e0c3ba4d75c9d2becddbfd6acf43092",
+    (True, 3): "f65c501047b090c9ed0b6b3feffc61de2c9f1a69a406c0c79c09b920c986a027",
+}
+
+
+@pytest.mark.parametrize(("signed", "seed"), sorted(MIXED_TRACES))
+def test_verdicts_and_counters_over_a_mixed_stream_are_pinned(signed: bool, seed: int) -> None:
+    """In order, duplicates, reordered, gaps, older than the window, old and new epochs,
+    sender-time faults, malformed, and (signed) bad tags, stale nonces and mismatches: each
+    arrival's verdict and message, and the counters after, are the pinned ones."""
+    trace = _trace(signed, seed, 3000)
+    reasons = {t[0] for t in trace[:-1] if isinstance(t[0], str)}
+    assert {"replay", "old_seq", "old_epoch", "too_fast", "time_backwards", "time_future",
+            "keys", "version", "fields", "dimension", "type", "non_finite"} <= reasons
+    assert trace[-1][0]["peer_restarts"] >= 2
+    if signed:
+        assert {"bad_tag", "unsigned", "stale_nonce", "auth_mismatch"} <= reasons
+    else:
+        assert "range" in reasons  # signed: the trailer's epoch is checked, auth_mismatch
+    assert _digest(trace) == MIXED_TRACES[(signed, seed)], trace[-1]  # the counters

@@ -177,6 +177,22 @@ def test_the_bytes_are_the_golden_ones() -> None:
     assert encode(pkt, "pair1", "local", 1_700_000_000_000_000_000).hex() == GOLDEN_PACKET
 
 
+def test_more_golden_bytes_payload_order_unicode_float32_and_small_ints() -> None:
+    """The payload in its own (unsorted) order, a non-ASCII session, −0.0, 3-vectors, a
+    float32 vector (sent as float64), epoch and seq in their shortest and a 64-bit form."""
+    pkt = Packet(0, -0.0, {"q": np.array([1.0, 2.5, -3.0]), "s_minus": np.array([7e300, -0.0, 0.1]),
+                           "dq": np.array([0.0, 0.0, 1.0])})
+    assert encode(pkt, "sessão-β", "remote", 5).hex() == (
+        "87a17602a3736573aa73657373c3a36f2dceb2a473696465a672656d6f7465a2657005a373657100a174cb"
+        "8000000000000000a17083a17193cb3ff0000000000000cb4004000000000000cbc008000000000000a773"
+        "5f6d696e757393cb7e64e7b4f70066e8cb8000000000000000cb3fb999999999999aa2647193cb00000000"
+        "00000000cb0000000000000000cb3ff0000000000000")
+    pkt = Packet(2**40, 12.0, {"r": np.arange(3, dtype=np.float32)})
+    assert encode(pkt, "x", "local", 0).hex() == (
+        "87a17602a3736573a178a473696465a56c6f63616ca2657000a3736571cf0000010000000000a174cb4028"
+        "000000000000a17081a17293cb0000000000000000cb3ff0000000000000cb4000000000000000")
+
+
 GOLDEN_PACKET = (
     "87a17602a3736573a57061697231a473696465a56c6f63616ca26570cf17979cfe362a0000a3736571cd012ca1"
     "74cb3ff4000000000000a17082a6735f706c757392cb3fe0000000000000cbbff0000000000000a17192cb4008"

@@ -62,6 +62,13 @@ def main() -> None:
 
     rows.append(("decode + stream checks", per_call_us(dec(bodies, None))))
     rows.append(("verify + decode + stream checks", per_call_us(dec(signed, auth))))
+    decode_one = dec(bodies, None)
+
+    def exchange(i: int) -> None:  # ``teleop bench rt``'s wire exchange: one in, one out a tick
+        decode_one(i)
+        encode(Packet(i, i * 1e-3, payload), "bench", "remote", 1)
+
+    rows.append(("decode + encode (the wire exchange's tick)", per_call_us(exchange)))
     bad = bytes(range(100))
 
     def reject(i: int) -> None:

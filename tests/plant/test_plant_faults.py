@@ -217,9 +217,10 @@ def test_the_plant_holds_when_its_site_dies(tmp_path: Path) -> None:
     assert all(st.status == "running" for _, st in after[:hold])
     assert delay >= HOLD_TIMEOUT_S - PERIOD_S - pace  # not before its timeout
     assert delay <= bound
-    # the plant's own clock: hold_ticks + 1 ticks after the last commanded one, at most
-    ticks = st_hold.seq - base[-1][1].seq
-    assert ticks <= round(HOLD_TIMEOUT_S / PERIOD_S) + 1 + round(pace / PERIOD_S) + 2, ticks
+    # (no bound on the plant's seq here: this process may receive the states in a burst after
+    # the kill — one fresh-clone run saw 290 seqs in 102 ms — so the arrival of the state
+    # before the kill does not say which tick the plant was at; the wall-clock bound above,
+    # read on the plant's own states, is the claim)
     # the hold's damping brings the arm to rest, and it holds from then on
     speed0 = float(np.abs(st_hold.dq).max())
     last = after[-1][1]

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import lru_cache
 from typing import Any
 
 import pytest
 
-from teleopnet import lockstep
+from teleopnet import lockstep, transport
 from teleopnet.scenario import load_scenario
 
 
@@ -30,3 +30,13 @@ def sim() -> Callable[..., Any]:
         return _run(controller, scenario, arm, duration)
 
     return run
+
+
+@pytest.fixture
+def zsession() -> Iterator[Any]:
+    """A Zenoh peer session listening on a free loopback port, closed after the test."""
+    zs = transport.open_session(transport.zenoh_config(listen=["tcp/127.0.0.1:0"]))
+    try:
+        yield zs
+    finally:
+        transport.close_quietly(zs)

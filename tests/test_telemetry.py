@@ -7,7 +7,6 @@ import json
 import math
 import threading
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -20,29 +19,7 @@ from teleopnet.rt_clock import RtClock
 from teleopnet.rt_site import build_site
 from teleopnet.telemetry import LoopTap, SiteTelemetry
 from teleopnet.wire import Decoder
-
-
-class FakeNs:
-    """A monotonic clock for RtClock that advances one period per call to sleep."""
-
-    def __init__(self) -> None:
-        self.ns = 10**12
-
-    def __call__(self) -> int:
-        return self.ns
-
-    def sleep(self, s: float) -> None:
-        self.ns += round(s * 1e9)
-
-
-@pytest.fixture
-def zsession() -> Iterator[Any]:
-    cfg = transport.zenoh_config(listen=["tcp/127.0.0.1:0"])
-    zs = transport.open_session(cfg)
-    try:
-        yield zs
-    finally:
-        transport.close_quietly(zs)
+from tests.fakes import FakeNs
 
 
 class Collector:

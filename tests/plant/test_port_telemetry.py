@@ -5,14 +5,13 @@ the in-process arm, shown by the dashboard and the station's status."""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pytest
 
-from teleopnet import lockstep, transport
+from teleopnet import lockstep
 from teleopnet.dash import Dashboard, plant_port_text, render
 from teleopnet.envelope import PROCESS_EPOCH
 from teleopnet.plant.core import PlantCore
@@ -24,27 +23,8 @@ from teleopnet.station.plots import status_html
 from teleopnet.telemetry import LoopTap, SiteTelemetry
 from teleopnet.telemetry_schema import ENCODER
 from teleopnet.wire import Decoder
+from tests.fakes import FakeNs
 from tests.integration.test_protocol_doc import check_object, constants
-
-
-class FakeNs:
-    def __init__(self) -> None:
-        self.ns = 10**12
-
-    def __call__(self) -> int:
-        return self.ns
-
-    def sleep(self, s: float) -> None:
-        self.ns += round(s * 1e9)
-
-
-@pytest.fixture
-def zsession() -> Iterator[Any]:
-    zs = transport.open_session(transport.zenoh_config(listen=["tcp/127.0.0.1:0"]))
-    try:
-        yield zs
-    finally:
-        transport.close_quietly(zs)
 
 
 def _telemetry(zs: Any, external: bool, tdpa: bool = True) -> dict[str, Any]:

@@ -3,7 +3,6 @@ tick: handed off by reference on the loop, converted in the telemetry thread."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -15,26 +14,7 @@ from teleopnet.rt_clock import RtClock
 from teleopnet.rt_site import build_site
 from teleopnet.telemetry import LoopTap, SiteTelemetry
 from teleopnet.wire import Decoder
-
-
-class FakeNs:
-    def __init__(self) -> None:
-        self.ns = 10**12
-
-    def __call__(self) -> int:
-        return self.ns
-
-    def sleep(self, s: float) -> None:
-        self.ns += round(s * 1e9)
-
-
-@pytest.fixture
-def zsession() -> Iterator[Any]:
-    zs = transport.open_session(transport.zenoh_config(listen=["tcp/127.0.0.1:0"]))
-    try:
-        yield zs
-    finally:
-        transport.close_quietly(zs)
+from tests.fakes import FakeNs
 
 
 @pytest.mark.parametrize(("side", "scenario"), [("local", "push-release"),

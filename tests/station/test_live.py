@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -20,13 +19,6 @@ from teleopnet.station.scene import Scene
 SESSION = "live-test"
 
 
-@pytest.fixture
-def zs() -> Iterator[Any]:
-    s = transport.open_session(transport.zenoh_config(listen=["tcp/127.0.0.1:0"]))
-    try:
-        yield s
-    finally:
-        transport.close_quietly(s)
 
 
 def _tel(side: str, q: list[float], tau_ext: list[float]) -> bytes:
@@ -40,15 +32,15 @@ def _tel(side: str, q: list[float], tau_ext: list[float]) -> bytes:
         "gain_conditions": {"(10)": True}, "alerts": []}).encode()
 
 
-def test_one_update_draws_what_the_session_says(zs: Any, server: Any,
+def test_one_update_draws_what_the_session_says(zsession: Any, server: Any,
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(server, "get_clients", lambda: {1: object()})  # a page is open
     scene = Scene(server, "planar2", "planar2", None)
-    feed = LiveFeed(zs, SESSION)
+    feed = LiveFeed(zsession, SESSION)
     st = LiveStation(server, scene, feed, Dashboard(SESSION), hz=50)
-    pubs = {s: zs.declare_publisher(transport.telemetry_key(SESSION, s))
+    pubs = {s: zsession.declare_publisher(transport.telemetry_key(SESSION, s))
             for s in ("local", "remote")}
-    fbp = zs.declare_publisher(transport.feedback_key(SESSION))
+    fbp = zsession.declare_publisher(transport.feedback_key(SESSION))
     try:
         q_l, q_r = [0.5, -0.2], [0.45, -0.1]
         fb = Feedback(mode="joint", engaged=True, stale=False, tau_h=(1.0, 0.5),
@@ -77,10 +69,10 @@ def test_one_update_draws_what_the_session_says(zs: Any, server: Any,
         feed.close()
 
 
-def test_malformed_feedback_is_counted_never_drawn(zs: Any, server: Any) -> None:
+def test_malformed_feedback_is_counted_never_drawn(zsession: Any, server: Any) -> None:
     scene = Scene(server, "planar2", "planar2", None)
-    feed = LiveFeed(zs, SESSION)
-    fbp = zs.declare_publisher(transport.feedback_key(SESSION))
+    feed = LiveFeed(zsession, SESSION)
+    fbp = zsession.declare_publisher(transport.feedback_key(SESSION))
     try:
         end = time.monotonic() + 10
         while feed.feedback_rejected == 0 and time.monotonic() < end:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -20,13 +19,6 @@ from teleopnet.station.scene import Scene
 SESSION = "live-plant-test"
 
 
-@pytest.fixture
-def zs() -> Iterator[Any]:
-    s = transport.open_session(transport.zenoh_config(listen=["tcp/127.0.0.1:0"]))
-    try:
-        yield s
-    finally:
-        transport.close_quietly(s)
 
 
 def _tel(side: str, tau_ext: list[float], plant: dict[str, Any] | None) -> bytes:
@@ -45,16 +37,16 @@ PLANT = {"mode": "effort", "tdpa": True, "status": "running", "E_port_J": 0.125,
          "stale_ticks": 0}
 
 
-def test_the_station_shows_the_plant_port_and_its_contact(zs: Any, server: Any,
+def test_the_station_shows_the_plant_port_and_its_contact(zsession: Any, server: Any,
                                                           monkeypatch: pytest.MonkeyPatch
                                                           ) -> None:
     monkeypatch.setattr(server, "get_clients", lambda: {1: object()})  # a page is open
     scene = Scene(server, "planar2", "planar2", None)
-    feed = LiveFeed(zs, SESSION)
+    feed = LiveFeed(zsession, SESSION)
     st = LiveStation(server, scene, feed, Dashboard(SESSION), hz=50)
-    pubs = {s: zs.declare_publisher(transport.telemetry_key(SESSION, s))
+    pubs = {s: zsession.declare_publisher(transport.telemetry_key(SESSION, s))
             for s in ("local", "remote")}
-    fbp = zs.declare_publisher(transport.feedback_key(SESSION))
+    fbp = zsession.declare_publisher(transport.feedback_key(SESSION))
     try:
         fb = Feedback(mode="joint", engaged=True, stale=False, tau_h=(1.0, 0.5),
                       force=(3.0, 0.0, 0.0), q=(0.4, 0.3), dq=(0.0, 0.0), x=(0.0, 0.0, 0.0),

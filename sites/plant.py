@@ -42,8 +42,9 @@ from typing import Any
 
 import numpy as np
 
-from teleopnet.argtypes import OneLineParser, nonneg_float, positive_float, rate_hz, run_seconds
+from teleopnet.argtypes import OneLineParser, rate_hz, run_seconds
 from teleopnet.errors import TeleopError
+from teleopnet.plant.flags import add_plant_process_arguments
 from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary, run_main
 
 PROG = "teleop-plant"
@@ -63,16 +64,7 @@ def build_parser() -> OneLineParser:
                                  "scenario's)")
     p.add_argument("--rate-hz", type=rate_hz, help="plant rate (default: the scenario's)")
     add_zenoh_arguments(p)
-    p.add_argument("--key-file", metavar="FILE",
-                   help="pre-shared key: sign the states, refuse unsigned or forged commands "
-                        "(the sites' file)")
-    p.add_argument("--gravity-compensated", action="store_true",
-                   help="the plant compensates gravity itself (commands exclude g(q))")
-    p.add_argument("--hold-timeout-s", type=positive_float, default=0.05, metavar="S",
-                   help="hold (damp to rest) when no command arrived for S seconds "
-                        "(default: 0.05)")
-    p.add_argument("--hold-damping", type=nonneg_float, default=2.0, metavar="B",
-                   help="damping of the hold, N·m·s/rad (default: 2)")
+    add_plant_process_arguments(p)
     p.add_argument("--duration", type=run_seconds, metavar="S",
                    help="run this many seconds, then exit (default: until SIGINT/SIGTERM)")
     p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary there")

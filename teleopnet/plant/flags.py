@@ -6,7 +6,8 @@ import argparse
 
 from teleopnet.argtypes import nonneg_float, positive_float
 
-__all__ = ["PLANTS", "VIA_PROXY", "add_plant_arguments", "link_keys"]
+__all__ = ["PLANTS", "VIA_PROXY", "add_plant_arguments", "add_plant_process_arguments",
+           "link_keys"]
 
 PLANTS = ("internal", "external")
 #: the key suffix of the site's end of a plant link that runs through teleop-netem
@@ -49,3 +50,19 @@ def add_plant_arguments(p: argparse.ArgumentParser) -> None:
                    help="effort mode: run the TDPA passivity observer and controller on the "
                         "site-plant port (the damping that keeps the delayed link passive; "
                         "its energy and dissipation are in the telemetry's plant object)")
+
+
+def add_plant_process_arguments(p: argparse.ArgumentParser) -> None:
+    """The flags of a process that *is* a plant (``teleop-plant``, ``teleop-ros2 plant``):
+    --gravity-compensated, --hold-timeout-s, --hold-damping, --key-file."""
+    p.add_argument("--gravity-compensated", action="store_true",
+                   help="the plant adds g(q) itself (a Franka does, MuJoCo alone does not): "
+                        "the site leaves g out of its commands")
+    p.add_argument("--hold-timeout-s", type=positive_float, default=0.05, metavar="S",
+                   help="hold (damp to rest) when no command arrived for S seconds "
+                        "(default: 0.05)")
+    p.add_argument("--hold-damping", type=nonneg_float, default=2.0, metavar="B",
+                   help="damping of the hold, N·m·s/rad (default: 2)")
+    p.add_argument("--key-file", metavar="FILE",
+                   help="pre-shared key: sign the states, refuse unsigned or forged commands "
+                        "(the sites' file)")

@@ -58,10 +58,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import zenoh
 
-from teleopnet.argtypes import OneLineParser, nonneg_float, positive_float, rate_hz, run_seconds
+from teleopnet.argtypes import OneLineParser, rate_hz, run_seconds
 from teleopnet.auth import NO_NONCE, new_nonce
 from teleopnet.errors import ConfigError, WireError
 from teleopnet.plant.command import command_torque
+from teleopnet.plant.flags import add_plant_process_arguments
 from teleopnet.plant.messages import (
     PlantCommandMessage,
     PlantDecoder,
@@ -115,15 +116,7 @@ def build_parser() -> OneLineParser:
                         f"{DEFAULT_CONTROLLER})")
     p.add_argument("--command-joints", metavar="J1,J2,...", help="the controller's joint "
                    "order (its 'joints' parameter; default the URDF's order)")
-    p.add_argument("--gravity-compensated", action="store_true",
-                   help="the robot adds g(q) itself (the site leaves it out of its commands)")
-    p.add_argument("--hold-timeout-s", type=positive_float, default=0.05, metavar="S",
-                   help="hold (damp to rest) when no command arrived for S seconds "
-                        "(default 0.05)")
-    p.add_argument("--hold-damping", type=nonneg_float, default=2.0, metavar="B",
-                   help="damping of the hold, N·m·s/rad (default 2)")
-    p.add_argument("--key-file", metavar="FILE", help="the site's key: sign the states, "
-                   "refuse unsigned or forged commands")
+    add_plant_process_arguments(p)
     p.add_argument("--duration", type=run_seconds, default=None, metavar="S",
                    help="stop after S seconds (default: run until Ctrl-C)")
     p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary here")

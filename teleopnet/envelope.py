@@ -39,10 +39,13 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING, Any, Final
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Final, TypeVar
 
 from teleopnet.auth import NO_NONCE, TRAILER_BYTES
 from teleopnet.errors import WireError
+
+T = TypeVar("T")
 
 if TYPE_CHECKING:
     from teleopnet.auth import Authenticator
@@ -108,6 +111,23 @@ class WireStats:
         self.rejected_by_reason[err.reason] = self.rejected_by_reason.get(err.reason, 0) + 1
         self.last_message[err.reason] = str(err)
         return first
+
+    def decode(self, decode: Callable[[Any], T], data: Any, error: type[WireError]) -> T:
+        """``decode(data)``, counted: accepted, or refused by its reason; anything else raised
+        inside (a bug) becomes ``error("not_msgpack")`` — defence in depth: a receiving loop
+        sees only ``error`` and never stops. (``teleopnet.wire.Decoder`` keeps its own copy:
+        it also keeps the sequence accounting's ``uncounted``.)"""
+        try:
+            m = decode(data)
+        except error as e:
+            self.count(e)
+            raise
+        except Exception as e:
+            err = error("not_msgpack", f"undecodable message ({type(e).__name__})")
+            self.count(err)
+            raise err from None
+        self.accepted += 1
+        return m
 
     def as_dict(self) -> dict[str, Any]:
         return {"accepted": self.accepted, "rejected": self.rejected,

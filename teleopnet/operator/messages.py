@@ -295,18 +295,7 @@ class SetpointDecoder:
     def decode(self, data: Any) -> Setpoint:
         """Validate and count; :class:`OperatorMessageError` on any problem (nothing else)."""
         self.new_epoch = False
-        try:
-            sp = self._decode(data)
-        except OperatorMessageError as e:
-            self.stats.count(e)
-            raise
-        except Exception as e:  # defence in depth: a bug must not stop the loop
-            err = OperatorMessageError("not_msgpack", f"undecodable message "
-                                                      f"({type(e).__name__})")
-            self.stats.count(err)
-            raise err from None
-        self.stats.accepted += 1
-        return sp
+        return self.stats.decode(self._decode, data, OperatorMessageError)
 
     def _decode(self, data: Any) -> Setpoint:
         b = _check_size(data)

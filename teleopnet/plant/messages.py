@@ -322,17 +322,7 @@ class PlantDecoder:
         """The validated message (a ``schema`` Struct); :class:`PlantMessageError` on any
         problem, counted by reason (nothing else leaves it)."""
         self.new_epoch = False
-        try:
-            m = self._decode(data)
-        except PlantMessageError as e:
-            self.stats.count(e)
-            raise
-        except Exception as e:  # defence in depth: a bug must not stop a loop
-            err = PlantMessageError("not_msgpack", f"undecodable message ({type(e).__name__})")
-            self.stats.count(err)
-            raise err from None
-        self.stats.accepted += 1
-        return m
+        return self.stats.decode(self._decode, data, PlantMessageError)
 
     def _decode(self, data: Any) -> Any:
         envelope.check_size(data, MAX_PLANT_BYTES, "message", PlantMessageError)

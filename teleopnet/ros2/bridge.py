@@ -77,14 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
                       "joint states, felt force, status, set-points from ROS 2. 'teleop-ros2 "
                       "plant --help': a ros2_control robot as a site's external plant.")
     add_zenoh_arguments(p)
-    p.add_argument("--router", default=DEFAULT_ROUTER, metavar="ENDPOINT",
-                   help=f"the ROS 2 Zenoh router to connect to (default {DEFAULT_ROUTER}: "
-                        "rmw_zenohd's); 'none' for no router")
-    p.add_argument("--namespace", default="/teleop", help="ROS namespace of the topics "
-                   "(default /teleop)")
-    p.add_argument("--node-name", default="teleop_bridge", help="ROS node name")
-    p.add_argument("--domain-id", default=None, help="ROS domain id (default: ROS_DOMAIN_ID, "
-                   "else 0)")
+    add_graph_arguments(p, "/teleop", "teleop_bridge")
     p.add_argument("--scenario", default="operate", help="the sites' scenario: the arms' "
                    "joint names (default operate)")
     p.add_argument("--arm", help="the arm of both sites instead (planar2, sample6, a .urdf)")
@@ -300,6 +293,19 @@ def _newest(sub: Any) -> Any:
         last = s
         s = sub.try_recv()
     return last
+
+
+def add_graph_arguments(p: argparse.ArgumentParser, namespace: str, node_name: str) -> None:
+    """The flags that place a bridge in a ROS 2 graph: --router (read by :func:`config_of`),
+    --namespace, --node-name, --domain-id (``names.domain_id``)."""
+    p.add_argument("--router", default=DEFAULT_ROUTER, metavar="ENDPOINT",
+                   help=f"the ROS 2 Zenoh router to connect to (default {DEFAULT_ROUTER}: "
+                        "rmw_zenohd's); 'none' for no router")
+    p.add_argument("--namespace", default=namespace, help="ROS namespace of the topics "
+                   f"(default {namespace})")
+    p.add_argument("--node-name", default=node_name, help=f"ROS node name (default {node_name})")
+    p.add_argument("--domain-id", default=None, help="ROS domain id (default: ROS_DOMAIN_ID, "
+                   "else 0)")
 
 
 def config_of(args: argparse.Namespace) -> Any:

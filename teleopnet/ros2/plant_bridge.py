@@ -89,14 +89,13 @@ START_ERRORS = ("missing_joint", "unknown_joint", "dimension")
 
 
 def build_parser() -> OneLineParser:
-    from teleopnet.ros2.bridge import DEFAULT_ROUTER
+    from teleopnet.ros2.bridge import add_graph_arguments
 
     p = OneLineParser(prog=PROG, description=(
         "A ros2_control robot as a site's external plant: /joint_states in, plant states out; "
         "plant commands in, Float64MultiArray efforts on /<controller>/commands out."))
     add_zenoh_arguments(p)
-    p.add_argument("--router", default=DEFAULT_ROUTER, metavar="ENDPOINT",
-                   help=f"the ROS 2 Zenoh router (default {DEFAULT_ROUTER}); 'none' for none")
+    add_graph_arguments(p, "/", "teleop_plant_bridge")
     p.add_argument("--side", choices=("local", "remote"), default="remote",
                    help="whose arm the robot is (default remote)")
     p.add_argument("--scenario", default="push-release", help="the site's scenario: the arm "
@@ -104,11 +103,6 @@ def build_parser() -> OneLineParser:
     p.add_argument("--arm", help="the site's arm instead (planar2, sample6, a .urdf)")
     p.add_argument("--rate-hz", type=rate_hz, help="the robot's joint_states rate, which must "
                    "be the site's (default the scenario's)")
-    p.add_argument("--namespace", default="/", help="ROS namespace of the robot's topics "
-                   "(default /)")
-    p.add_argument("--node-name", default="teleop_plant_bridge", help="ROS node name")
-    p.add_argument("--domain-id", default=None, help="ROS domain id (default: ROS_DOMAIN_ID, "
-                   "else 0)")
     p.add_argument("--joint-states", default="joint_states", metavar="TOPIC",
                    help="the robot's JointState topic (default joint_states)")
     p.add_argument("--controller", default=DEFAULT_CONTROLLER, metavar="NAME",

@@ -100,7 +100,10 @@ def test_dashboard_shows_both_sites_updates_and_marks_peer_lost(procs: Any,
     tm = tmux_dash(["--session", session, "--connect", ep, "--lost-after", "1.0"])
 
     def both_running(s: str) -> bool:
-        return s.count("state running") == 2 and _t_of(s, 1) is not None
+        # and the energy panel past "needs both sites' telemetry": on a busy machine a frame
+        # can show both sites running while one's telemetry is not yet in the energy window
+        return (s.count("state running") == 2 and _t_of(s, 1) is not None
+                and "needs both sites' telemetry" not in s)
 
     s1 = tm.wait_for(both_running)
     lines = s1.splitlines()

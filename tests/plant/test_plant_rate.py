@@ -51,7 +51,11 @@ def test_a_500_hz_plant_drives_a_1_khz_site(tmp_path: Path) -> None:
     assert st["rate_ratio"] == 2
     assert st["states_accepted"] > 0.9 * 500 * RUN_S
     assert r["ticks"] > 1.8 * st["states_accepted"]  # the site's own 1 kHz grid
-    assert st["held_ticks"] > 0.9 * st["states_accepted"]
+    # every tick runs on a fresh state, on its hold (one tick after each fresh one at ratio 2)
+    # or on the watchdog: ticks = 2 × held + stale, exactly (±1: the run may end on a fresh
+    # tick). Not held ≈ states accepted: on a busy machine two states can arrive between
+    # ticks, and the newer one is used
+    assert abs(r["ticks"] - 2 * st["held_ticks"] - st["stale_ticks"]) <= 1, (r["ticks"], st)
     assert p["commands_rejected"] == 0 and p["commands_accepted"] > 1000, p
     with hub.lock:
         tel = [m for m in hub.telemetry if m.get("side") == "remote"

@@ -49,6 +49,10 @@ HOLD_TIMEOUT_S = 0.1  # the plant's hold timeout (test 2)
 PERIOD_S = 0.001  # push-release's rate: the plant's and the sites' period
 READY_WAIT_S = 30.0
 TRACK_S = 3.0  # the window after the resume in which the remote must track the local again
+#: the remote's plant mode: the passive one (docs/plant.md), whose spring-damper closed at the
+#: plant keeps the arm damped however late the site's commands come on a busy machine (effort
+#: without TDPA puts the law's own damping a round trip late, and oscillates under load)
+IMPEDANCE = ("--plant-mode", "impedance", "--plant-stiffness", "20", "--plant-damping", "2")
 
 
 def _remote_telemetry(hub: Hub) -> list[dict[str, Any]]:
@@ -73,7 +77,7 @@ def _start_sites(procs: Procs, session: str, hub: Hub, key: str, *plant_flags: s
         session, hub, "--side", "remote", "--key-file", key, *plant_flags))
     procs.start("remote", "sites.remote", site_args(
         session, hub, "--direct", "--plant", "external", "--plant-timeout-s",
-        str(PLANT_TIMEOUT_S), "--key-file", key))
+        str(PLANT_TIMEOUT_S), "--key-file", key, *IMPEDANCE))
     procs.start("local", "sites.local", site_args(
         session, hub, "--direct", "--key-file", key, "--wait-peer", "15"))
     return plant
@@ -130,7 +134,8 @@ def test_a_restarted_plant_is_accepted_and_the_arm_tracks_again(tmp_path: Path) 
     assert remote["plant"]["plant_restarts"] >= 1
     assert remote["plant"]["states_rejected"] == 0
     assert remote["authenticated"] is True
-    assert remote["safety"]["state"] == "running"
+    # (its summary's safety state is the one it exited in: the plant, stopped first, may have
+    # put it in its watchdog's hold before its own stop came; the telemetry above is the check)
     new_plant = summary_of(procs.procs[3])
     by = new_plant["commands_rejected_by_reason"]
     print(f"new plant: {new_plant['commands_accepted']} commands accepted, refused {by}")

@@ -1,11 +1,11 @@
-"""The plant boundary over ROS 2, with real processes over real Zenoh on loopback: a
-ros2_control-like robot made with zenoh-ros2-sdk (``_robot.py``: the MuJoCo arm stepped at its
-rate, ``/joint_states`` with the joints named in reverse order, an effort
-ForwardCommandController on ``/effort_controller/commands``) behind a Zenoh router, the plant
-bridge (``teleop-ros2 plant``), and ``teleop-remote --plant external`` with ``teleop-local``,
-unsigned and signed with one key. The remote runs on the robot's states (its summary's plant
-counts), the robot moves under the remote's commands, and when the robot is killed (SIGKILL)
-the remote enters the safe hold on its plant watchdog."""
+"""The plant boundary over ROS 2, with real processes over real Zenoh on loopback: a ros2_control-
+like robot made with zenoh-ros2-sdk (``_robot.py``: the MuJoCo arm stepped at its rate,
+``/joint_states`` with the joints named in reverse order, an effort ForwardCommandController on
+``/effort_controller/commands``) behind a Zenoh router, the plant bridge (``teleop-ros2
+plant``), and ``teleop-remote --plant external`` with ``teleop-local``, unsigned and signed with
+one key. The remote runs on the robot's states (its summary's plant counts) in impedance mode
+(the bridge closes the spring-damper), the robot moves under the remote's commands, and when the
+robot is killed (SIGKILL) the remote enters the safe hold on its plant watchdog."""
 
 from __future__ import annotations
 
@@ -36,6 +36,11 @@ RATE_HZ = "250"  # the robot's, the bridge's and both sites' (a plant runs at it
 PLANT_TIMEOUT_S = 0.1
 RUN_S = 4.0  # push 2 s, release, settle
 HERE = Path(__file__).resolve().parent
+#: the remote's plant mode: impedance, the passive one (docs/plant.md). The bridge closes the
+#: spring-damper on each joint state, so the arm stays damped however late the site's commands
+#: come on a busy machine; effort without TDPA puts the law's own damping a round trip late and
+#: was seen to oscillate under load (E_port -70 J over the run)
+IMPEDANCE = ("--plant-mode", "impedance", "--plant-stiffness", "20", "--plant-damping", "2")
 
 
 def _remote_telemetry(hub: Hub) -> list[dict]:
@@ -70,7 +75,8 @@ def test_remote_site_runs_on_a_ros2_robot_and_holds_when_it_dies(tmp_path: Path,
         bridge = start("bridge", ["-m", "teleopnet.ros2.bridge", "plant", *site,
                                   "--router", ros, "--side", "remote"])
         remote = start("remote", ["-m", "sites.remote", *site, "--direct", "--plant",
-                                  "external", "--plant-timeout-s", str(PLANT_TIMEOUT_S)])
+                                  "external", "--plant-timeout-s", str(PLANT_TIMEOUT_S),
+                                  *IMPEDANCE])
         start("local", ["-m", "sites.local", *site, "--direct", "--wait-peer", "20"])
         for p in procs:
             p.wait_ready()
@@ -117,6 +123,7 @@ def test_remote_site_runs_on_a_ros2_robot_and_holds_when_it_dies(tmp_path: Path,
     n_run = RUN_S * float(RATE_HZ)
     assert rem["plant"]["states_accepted"] > 0.8 * n_run  # the site ticked on the robot
     assert rem["plant"]["states_rejected"] == 0
+    assert rem["plant"]["mode"] == "impedance"
     assert rem["plant"]["stale_ticks"] > 0  # and on its watchdog once the robot was gone
     assert rem["safety"]["state"] == "safe-hold"
     assert rem["authenticated"] is signed and br["authenticated"] is signed

@@ -49,7 +49,9 @@ def add_plant_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant-tdpa", action="store_true",
                    help="effort mode: run the TDPA passivity observer and controller on the "
                         "site-plant port (the damping that keeps the delayed link passive; "
-                        "its energy and dissipation are in the telemetry's plant object)")
+                        "its energy and dissipation are in the telemetry's plant object); "
+                        "passive, but the arms drift: for a robot use --plant-mode impedance "
+                        "(docs/plant.md)")
 
 
 def add_plant_process_arguments(p: argparse.ArgumentParser) -> None:

@@ -268,7 +268,10 @@ class _SiteRun:
     rec: Recorder  # the decimated log (--log)
     logging: bool
     log_every: int
-    n_ticks: int | None  # --duration in ticks
+    n_ticks: int | None  # --duration in ticks (the site's own clock: one tick per period)
+    #: --duration in the site's time, s, with an external plant: its ticks follow the plant's
+    #: states (one per newest state), so a link that bunches them makes fewer ticks than periods
+    end_s: float | None
     record_path: Path | None
     timer_slack: bool
     busy: Any  # teleopnet.rt_clock.Histogram, per tick: wake → packet published (µs)
@@ -383,10 +386,13 @@ def _build(side: str, args: argparse.Namespace) -> _SiteRun:
         clock = external_site(site, session_name, side, auth, args, nonce)
     cfg = transport.zenoh_config(args.listen, args.connect, args.zenoh_config)
     n_ticks = round(args.duration * sc.rate_hz) if args.duration else None
+    end_s = None
+    if args.plant == "external" and args.duration:
+        n_ticks, end_s = None, args.duration - 0.5 * dt  # the tick at t covers [t, t + dt)
     dec = Decoder(session=session_name, expect_side=peer, fields=site.receives, n=site.n,
                   auth=auth, nonce=nonce, min_interval_s=0.95 * dt)
     logging = args.log is not None
-    prealloc = min(n_ticks or 60 * round(sc.rate_hz), 600 * round(sc.rate_hz))  # it grows
+    prealloc = min(round((args.duration or 60) * sc.rate_hz), 600 * round(sc.rate_hz))  # grows
     rec = Recorder(site.n, (prealloc // args.log_every) + 2 if logging else 16)
     timer_slack = set_timer_slack(1)
     record_path = None
@@ -395,7 +401,8 @@ def _build(side: str, args: argparse.Namespace) -> _SiteRun:
 
         record_path = check_record_path(args.record)
     return _SiteRun(prog, side, peer, session_name, auth, nonce, sc, law, site, clock, cfg, dec,
-                    rec, logging, args.log_every, n_ticks, record_path, timer_slack, Histogram())
+                    rec, logging, args.log_every, n_ticks, end_s, record_path, timer_slack,
+                    Histogram())
 
 
 def _declare(r: _SiteRun, args: argparse.Namespace, ents: _Entities, stop: StopFlag) -> None:
@@ -582,7 +589,7 @@ def _loop(r: _SiteRun, ents: _Entities, stop: StopFlag) -> _LoopEnd:
     """The 1 kHz loop (module doc, steps 1–4) until a stop, the duration, a fault or a
     displacement. Keep it lean: every name the tick uses is a local bound here, once."""
     prog, site, clock, dec, rec = r.prog, r.site, r.clock, r.dec, r.rec
-    logging, n_ticks, every = r.logging, r.n_ticks, r.log_every
+    logging, n_ticks, end_s, every = r.logging, r.n_ticks, r.end_s, r.log_every
     tick, send, after_tick, op_poll, op_after, peer_gone, side_guard = _tick_hooks(r, ents)
     sent = k = 0
     fault: str | None = None
@@ -636,6 +643,8 @@ def _loop(r: _SiteRun, ents: _Entities, stop: StopFlag) -> _LoopEnd:
                 break
             if n_ticks is not None and k >= n_ticks:
                 break
+            if end_s is not None and t >= end_s:
+                break
     except TeleopError as e:
         fault = str(e)
     return _LoopEnd(sent, fault, displaced)
@@ -659,7 +668,9 @@ def _summary(r: _SiteRun, args: argparse.Namespace, ents: _Entities, stop: StopF
         "cpu_percent": cpu,
         **clock.summary(),
         **{f"tick_busy_{k}": v for k, v in r.busy.summary().items()},
-        "sim_s": clock.ticks * dt,
+        # the arm's time: the ticks run (a stall freezes the in-process arm, RtClock), or with
+        # an external plant, which moves on its own, the grid points run or passed
+        "sim_s": (clock.ticks + (clock.skipped_ticks if args.plant == "external" else 0)) * dt,
         "sent": end.sent,
         "seq_next": site.seq,  # the packets sent were numbered 0 .. seq_next − 1 (one per tick run)
         "received": dec.stats.accepted,

@@ -197,6 +197,8 @@ class PlantClock:
                 self.seen = True
                 self.ratio = rate_ratio(state.dt, P / 1e9) or 1
         t_ns = max(self._t_ns + P, (now - self.t0_ns) // P * P)
+        if self.ticks:  # grid points passed without a tick (states bunched, or none came)
+            self.skipped_ticks += (t_ns - self._t_ns) // P - 1
         self._t_ns = t_ns
         self.deadline_ns = self.t0_ns + t_ns
         late = now - self.deadline_ns

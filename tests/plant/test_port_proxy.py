@@ -39,13 +39,19 @@ def _port(tmp: Path, tag: str, *remote_flags: str) -> dict[str, Any]:
     (tmp / tag).mkdir()
     try:
         common = ["--scenario", "push-release"]
-        procs.start("proxy", "netem.proxy", site_args(session, hub, *common, *PLANT_LINK))
-        procs.start("plant", "sites.plant", site_args(session, hub, *common, "--side", "remote"))
+        # all four start at once (each waits for what it needs: the remote for the plant's
+        # first state, the local for its peer), then each is waited for: the imports overlap
+        procs.start("proxy", "netem.proxy", site_args(session, hub, *common, *PLANT_LINK),
+                    wait=False)
+        procs.start("plant", "sites.plant", site_args(session, hub, *common, "--side", "remote"),
+                    wait=False)
         remote = procs.start("remote", "sites.remote", site_args(
             session, hub, *common, "--plant", "external", "--plant-via-proxy", *remote_flags,
-            "--duration", str(RUN_S)))
+            "--duration", str(RUN_S)), wait=False)
         procs.start("local", "sites.local", site_args(
-            session, hub, *common, "--duration", str(RUN_S), "--wait-peer", "15"))
+            session, hub, *common, "--duration", str(RUN_S), "--wait-peer", "15"), wait=False)
+        for p in procs.procs:
+            p.wait_ready()
         t_end = time.monotonic() + 60
         while remote.popen.poll() is None and time.monotonic() < t_end:
             time.sleep(0.1)
@@ -54,8 +60,16 @@ def _port(tmp: Path, tag: str, *remote_flags: str) -> dict[str, Any]:
         left = procs.leftovers()
         hub.close()
     assert not left, f"process groups left running after stop: {left}"
-    plant = summary_of(remote)["plant"]
+    summary = summary_of(remote)
+    plant = summary["plant"]
     assert plant["states_accepted"] > 1000, plant  # the link carried the plant's states
+    # --duration is the site's time: the jittery link bunches the states, so the remote ticks
+    # on fewer grid points than it has periods (the others counted as skipped), not longer;
+    # its last tick is the first at or past the end, a bunch (≤ 20 ms, the jitter's) after it
+    grid, bunch = round(RUN_S * 1000), 20
+    passed = summary["ticks"] + summary["skipped_ticks"]
+    assert summary["ticks"] < grid <= passed <= grid + bunch, (summary["ticks"], passed)
+    assert summary["wall_s"] < RUN_S + 1.0, summary["wall_s"]
     return plant
 
 

@@ -24,12 +24,13 @@ import struct
 
 from teleopnet.errors import ConfigError, WireError
 
-__all__ = ["ATTACHMENT_BYTES", "GID_BYTES", "AttachmentError", "decode_attachment",
-           "encode_attachment", "gid_of"]
+__all__ = ["ATTACHMENT", "ATTACHMENT_BYTES", "GID_BYTES", "AttachmentError",
+           "decode_attachment", "encode_attachment", "gid_of"]
 
 GID_BYTES = 16
 ATTACHMENT_BYTES = 8 + 8 + 1 + GID_BYTES
-_FMT = struct.Struct(f"<qqB{GID_BYTES}s")
+#: the attachment's packing: sequence number, source ns, the GID's length, the GID
+ATTACHMENT = struct.Struct(f"<qqB{GID_BYTES}s")
 
 
 class AttachmentError(WireError):
@@ -51,7 +52,7 @@ def encode_attachment(seq: int, source_ns: int, gid: bytes) -> bytes:
     """The 33 bytes of one sample's attachment."""
     if len(gid) != GID_BYTES:
         raise ValueError(f"a GID has {GID_BYTES} bytes, not {len(gid)}")
-    return _FMT.pack(seq, source_ns, GID_BYTES, gid)
+    return ATTACHMENT.pack(seq, source_ns, GID_BYTES, gid)
 
 
 def decode_attachment(data: bytes | None) -> tuple[int, int, bytes]:
@@ -61,5 +62,5 @@ def decode_attachment(data: bytes | None) -> tuple[int, int, bytes]:
     if len(data) != ATTACHMENT_BYTES or data[16] != GID_BYTES:
         raise AttachmentError("bad_attachment", f"attachment of {len(data)} bytes, expected "
                                                 f"{ATTACHMENT_BYTES} with a {GID_BYTES}-byte GID")
-    seq, ns, _, gid = _FMT.unpack(data)
+    seq, ns, _, gid = ATTACHMENT.unpack(data)
     return seq, ns, gid

@@ -29,9 +29,12 @@ Status: at ``--status-hz`` (default 2) one DiagnosticArray with one DiagnosticSt
 from its newest telemetry: running/waiting/safe-hold, the law, the delay estimate, the energy
 terms (``teleopnet.ros2.status``).
 
-Set-points: the newest accepted ROS 2 message of each poll (``--poll-hz``) becomes one operator
-set-point (``teleopnet.operator.messages``, engaged, signed with ``--key-file``); a rejected one
-is counted by reason (``teleopnet.ros2.inbound``) and never forwarded. A ROS 2 driver lets go by
+The loop drains what arrived at ``--poll-hz`` from ring channels (``try_recv``): no Python
+runs in Zenoh's threads, where a callback per sample would cost more than the polls.
+
+Set-points: the newest accepted ROS 2 message of each poll becomes one operator set-point
+(``teleopnet.operator.messages``, engaged, signed with ``--key-file``); a rejected one is
+counted by reason (``teleopnet.ros2.inbound``) and never forwarded. A ROS 2 driver lets go by
 stopping: the local site's stale bound (0.2 s) releases the hand. On exit the bridge sends one
 let-go set-point.
 
@@ -45,10 +48,12 @@ import argparse
 import json
 import math
 import resource
+import struct
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, cast
 
 import msgspec
@@ -119,7 +124,7 @@ class Counts:
     put_errors: int = 0
 
 
-class ArmTelemetry(msgspec.Struct):
+class ArmTelemetry(msgspec.Struct, gc=False):
     """The fields of a site telemetry sample a JointState needs (``docs/protocol.md``, Site
     telemetry; the others are skipped unread). A joint value the site could not give is
     ``null`` (its JSON rule for a float that is not finite): NaN in the JointState."""
@@ -138,6 +143,13 @@ def _joint_values(v: list[float | None]) -> list[float]:
     return [math.nan if x is None else x for x in v] if None in v else cast("list[float]", v)
 
 
+@lru_cache(maxsize=16)
+def _writer(joints: tuple[str, ...]) -> cdr.JointStateWriter:
+    """The JointState writer of an arm's joints (no frame; q, dq, tau each one per joint)."""
+    n = len(joints)
+    return cdr.joint_state_writer("", joints, (n, n, n))
+
+
 def joint_state_of_telemetry(data: bytes, joints: Sequence[str]) -> tuple[ArmTelemetry, bytes]:
     """(the arm's fields, the JointState CDR) of one site telemetry sample: ``q``, ``dq``,
     ``tau`` by the arm's ``joints``, stamped with its ``wall_unix_s``; ValueError when it is
@@ -145,13 +157,20 @@ def joint_state_of_telemetry(data: bytes, joints: Sequence[str]) -> tuple[ArmTel
     (``teleopnet.ros2.cdr``): this runs at the telemetry's rate per side."""
     tel = _ARM_TELEMETRY.decode(data)  # msgspec's DecodeError is a ValueError
     n = len(joints)
-    if len(tel.q) != n or len(tel.dq) != n or len(tel.tau) != n:
+    q, dq, tau = tel.q, tel.dq, tel.tau
+    if len(q) != n or len(dq) != n or len(tau) != n:
         raise ValueError("dimension")
     stamp_ns = tel.wall_unix_s * 1e9
     if not math.isfinite(stamp_ns):  # msgspec refuses JSON numbers past a double, not 1e300
         raise ValueError(f"wall_unix_s {tel.wall_unix_s} is out of range")
-    return tel, cdr.joint_state(round(stamp_ns), joints, _joint_values(tel.q),
-                                _joint_values(tel.dq), _joint_values(tel.tau))
+    stamp = round(stamp_ns)
+    try:  # one pack: the values as decoded (msgspec gives floats or None)
+        return tel, _writer(tuple(joints))(stamp, cast("list[float]", q),
+                                           cast("list[float]", dq), cast("list[float]", tau))
+    except struct.error:  # a null (NaN in the message), or the stamp past an int32 second
+        pass
+    return tel, cdr.joint_state(stamp, joints, _joint_values(q), _joint_values(dq),
+                                _joint_values(tau))
 
 
 def _telemetry_object(data: bytes) -> dict[str, Any] | None:
@@ -184,6 +203,7 @@ class Bridge:
         self.js: dict[str, Publisher] = {s: self.node.publisher(f"{s}/joint_states",
                                                                 messages.JOINT_STATE)
                                          for s in SIDES}
+        self.js_name = {s: f"{s}/joint_states" for s in SIDES}  # the summary's names
         self.wrench = self.node.publisher("operator/wrench", messages.WRENCH_STAMPED)
         self.status = self.node.publisher("status", messages.DIAGNOSTIC_ARRAY)
         self.status_period_ns = round(1e9 / args.status_hz) if args.status_hz > 0 else 0
@@ -197,22 +217,29 @@ class Bridge:
         self.tel = {s: zs.declare_subscriber(transport.telemetry_key(session, s), ring(2))
                     for s in SIDES}
         self.fb = zs.declare_subscriber(transport.feedback_key(session), ring(2))
+        # what each poll calls, bound once: it runs at --poll-hz, mostly finding nothing
+        self._tel_recv = tuple((s, self.tel[s].try_recv) for s in SIDES)
+        self._fb_recv = self.fb.try_recv
+        self._ros_recv = tuple((rs, rs.sub.try_recv) for rs in self.ros_in)  # rings
         self.sp = zs.declare_publisher(transport.setpoint_key(session), **transport.OPERATOR_QOS)
         # signed set-points go over the local site's receiver nonce (its liveliness token)
         self.watch = transport.NonceWatch(zs, session) if self.auth is not None else None
 
     def poll(self) -> None:
-        for side, sub in self.tel.items():
-            s = _newest(sub)
+        """Publish what arrived since the last poll, and the status when it is due."""
+        for side, recv in self._tel_recv:
+            s = _newest(recv)
             if s is not None:
                 self._joint_state(side, s.payload.to_bytes())
-        s = _newest(self.fb)
+        s = _newest(self._fb_recv)
         if s is not None:
             self._wrench(s.payload.to_bytes())
         newest = None
-        for rs in self.ros_in:
-            for sample in rs.drain():
+        for rs, recv in self._ros_recv:
+            sample = recv()
+            while sample is not None:
                 newest = self.inbound.accept(rs, sample) or newest
+                sample = recv()
         if newest is not None:
             self._setpoint(newest[0], newest[1], True)
         if self.status_period_ns:
@@ -238,7 +265,7 @@ class Bridge:
             self.counts.telemetry_rejected += 1
             return
         self.tel_newest[side] = (data, time.monotonic_ns())
-        self._put(self.js[side], js, f"{side}/joint_states")
+        self._put(self.js[side], js, self.js_name[side])
 
     def _wrench(self, data: bytes) -> None:
         try:
@@ -255,7 +282,8 @@ class Bridge:
         except zenoh.ZError:
             self.counts.put_errors += 1
             return
-        self.counts.published[name] = self.counts.published.get(name, 0) + 1
+        published = self.counts.published
+        published[name] = published.get(name, 0) + 1
 
     def _setpoint(self, mode: str, target: tuple[float, ...], engaged: bool) -> None:
         sp = Setpoint(mode, target, engaged, self.seq, time.monotonic(), self.epoch)
@@ -287,11 +315,12 @@ class Bridge:
                 "setpoints_rejected_by_reason": dict(inb.rejected)}
 
 
-def _newest(sub: Any) -> Any:
-    s = last = sub.try_recv()
+def _newest(recv: Any) -> Any:
+    """The newest of what ``recv`` (a ring's ``try_recv``) holds, or None."""
+    s = last = recv()
     while s is not None:
         last = s
-        s = sub.try_recv()
+        s = recv()
     return last
 
 
@@ -317,6 +346,21 @@ def config_of(args: argparse.Namespace) -> Any:
     return transport.zenoh_config(args.listen, connect, args.zenoh_config)
 
 
+def _loop(bridge: Bridge, stop: StopFlag, poll_hz: float, duration_s: float | None) -> None:
+    """:meth:`Bridge.poll` then a sleep of one period, until ``stop`` or ``duration_s``."""
+    period = 1.0 / poll_hz
+    poll, sleep = bridge.poll, time.sleep
+    if duration_s is None:
+        while not stop.set:
+            poll()
+            sleep(period)
+        return
+    t_end = time.monotonic() + duration_s
+    while not stop.set and time.monotonic() < t_end:
+        poll()
+        sleep(period)
+
+
 def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     session = transport.check_session_name(args.session)
     domain = names.domain_id(args.domain_id)
@@ -330,11 +374,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     try:
         bridge = Bridge(zs, args, session, joints, domain)
         print(f"READY ros2 {session} domain {domain} namespace {ns}", flush=True)
-        period = 1.0 / args.poll_hz
-        t_end = None if args.duration is None else time.monotonic() + args.duration
-        while not stop.set and (t_end is None or time.monotonic() < t_end):
-            bridge.poll()
-            time.sleep(period)
+        _loop(bridge, stop, args.poll_hz, args.duration)
     except zenoh.ZError as e:
         raise transport.TransportError(f"cannot declare the bridge's keys: {e}") from None
     finally:

@@ -35,8 +35,8 @@ import numpy as np
 
 from teleopnet.ros2.messages import JOINT_STATE, MAX_CDR_BYTES, Ros2InputError
 
-__all__ = ["HEADER_LE", "JointStateValues", "decode_joint_state", "float64_multi_array",
-           "joint_state", "wrench_stamped"]
+__all__ = ["HEADER_LE", "JointStateValues", "JointStateWriter", "decode_joint_state",
+           "float64_multi_array", "joint_state", "joint_state_writer", "wrench_stamped"]
 
 #: the encapsulation header of little-endian plain CDR (``CDR_LE``)
 HEADER_LE = b"\x00\x01\x00\x00"
@@ -133,6 +133,36 @@ def _out_of_range(stamp_ns: int, e: struct.error) -> Exception:
     return e
 
 
+class JointStateWriter:
+    """The CDR of JointStates of one frame, names and counts (what a bridge sends each time):
+    calling it with the stamp (int ns) and the three sequences (lists or tuples of floats, of
+    exactly :attr:`counts` items: not checked) is one ``pack``; :class:`struct.error` when a
+    value is not a float or the stamp's seconds are not an int32. :func:`joint_state` writes
+    with it, so its bytes are rosbags' (tests/ros2/test_cdr.py)."""
+
+    __slots__ = ("_pack", "_prefix", "counts")
+
+    def __init__(self, frame_id: str, names: tuple[str, ...], counts: tuple[int, int, int]
+                 ) -> None:
+        packer, self._prefix = _joint_state_packing(frame_id, names, counts)
+        self._pack = packer.pack
+        self.counts = counts
+
+    def __call__(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+                 effort: Sequence[float]) -> bytes:
+        sec, nsec = divmod(stamp_ns, _NS)
+        a, b, c = self.counts
+        return self._pack(HEADER_LE, sec, nsec, self._prefix, a, *position, b, *velocity, c,
+                          *effort)
+
+
+@lru_cache(maxsize=64)
+def joint_state_writer(frame_id: str, names: tuple[str, ...], counts: tuple[int, int, int]
+                       ) -> JointStateWriter:
+    """The :class:`JointStateWriter` of this frame, names and counts (cached)."""
+    return JointStateWriter(frame_id, names, counts)
+
+
 def joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[float] | np.ndarray,
                 velocity: Sequence[float] | np.ndarray = (),
                 effort: Sequence[float] | np.ndarray = (),
@@ -140,10 +170,9 @@ def joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[float] |
     """``sensor_msgs/JointState``'s CDR: the bytes of
     :func:`teleopnet.ros2.messages.joint_state` for the same arguments."""
     p, v, e = _seq(position), _seq(velocity), _seq(effort)
-    packer, prefix = _joint_state_packing(frame_id, tuple(names), (len(p), len(v), len(e)))
-    sec, nsec = divmod(int(stamp_ns), _NS)
+    write = joint_state_writer(frame_id, tuple(names), (len(p), len(v), len(e)))
     try:
-        return packer.pack(HEADER_LE, sec, nsec, prefix, len(p), *p, len(v), *v, len(e), *e)
+        return write(int(stamp_ns), p, v, e)
     except struct.error as err:
         raise _out_of_range(stamp_ns, err) from None
 

@@ -30,7 +30,7 @@ import zenoh
 
 from teleopnet.errors import ConfigError
 from teleopnet.ros2 import names
-from teleopnet.ros2.attachment import decode_attachment, encode_attachment, gid_of
+from teleopnet.ros2.attachment import ATTACHMENT, GID_BYTES, decode_attachment, gid_of
 from teleopnet.ros2.messages import MAX_CDR_BYTES, Ros2InputError, type_hash
 from teleopnet.transport import TransportError, close_quietly
 
@@ -50,15 +50,19 @@ class Publisher:
     def __init__(self, zs: zenoh.Session, key: str, token: str) -> None:
         self.key = key
         self.token_key = token
-        self.gid = gid_of(token)
+        self.gid = gid_of(token)  # GID_BYTES long
         self.seq = 1  # rmw_zenoh's first sequence number (attachment.py)
         self.pub = zs.declare_publisher(key, **ROS2_QOS)
         self.token = zs.liveliness().declare_token(token)
+        # what each put calls, bound once (the attachment is encode_attachment's bytes)
+        self._put = self.pub.put
+        self._attach = ATTACHMENT.pack
 
     def put(self, cdr: bytes) -> None:
         """Publish one message, with the attachment (sequence number, now, GID)."""
-        self.pub.put(cdr, attachment=encode_attachment(self.seq, time.time_ns(), self.gid))
-        self.seq += 1
+        seq = self.seq
+        self.seq = seq + 1
+        self._put(cdr, attachment=self._attach(seq, time.time_ns(), GID_BYTES, self.gid))
 
     def close(self) -> None:
         close_quietly(self.token, self.pub)

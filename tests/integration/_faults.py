@@ -43,6 +43,25 @@ class Hub:
         self.ents.append(self.zs.declare_subscriber(
             transport.telemetry_key(self.session_name, "*"), cb))
 
+    def telemetry_of(self, side: str, after_unix_s: float = 0.0) -> list[dict[str, Any]]:
+        """``side``'s telemetry samples so far (since a wall time at the site)."""
+        with self.lock:
+            msgs = list(self.telemetry)
+        return [m for m in msgs
+                if m.get("side") == side and m.get("wall_unix_s", 0.0) >= after_unix_s]
+
+    def wait_running(self, side: str, t_s: float, timeout_s: float = 30.0,
+                     after_unix_s: float = 0.0) -> list[dict[str, Any]]:
+        """``side``'s telemetry once its newest sample is ``running`` at ``t_s`` or later (or
+        what came when ``timeout_s`` ran out: the caller asserts on it)."""
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            tel = self.telemetry_of(side, after_unix_s)
+            if tel and tel[-1]["state"] == "running" and tel[-1]["t_s"] >= t_s:
+                return tel
+            time.sleep(0.05)
+        return self.telemetry_of(side, after_unix_s)
+
     def states(self, side: str, after_unix_s: float = 0.0) -> list[tuple[float, str, str]]:
         """(wall time at the site, state, reason) of ``side``'s telemetry since a time."""
         with self.lock:

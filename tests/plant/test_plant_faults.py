@@ -55,22 +55,6 @@ TRACK_S = 3.0  # the window after the resume in which the remote must track the 
 IMPEDANCE = ("--plant-mode", "impedance", "--plant-stiffness", "20", "--plant-damping", "2")
 
 
-def _remote_telemetry(hub: Hub) -> list[dict[str, Any]]:
-    with hub.lock:
-        return [m for m in hub.telemetry if m.get("side") == "remote"]
-
-
-def _wait_running(hub: Hub, t_s: float, after_unix_s: float = 0.0) -> list[dict[str, Any]]:
-    """The remote's telemetry once it runs at ``t_s`` or later (since ``after_unix_s``)."""
-    t_end = time.monotonic() + READY_WAIT_S
-    while time.monotonic() < t_end:
-        tel = [m for m in _remote_telemetry(hub) if m["wall_unix_s"] >= after_unix_s]
-        if tel and tel[-1]["state"] == "running" and tel[-1]["t_s"] >= t_s:
-            return tel
-        time.sleep(0.05)
-    return [m for m in _remote_telemetry(hub) if m["wall_unix_s"] >= after_unix_s]
-
-
 def _start_sites(procs: Procs, session: str, hub: Hub, key: str, *plant_flags: str) -> Any:
     """The plant, the remote on it and the local (each waited for); returns the plant."""
     plant = procs.start("plant", "sites.plant", site_args(
@@ -92,7 +76,8 @@ def test_a_restarted_plant_is_accepted_and_the_arm_tracks_again(tmp_path: Path) 
     key = key_file(tmp_path)
     try:
         plant = _start_sites(procs, session, hub, key)
-        tel = _wait_running(hub, 3.0)  # past the push (2 s): the local is away from q0
+        # past the push (2 s): the local is away from q0
+        tel = hub.wait_running("remote", 3.0, READY_WAIT_S)
         assert tel and tel[-1]["state"] == "running", "the remote never ran on its plant"
         killed = time.time()
         os.kill(plant.popen.pid, signal.SIGKILL)
@@ -106,9 +91,9 @@ def test_a_restarted_plant_is_accepted_and_the_arm_tracks_again(tmp_path: Path) 
         back = hub.wait_state("remote", "running", restarted, timeout_s=15.0)
         assert back is not None, "the remote did not resume on the restarted plant"
         # 3 s of running on the new plant (it converges in about 1 s)
-        after = _wait_running(hub, 0.0, back[0] + TRACK_S)
+        after = hub.wait_running("remote", 0.0, READY_WAIT_S, back[0] + TRACK_S)
         assert after, "no telemetry after the resume"
-        tel = [m for m in _remote_telemetry(hub)
+        tel = [m for m in hub.telemetry_of("remote")
                if back[0] <= m["wall_unix_s"] <= back[0] + TRACK_S]
     finally:
         procs.stop()
@@ -183,7 +168,7 @@ def test_the_plant_holds_when_its_site_dies(tmp_path: Path) -> None:
     tap = _StateTap(hub, key)
     try:
         _start_sites(procs, session, hub, key, "--hold-timeout-s", str(HOLD_TIMEOUT_S))
-        tel = _wait_running(hub, 0.2)  # early in the push (2 s): the arm moves
+        tel = hub.wait_running("remote", 0.2, READY_WAIT_S)  # early in the push: the arm moves
         assert tel and tel[-1]["state"] == "running", "the remote never ran on its plant"
         t_base = time.monotonic()
         time.sleep(0.5)  # half a second of the plant's states: their pace here, now

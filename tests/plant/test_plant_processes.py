@@ -21,11 +21,6 @@ PLANT_TIMEOUT_S = 0.1
 RUN_S = 4.0  # push 2 s, release, settle
 
 
-def _remote_telemetry(hub: Hub) -> list[dict]:
-    with hub.lock:
-        return [m for m in hub.telemetry if m.get("side") == "remote"]
-
-
 def test_remote_runs_on_the_mujoco_plant_and_holds_when_it_dies(tmp_path: Path) -> None:
     session = f"it-plant-{os.getpid()}"
     hub = Hub(session)
@@ -40,13 +35,7 @@ def test_remote_runs_on_the_mujoco_plant_and_holds_when_it_dies(tmp_path: Path) 
             str(PLANT_TIMEOUT_S), "--key-file", key))
         procs.start("local", "sites.local", site_args(
             session, hub, "--direct", "--key-file", key, "--wait-peer", "15"))
-        t_end = time.monotonic() + 30
-        while time.monotonic() < t_end:
-            tel = _remote_telemetry(hub)
-            if tel and tel[-1]["state"] == "running" and tel[-1]["t_s"] >= RUN_S:
-                break
-            time.sleep(0.05)
-        tel = _remote_telemetry(hub)
+        tel = hub.wait_running("remote", RUN_S)
         assert tel and tel[-1]["state"] == "running", "the remote never ran on its plant"
         errors = [m["error_norm"] for m in tel if m["state"] == "running"]
         assert max(errors) > 0.1  # the push moved the arms apart

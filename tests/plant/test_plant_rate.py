@@ -57,9 +57,7 @@ def test_a_500_hz_plant_drives_a_1_khz_site(tmp_path: Path) -> None:
     # ticks, and the newer one is used
     assert abs(r["ticks"] - 2 * st["held_ticks"] - st["stale_ticks"]) <= 1, (r["ticks"], st)
     assert p["commands_rejected"] == 0 and p["commands_accepted"] > 1000, p
-    with hub.lock:
-        tel = [m for m in hub.telemetry if m.get("side") == "remote"
-               and m["state"] == "running"]
+    tel = [m for m in hub.telemetry_of("remote") if m["state"] == "running"]
     errors = [m["error_norm"] for m in tel]
     assert errors and max(errors) > 0.1  # the push moved the arms apart
     assert errors[-1] < 0.05 * max(errors)  # Prop. 10: the remote tracks the local again

@@ -109,9 +109,7 @@ def _wait(what: str, ok: Any, timeout_s: float = WAIT_S) -> None:
 
 
 def _telemetry(hub: Hub, side: str, a_unix: float, b_unix: float) -> list[dict[str, Any]]:
-    with hub.lock:
-        return [m for m in hub.telemetry if m.get("side") == side
-                and a_unix <= m.get("wall_unix_s", 0.0) < b_unix]
+    return [m for m in hub.telemetry_of(side, a_unix) if m["wall_unix_s"] < b_unix]
 
 
 def test_the_remote_presses_on_the_mujoco_wall_and_the_operator_feels_it(

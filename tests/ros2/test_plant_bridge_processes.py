@@ -43,11 +43,6 @@ HERE = Path(__file__).resolve().parent
 IMPEDANCE = ("--plant-mode", "impedance", "--plant-stiffness", "20", "--plant-damping", "2")
 
 
-def _remote_telemetry(hub: Hub) -> list[dict]:
-    with hub.lock:
-        return [m for m in hub.telemetry if m.get("side") == "remote"]
-
-
 @pytest.mark.parametrize("signed", [False, True], ids=["unsigned", "signed"])
 def test_remote_site_runs_on_a_ros2_robot_and_holds_when_it_dies(tmp_path: Path,
                                                                   signed: bool) -> None:
@@ -80,13 +75,7 @@ def test_remote_site_runs_on_a_ros2_robot_and_holds_when_it_dies(tmp_path: Path,
         start("local", ["-m", "sites.local", *site, "--direct", "--wait-peer", "20"])
         for p in procs:
             p.wait_ready()
-        t_end = time.monotonic() + 30
-        while time.monotonic() < t_end:
-            tel = _remote_telemetry(hub)
-            if tel and tel[-1]["state"] == "running" and tel[-1]["t_s"] >= RUN_S:
-                break
-            time.sleep(0.05)
-        tel = _remote_telemetry(hub)
+        tel = hub.wait_running("remote", RUN_S)
         assert tel and tel[-1]["state"] == "running", \
             f"the remote never ran on the ROS 2 robot: {remote.stderr_tail()}"
         errors = [m["error_norm"] for m in tel if m["state"] == "running"]

@@ -33,6 +33,7 @@ status 0, 1 on a fault, 2 on a bad flag (one line on stderr).
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import sys
 import time
@@ -48,6 +49,13 @@ from teleopnet.plant.flags import add_plant_process_arguments
 from teleopnet.process import StopFlag, add_zenoh_arguments, emit_summary, run_main
 
 PROG = "teleop-plant"
+#: the plant's Zenoh runtime (``ZENOH_RUNTIME``, unless the environment gives one): every Zenoh
+#: task on one worker thread. One publisher and one subscriber at the plant's rate need no more,
+#: and a received command then wakes one thread instead of being handed between Zenoh's pools
+#: (the plant's CPU beyond a bare loop's was mostly those wake-ups, ``teleop bench rt --cases
+#: plant``)
+ZENOH_RUNTIME = ("(app: (worker_threads: 1, max_blocking_threads: 1), rx: (handover: app), "
+                 "tx: (handover: app), acc: (handover: app), net: (handover: app))")
 
 
 def build_parser() -> OneLineParser:
@@ -170,6 +178,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     from teleopnet import transport
 
     p = _build(args)
+    os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)  # read when the first session opens
     zs = transport.open_session(transport.zenoh_config(args.listen, args.connect,
                                                        args.zenoh_config))
     pub = sub = watch = None

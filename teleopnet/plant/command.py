@@ -23,18 +23,25 @@ if TYPE_CHECKING:
     from teleopnet.arm import Vec
     from teleopnet.plant.messages import PlantCommandMessage
 
-__all__ = ["command_torque", "hold_torque"]
+__all__ = ["command_torque", "command_torque_floats", "hold_torque_floats"]
+
+
+def command_torque_floats(cmd: PlantCommandMessage, q: list[float], dq: list[float]
+                          ) -> list[float]:
+    """The joint torque of ``cmd`` at the plant's state ``(q, q̇)`` (module doc), on plain
+    lists: the plant's per-tick path (a handful of joints, no array temporaries)."""
+    if cmd.mode == "impedance":
+        return [t + k * (qd - x) + b * (vd - v) for t, k, qd, x, b, vd, v in
+                zip(cmd.tau, cmd.K, cmd.q_d, q, cmd.B, cmd.dq_d, dq, strict=True)]
+    return list(cmd.tau)
 
 
 def command_torque(cmd: PlantCommandMessage, q: Vec, dq: Vec) -> Vec:
-    """The joint torque of ``cmd`` at the plant's state ``(q, q̇)`` (module doc)."""
-    tau = np.array(cmd.tau, dtype=np.float64)
-    if cmd.mode == "impedance":
-        tau += np.array(cmd.K) * (np.array(cmd.q_d) - q)
-        tau += np.array(cmd.B) * (np.array(cmd.dq_d) - dq)
-    return tau
+    """:func:`command_torque_floats` on arrays (the ROS 2 plant bridge's form)."""
+    return np.array(command_torque_floats(cmd, q.tolist(), dq.tolist()), dtype=np.float64)
 
 
-def hold_torque(dq: Vec, damping: float) -> Vec:
+def hold_torque_floats(dq: list[float], damping: float) -> list[float]:
     """The hold's damping ``−B_hold q̇`` (gravity is compensated beside it, module doc)."""
-    return -damping * dq
+    d = -damping
+    return [d * v for v in dq]

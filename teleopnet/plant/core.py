@@ -32,13 +32,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from teleopnet import envelope, schemas
 from teleopnet.auth import NO_NONCE, new_nonce
-from teleopnet.plant.command import command_torque, hold_torque
+from teleopnet.plant.command import command_torque_floats, hold_torque_floats
 from teleopnet.plant.messages import (
+    PLANT_VERSION,
     PlantCommandMessage,
     PlantDecoder,
     PlantMessageError,
-    encode_state,
 )
 
 if TYPE_CHECKING:
@@ -72,7 +73,15 @@ class PlantCore:
         self.seq = 0  # the seq of the newest state
         self.status = "waiting"
         self.holds = 0
-        self.tau = np.zeros(sim.n)
+        #: the torque applied over the last step (plain floats: what the state carries)
+        self.tau: list[float] = [0.0] * sim.n
+        # the state's map, built once in the wire order of ``messages.encode_state`` (the
+        # same bytes): each tick overwrites its changing values in place, no new dict
+        self._body: dict[str, Any] = {
+            "v": PLANT_VERSION, "ses": session, "kind": "plant-state", "side": side,
+            "ep": epoch, "seq": 0, "t": 0.0, "dt": float(sim.dt_s), "q": [], "dq": [],
+            "tau": [], "tau_ext": [], "gcomp": False, "status": "", "nonce": ""}
+        self._nonce_of = b""  # the nonce whose hex the map holds
         self.newest: PlantCommandMessage | None = None
         self._newest_k = 0  # the tick the newest command arrived at
         self._k = 0
@@ -91,11 +100,21 @@ class PlantCore:
 
     def state(self) -> bytes:
         """The bytes of the newest state."""
-        sim = self.sim
-        return encode_state(self.session, self.side, self.epoch, self.seq, sim.t_s, sim.dt_s,
-                            sim.q, sim.dq, self.tau, sim.external_torque(),
-                            sim.gravity_compensated, self.status, self.auth,
-                            plant_nonce=self.nonce, nonce=self.site_nonce)
+        sim, body = self.sim, self._body
+        data = sim.data
+        if self.nonce is not self._nonce_of:  # once per run
+            self._nonce_of = self.nonce
+            body["nonce"] = self.nonce.hex()
+        body["seq"] = seq = self.seq
+        body["t"] = float(data.time)
+        body["q"] = data.qpos.tolist()  # float64 arrays: floats, no copy of the array first
+        body["dq"] = data.qvel.tolist()
+        body["tau"] = self.tau
+        body["tau_ext"] = sim.external_torque().tolist()
+        body["gcomp"] = bool(sim.gravity_compensated)
+        body["status"] = self.status
+        return envelope.seal(schemas.ENCODER.encode(body), self.auth, self.epoch, seq,
+                             self.site_nonce)
 
     def _receive(self, samples: Iterable[bytes]) -> None:
         dec = self.dec
@@ -113,7 +132,7 @@ class PlantCore:
         """One period (module doc); the bytes of the new state."""
         self._receive(samples)
         sim, newest = self.sim, self.newest
-        q, dq = sim.q, sim.dq
+        data = sim.data
         if newest is not None and self._k - self._newest_k <= self.hold_ticks:
             if self.status != "running":
                 self._hold(False)
@@ -121,12 +140,12 @@ class PlantCore:
             age = self.seq - newest.ref
             if age >= 0:
                 self.ages[min(age, AGE_BINS - 1)] += 1
-            self.tau = command_torque(newest, q, dq)
+            self.tau = command_torque_floats(newest, data.qpos.tolist(), data.qvel.tolist())
         else:
             if self.status == "running":
                 self._hold(True)
                 self.status = "hold"
-            self.tau = hold_torque(dq, self.hold_damping)
+            self.tau = hold_torque_floats(data.qvel.tolist(), self.hold_damping)
         sim.step(self.tau)
         self.seq += 1
         self._k += 1

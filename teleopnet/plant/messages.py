@@ -266,7 +266,37 @@ def _check_state(m: PlantStateMessage, n: int) -> None:
     _dims(m, n, names, optional=("tau_ext",))
 
 
+def _all_floats(vectors: tuple[list[Any], ...]) -> bool:
+    """Every entry of every vector is a float (no int: :func:`_floats_only`)."""
+    for v in vectors:
+        for x in v:
+            if type(x) is not float:
+                return False
+    return True
+
+
+def _gains_ok(K: list[Any], B: list[Any]) -> bool:
+    """Every gain is a float and >= 0 (finite: msgspec checked it)."""
+    for v in (K, B):
+        for x in v:
+            if type(x) is not float or x < 0.0:
+                return False
+    return True
+
+
 def _check_command(m: PlantCommandMessage, n: int) -> None:
+    # the common case first, without a call per field: a float time and every vector of the
+    # mode's dimension, of floats only, the gains >= 0; anything else takes the checks below,
+    # which raise the error they always did (type, then dimension, then range)
+    if type(m.t) is float:
+        tau = m.tau
+        if m.mode == "impedance":
+            q_d, dq_d, K, B = m.q_d, m.dq_d, m.K, m.B
+            if len(q_d) == n and len(dq_d) == n and len(K) == n and len(B) == n and \
+                    len(tau) == n and _all_floats((q_d, dq_d, tau)) and _gains_ok(K, B):
+                return
+        elif len(tau) == n and not (m.q_d or m.dq_d or m.K or m.B) and _all_floats((tau,)):
+            return
     names = ("q_d", "dq_d", "K", "B", "tau")
     _floats_only(m, names)
     if m.mode == "impedance":
@@ -295,8 +325,8 @@ class PlantDecoder:
     :attr:`peer_nonce`: (states) the plant's nonce of the newest accepted state, the nonce
     to sign commands over (:data:`~teleopnet.auth.NO_NONCE` before any)."""
 
-    __slots__ = ("_peer_hex", "auth", "dt_s", "n", "new_epoch", "nonce", "peer_nonce", "schema",
-                 "session", "side", "stats", "stream")
+    __slots__ = ("_check", "_msgpack", "_peer_hex", "auth", "dt_s", "n", "new_epoch", "nonce",
+                 "peer_nonce", "schema", "session", "side", "stats", "stream")
 
     def __init__(self, schema: type, session: str, side: str, n: int,
                  auth: Authenticator | None = None, window: int = REPLAY_WINDOW,
@@ -304,6 +334,8 @@ class PlantDecoder:
         if schema not in _KINDS:
             raise TypeError(f"not a plant message schema: {schema!r}")
         self.schema = schema
+        self._msgpack = schemas.decoder(schema)  # the parse's fast path (:meth:`_parse`)
+        self._check = _CHECKS[schema]
         self.session = session
         self.side = side
         self.n = n
@@ -344,12 +376,20 @@ class PlantDecoder:
         return m
 
     def _parse(self, data: bytes) -> Any:
-        schema = self.schema
-        m = _FAMILY.parse(data, schema, _NOUNS[schema], _KINDS[schema], self.session)
+        # the family's parse (``schemas.Family.parse``: msgspec, the version, the session)
+        # inlined for a message that passes; one that does not is parsed again by the family,
+        # which raises its error with the family's words
+        try:
+            m = self._msgpack.decode(data)
+        except (msgspec.ValidationError, msgspec.DecodeError):
+            m = None
+        if m is None or m.v != PLANT_VERSION or m.ses != self.session:
+            schema = self.schema
+            m = _FAMILY.parse(data, schema, _NOUNS[schema], _KINDS[schema], self.session)
         if m.side != self.side:
             raise PlantMessageError("side", f"message of the {m.side} arm, expected the "
                                             f"{self.side}'s")
-        _CHECKS[schema](m, self.n)
+        self._check(m, self.n)
         dt = self.dt_s
         if dt is not None and rate_ratio(m.dt, dt) is None:
             raise PlantMessageError("range", f"the plant runs at {1.0 / m.dt:g} Hz, this site "

@@ -311,7 +311,7 @@ class MujocoArm:
         self.data.qvel[:] = dq
         mujoco.mj_forward(self.model, self.data)
 
-    def step(self, tau: Vec) -> None:
+    def step(self, tau: Vec | list[float]) -> None:
         """One RK4 step of ``dt_s`` with the joint torque ``tau`` held (gravity compensation,
         when on, is MuJoCo's, at every stage)."""
         self.data.qfrc_applied[:] = tau

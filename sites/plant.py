@@ -75,6 +75,11 @@ def build_parser() -> OneLineParser:
     add_plant_process_arguments(p)
     p.add_argument("--duration", type=run_seconds, metavar="S",
                    help="run this many seconds, then exit (default: until SIGINT/SIGTERM)")
+    p.add_argument("--sched-fifo", action="store_true",
+                   help="run the loop, and Zenoh's threads one priority below it, under "
+                        "SCHED_FIFO (needs root or CAP_SYS_NICE): the commands' age tail on a "
+                        "busy machine")
+    p.add_argument("--fifo-priority", type=int, default=50, help=argparse.SUPPRESS)
     p.add_argument("--summary-json", metavar="PATH", help="also write the exit summary there")
     return p
 
@@ -88,6 +93,7 @@ class _Plant:
     clock: Any  # teleopnet.rt_clock.RtClock
     n_ticks: int | None
     unsent: int = 0  # states not published: the site's nonce was not known yet
+    sched_fifo: bool = False  # the loop runs under SCHED_FIFO (--sched-fifo, and permitted)
 
 
 def _build(args: argparse.Namespace) -> _Plant:
@@ -171,14 +177,18 @@ def _summary(p: _Plant, stop: StopFlag, wall: float, cpu: float, fault: str | No
             "commands_rejected_by_reason": st["rejected_by_reason"],
             "site_restarts": st["peer_restarts"], **core.age_summary(), "holds": core.holds,
             "status": core.status, "final_q": core.sim.q.tolist(),
-            "authenticated": core.auth is not None, "stop_signal": stop.signal, "fault": fault}
+            "authenticated": core.auth is not None, "sched_fifo": p.sched_fifo,
+            "stop_signal": stop.signal, "fault": fault}
 
 
 def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     from teleopnet import transport
+    from teleopnet.rt_clock import try_sched_fifo
 
     p = _build(args)
     os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)  # read when the first session opens
+    if args.sched_fifo:  # Zenoh's threads, made with the session, inherit it: one below the
+        try_sched_fifo(max(1, args.fifo_priority - 1))  # loop's, as the sites' helper threads
     zs = transport.open_session(transport.zenoh_config(args.listen, args.connect,
                                                        args.zenoh_config))
     pub = sub = watch = None
@@ -194,6 +204,11 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
                                     zenoh.handlers.RingChannel(64))
         if p.core.auth is not None:  # the states are signed over the site's nonce
             watch = transport.NonceWatch(zs, session, side)
+        if args.sched_fifo:
+            note = try_sched_fifo(args.fifo_priority)
+            p.sched_fifo = note is None
+            if note:
+                print(f"{PROG}: warning: {note}", file=sys.stderr)
         print(f"READY plant {side} {session}", flush=True)
         wall0, ru0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF)
         _loop(p, sub, pub.put, stop, watch)

@@ -178,7 +178,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                                                                  "directions)")
     d.add_argument("--seed", type=int, help="impairment seed")
     d.add_argument("--rate-hz", type=rate_hz, help="control rate of both sites")
-    d.add_argument("--sched-fifo", action="store_true", help="sites' loops under SCHED_FIFO")
+    d.add_argument("--sched-fifo", action="store_true",
+                   help="sites', proxy's and plants' loops under SCHED_FIFO")
     d.add_argument("--log-dir", metavar="DIR", help="keep the logs and ground truth there")
     d.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     d.add_argument("--record", metavar="DIR",

@@ -37,7 +37,8 @@ __all__ = ["PLANT_KEYS", "SITE_KEYS", "WARMUP_S", "analyze", "plant_figures"]
 #: the figures of a ``teleop-plant``'s exit summary the demo's ``plants.<side>`` keeps
 PLANT_KEYS = ("ticks", "states_sent", "states_unsent", "commands_accepted", "commands_rejected",
               "commands_rejected_by_reason", "age_p50_ticks", "age_p99_ticks", "age_max_ticks",
-              "holds", "status", "cpu_percent", "period_jitter_p99_us", "site_restarts")
+              "holds", "status", "cpu_percent", "period_jitter_p99_us", "site_restarts",
+              "sched_fifo")
 
 
 def plant_figures(summaries: dict[str, dict[str, Any] | None]) -> dict[str, Any]:

@@ -231,6 +231,7 @@ class _Argv:
         a = ["--arm", o.arm] if o.arm else []
         a += ["--rate-hz", repr(o.rate_hz)] if o.rate_hz else []
         a += ["--key-file", o.key_file] if o.key_file else []
+        a += ["--sched-fifo"] if o.sched_fifo else []
         return [sys.executable, "-m", "sites.plant", "--side", side, *common_args(o),
                 "--connect", ep, *a]
 

@@ -130,7 +130,7 @@ def bare_loop(seconds: float, endpoint: str, session: str) -> dict[str, Any]:
     from teleopnet.arm import Arm
     from teleopnet.auth import new_nonce
     from teleopnet.envelope import PROCESS_EPOCH
-    from teleopnet.plant.messages import encode_state
+    from teleopnet.plant.messages import StateWriter
     from teleopnet.plant.mujoco_arm import MujocoArm
     from teleopnet.rt_clock import RtClock, set_timer_slack
 
@@ -144,6 +144,8 @@ def bare_loop(seconds: float, endpoint: str, session: str) -> dict[str, Any]:
     pub = zs.declare_publisher(transport.plant_state_key(session, "remote"),
                                **transport.CONTROL_QOS)
     clock = RtClock(rate_hz)
+    writer = StateWriter(session, "remote", PROCESS_EPOCH, sim.dt_s)  # the plant's encoder
+    data = sim.data
     print(f"READY bare-mujoco {session}", flush=True)
     try:
         wall0, ru0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF)
@@ -151,9 +153,8 @@ def bare_loop(seconds: float, endpoint: str, session: str) -> dict[str, Any]:
         for k in range(round(seconds * rate_hz)):
             clock.wait()
             sim.step(tau)
-            pub.put(encode_state(session, "remote", PROCESS_EPOCH, k + 1, sim.t_s, sim.dt_s,
-                                 sim.q, sim.dq, tau, sim.external_torque(), False, "running",
-                                 plant_nonce=nonce))
+            pub.put(writer.encode(k + 1, data.time, data.qpos, data.qvel, tau,
+                                  sim.external_torque(), False, "running", plant_nonce=nonce))
         wall = max(time.monotonic() - wall0, 1e-9)
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
     finally:

@@ -32,14 +32,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from teleopnet import envelope, schemas
 from teleopnet.auth import NO_NONCE, new_nonce
 from teleopnet.plant.command import command_torque_floats, hold_torque_floats
 from teleopnet.plant.messages import (
-    PLANT_VERSION,
     PlantCommandMessage,
     PlantDecoder,
     PlantMessageError,
+    StateWriter,
 )
 
 if TYPE_CHECKING:
@@ -75,13 +74,7 @@ class PlantCore:
         self.holds = 0
         #: the torque applied over the last step (plain floats: what the state carries)
         self.tau: list[float] = [0.0] * sim.n
-        # the state's map, built once in the wire order of ``messages.encode_state`` (the
-        # same bytes): each tick overwrites its changing values in place, no new dict
-        self._body: dict[str, Any] = {
-            "v": PLANT_VERSION, "ses": session, "kind": "plant-state", "side": side,
-            "ep": epoch, "seq": 0, "t": 0.0, "dt": float(sim.dt_s), "q": [], "dq": [],
-            "tau": [], "tau_ext": [], "gcomp": False, "status": "", "nonce": ""}
-        self._nonce_of = b""  # the nonce whose hex the map holds
+        self._writer = StateWriter(session, side, epoch, sim.dt_s)
         self.newest: PlantCommandMessage | None = None
         self._newest_k = 0  # the tick the newest command arrived at
         self._k = 0
@@ -100,21 +93,11 @@ class PlantCore:
 
     def state(self) -> bytes:
         """The bytes of the newest state."""
-        sim, body = self.sim, self._body
-        data = sim.data
-        if self.nonce is not self._nonce_of:  # once per run
-            self._nonce_of = self.nonce
-            body["nonce"] = self.nonce.hex()
-        body["seq"] = seq = self.seq
-        body["t"] = float(data.time)
-        body["q"] = data.qpos.tolist()  # float64 arrays: floats, no copy of the array first
-        body["dq"] = data.qvel.tolist()
-        body["tau"] = self.tau
-        body["tau_ext"] = sim.external_torque().tolist()
-        body["gcomp"] = bool(sim.gravity_compensated)
-        body["status"] = self.status
-        return envelope.seal(schemas.ENCODER.encode(body), self.auth, self.epoch, seq,
-                             self.site_nonce)
+        sim = self.sim
+        data = sim.data  # MuJoCo's arrays, read without a copy
+        return self._writer.encode(self.seq, data.time, data.qpos, data.qvel, self.tau,
+                                   sim.external_torque(), sim.gravity_compensated, self.status,
+                                   self.auth, plant_nonce=self.nonce, nonce=self.site_nonce)
 
     def _receive(self, samples: Iterable[bytes]) -> None:
         dec = self.dec

@@ -68,6 +68,7 @@ __all__ = [
     "PlantDecoder",
     "PlantMessageError",
     "PlantStateMessage",
+    "StateWriter",
     "encode_command",
     "encode_state",
     "rate_ratio",
@@ -174,19 +175,51 @@ def _floats(v: Any) -> list[float]:
     return [float(x) for x in v]
 
 
+class StateWriter:
+    """The encoder of one plant's states (session, side, epoch, period fixed): the state's map
+    is built once, in the wire order of the module doc, and :meth:`encode` overwrites its
+    changing values in place (a plant encodes one state a tick: no new map each time)."""
+
+    __slots__ = ("_body", "_nonce", "epoch")
+
+    def __init__(self, session: str, side: str, epoch: int, dt_s: float) -> None:
+        self.epoch = epoch
+        self._body: dict[str, Any] = {
+            "v": PLANT_VERSION, "ses": session, "kind": "plant-state", "side": side,
+            "ep": epoch, "seq": 0, "t": 0.0, "dt": float(dt_s), "q": [], "dq": [], "tau": [],
+            "tau_ext": [], "gcomp": False, "status": "", "nonce": NO_NONCE.hex()}
+        self._nonce = NO_NONCE  # the plant nonce whose hex the map holds
+
+    def encode(self, seq: int, t_s: float, q: Any, dq: Any, tau: Any, tau_ext: Any,
+               gcomp: bool, status: str, auth: Authenticator | None = None, *,
+               plant_nonce: bytes = NO_NONCE, nonce: bytes = NO_NONCE) -> bytes:
+        """The bytes of one state (as :func:`encode_state`)."""
+        body = self._body
+        if plant_nonce is not self._nonce:  # once per run
+            self._nonce = plant_nonce
+            body["nonce"] = plant_nonce.hex()
+        body["seq"] = seq
+        body["t"] = float(t_s)
+        body["q"] = _floats(q)
+        body["dq"] = _floats(dq)
+        body["tau"] = _floats(tau)
+        body["tau_ext"] = _floats(tau_ext)
+        body["gcomp"] = bool(gcomp)
+        body["status"] = status
+        return envelope.seal(schemas.ENCODER.encode(body), auth, self.epoch, seq, nonce)
+
+
 def encode_state(session: str, side: str, epoch: int, seq: int, t_s: float, dt_s: float,
                  q: Any, dq: Any, tau: Any, tau_ext: Any, gcomp: bool, status: str,
                  auth: Authenticator | None = None, *, plant_nonce: bytes = NO_NONCE,
                  nonce: bytes = NO_NONCE) -> bytes:
     """The bytes of one state, carrying ``plant_nonce`` (the plant's receiver nonce, which
     the site signs its commands over), signed with ``auth`` when given over ``nonce`` (the
-    site's receiver nonce; :data:`~teleopnet.auth.NO_NONCE` before the plant has seen it)."""
-    body = schemas.ENCODER.encode({
-        "v": PLANT_VERSION, "ses": session, "kind": "plant-state", "side": side, "ep": epoch,
-        "seq": seq, "t": float(t_s), "dt": float(dt_s), "q": _floats(q), "dq": _floats(dq),
-        "tau": _floats(tau), "tau_ext": _floats(tau_ext), "gcomp": bool(gcomp),
-        "status": status, "nonce": plant_nonce.hex()})
-    return envelope.seal(body, auth, epoch, seq, nonce)
+    site's receiver nonce; :data:`~teleopnet.auth.NO_NONCE` before the plant has seen it).
+    A sender of many states keeps one :class:`StateWriter` instead."""
+    return StateWriter(session, side, epoch, dt_s).encode(
+        seq, t_s, q, dq, tau, tau_ext, gcomp, status, auth, plant_nonce=plant_nonce,
+        nonce=nonce)
 
 
 def encode_command(session: str, side: str, epoch: int, seq: int, t_s: float, ref: int,
@@ -266,37 +299,7 @@ def _check_state(m: PlantStateMessage, n: int) -> None:
     _dims(m, n, names, optional=("tau_ext",))
 
 
-def _all_floats(vectors: tuple[list[Any], ...]) -> bool:
-    """Every entry of every vector is a float (no int: :func:`_floats_only`)."""
-    for v in vectors:
-        for x in v:
-            if type(x) is not float:
-                return False
-    return True
-
-
-def _gains_ok(K: list[Any], B: list[Any]) -> bool:
-    """Every gain is a float and >= 0 (finite: msgspec checked it)."""
-    for v in (K, B):
-        for x in v:
-            if type(x) is not float or x < 0.0:
-                return False
-    return True
-
-
 def _check_command(m: PlantCommandMessage, n: int) -> None:
-    # the common case first, without a call per field: a float time and every vector of the
-    # mode's dimension, of floats only, the gains >= 0; anything else takes the checks below,
-    # which raise the error they always did (type, then dimension, then range)
-    if type(m.t) is float:
-        tau = m.tau
-        if m.mode == "impedance":
-            q_d, dq_d, K, B = m.q_d, m.dq_d, m.K, m.B
-            if len(q_d) == n and len(dq_d) == n and len(K) == n and len(B) == n and \
-                    len(tau) == n and _all_floats((q_d, dq_d, tau)) and _gains_ok(K, B):
-                return
-        elif len(tau) == n and not (m.q_d or m.dq_d or m.K or m.B) and _all_floats((tau,)):
-            return
     names = ("q_d", "dq_d", "K", "B", "tau")
     _floats_only(m, names)
     if m.mode == "impedance":
@@ -325,8 +328,8 @@ class PlantDecoder:
     :attr:`peer_nonce`: (states) the plant's nonce of the newest accepted state, the nonce
     to sign commands over (:data:`~teleopnet.auth.NO_NONCE` before any)."""
 
-    __slots__ = ("_check", "_msgpack", "_peer_hex", "auth", "dt_s", "n", "new_epoch", "nonce",
-                 "peer_nonce", "schema", "session", "side", "stats", "stream")
+    __slots__ = ("_peer_hex", "auth", "dt_s", "n", "new_epoch", "nonce", "peer_nonce", "schema",
+                 "session", "side", "stats", "stream")
 
     def __init__(self, schema: type, session: str, side: str, n: int,
                  auth: Authenticator | None = None, window: int = REPLAY_WINDOW,
@@ -334,8 +337,6 @@ class PlantDecoder:
         if schema not in _KINDS:
             raise TypeError(f"not a plant message schema: {schema!r}")
         self.schema = schema
-        self._msgpack = schemas.decoder(schema)  # the parse's fast path (:meth:`_parse`)
-        self._check = _CHECKS[schema]
         self.session = session
         self.side = side
         self.n = n
@@ -376,20 +377,12 @@ class PlantDecoder:
         return m
 
     def _parse(self, data: bytes) -> Any:
-        # the family's parse (``schemas.Family.parse``: msgspec, the version, the session)
-        # inlined for a message that passes; one that does not is parsed again by the family,
-        # which raises its error with the family's words
-        try:
-            m = self._msgpack.decode(data)
-        except (msgspec.ValidationError, msgspec.DecodeError):
-            m = None
-        if m is None or m.v != PLANT_VERSION or m.ses != self.session:
-            schema = self.schema
-            m = _FAMILY.parse(data, schema, _NOUNS[schema], _KINDS[schema], self.session)
+        schema = self.schema
+        m = _FAMILY.parse(data, schema, _NOUNS[schema], _KINDS[schema], self.session)
         if m.side != self.side:
             raise PlantMessageError("side", f"message of the {m.side} arm, expected the "
                                             f"{self.side}'s")
-        self._check(m, self.n)
+        _CHECKS[schema](m, self.n)
         dt = self.dt_s
         if dt is not None and rate_ratio(m.dt, dt) is None:
             raise PlantMessageError("range", f"the plant runs at {1.0 / m.dt:g} Hz, this site "

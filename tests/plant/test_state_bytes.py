@@ -1,11 +1,11 @@
-"""The plant's per-tick fast paths give what the reference code gives, bit for bit.
+"""The plant's per-tick paths give what the reference code gives, bit for bit.
 
-``PlantCore.state`` overwrites the values of one map built at start instead of calling
-``messages.encode_state`` (the reference encoder, which the bare loop of ``teleop bench rt`` and
-every other sender use); ``command.command_torque_floats`` computes on lists instead of arrays.
-Over running, hold and resumed ticks, unsigned and signed, planar2 and sample6 (gravity
-compensated by the plant): the state's bytes equal ``encode_state``'s, and the applied torque
-equals the module's formula computed with numpy."""
+``PlantCore.state`` encodes through its own ``messages.StateWriter`` (the map built once, each
+tick's values overwritten), reading MuJoCo's arrays without a copy; ``messages.encode_state``
+(a fresh writer per call) from the arm's copied state is the reference. The applied torque is
+computed on lists (``command.command_torque_floats``); the reference is the module's formula
+with numpy. Over running, hold and resumed ticks, unsigned and signed, planar2 and sample6
+(gravity compensated by the plant): the bytes and the torque are equal."""
 
 from __future__ import annotations
 

@@ -53,7 +53,6 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any, cast
 
 import msgspec
@@ -143,13 +142,6 @@ def _joint_values(v: list[float | None]) -> list[float]:
     return [math.nan if x is None else x for x in v] if None in v else cast("list[float]", v)
 
 
-@lru_cache(maxsize=16)
-def _writer(joints: tuple[str, ...]) -> cdr.JointStateWriter:
-    """The JointState writer of an arm's joints (no frame; q, dq, tau each one per joint)."""
-    n = len(joints)
-    return cdr.joint_state_writer("", joints, (n, n, n))
-
-
 def joint_state_of_telemetry(data: bytes, joints: Sequence[str]) -> tuple[ArmTelemetry, bytes]:
     """(the arm's fields, the JointState CDR) of one site telemetry sample: ``q``, ``dq``,
     ``tau`` by the arm's ``joints``, stamped with its ``wall_unix_s``; ValueError when it is
@@ -165,8 +157,9 @@ def joint_state_of_telemetry(data: bytes, joints: Sequence[str]) -> tuple[ArmTel
         raise ValueError(f"wall_unix_s {tel.wall_unix_s} is out of range")
     stamp = round(stamp_ns)
     try:  # one pack: the values as decoded (msgspec gives floats or None)
-        return tel, _writer(tuple(joints))(stamp, cast("list[float]", q),
-                                           cast("list[float]", dq), cast("list[float]", tau))
+        write = cdr.joint_state_writer("", tuple(joints), (n, n, n))  # cached in cdr
+        return tel, write(stamp, cast("list[float]", q), cast("list[float]", dq),
+                          cast("list[float]", tau))
     except struct.error:  # a null (NaN in the message), or the stamp past an int32 second
         pass
     return tel, cdr.joint_state(stamp, joints, _joint_values(q), _joint_values(dq),
